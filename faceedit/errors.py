@@ -1,0 +1,30 @@
+"""Typed errors.  Every message is written for the person using FaceEdit:
+it says what went wrong and, where possible, what to do about it."""
+
+
+class FaceEditError(Exception):
+    """Base class of every error FaceEdit reports to a user."""
+
+
+class ImageError(FaceEditError):
+    """A file could not be read as an image (missing, not an image, corrupt, too small)."""
+
+
+class NoFaceError(FaceEditError):
+    """No face was found in an image."""
+
+
+class LandmarkFileError(FaceEditError):
+    """A landmark file is malformed or has the wrong number of points."""
+
+
+class ModelError(FaceEditError):
+    """A face model source or compiled model is missing, inconsistent or corrupt."""
+
+
+class ModelNotInstalledError(ModelError):
+    """No compiled face model is installed where FaceEdit looks for one."""
+
+
+class FitError(FaceEditError):
+    """A fit cannot succeed on the given input (e.g. degenerate landmarks)."""

@@ -1,0 +1,47 @@
+"""Shared test fixtures.  Tests read real data from ../shared in place; a missing
+file there is a failure, never a skip."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("FACEEDIT_SHARED", ROOT.parent / "shared"))
+MODEL_ARCHIVE = SHARED / "models" / "ict-facekit.tar.xz"
+
+
+def shared_path(*parts: str) -> Path:
+    """A path under ../shared that must exist (the test fails, not skips, when it does not)."""
+    p = SHARED.joinpath(*parts)
+    if not p.exists():
+        pytest.fail(f"test data missing: {p} (the tests need ../shared beside the checkout)")
+    return p
+
+
+@pytest.fixture(scope="session")
+def shared() -> Path:
+    return shared_path()
+
+
+@pytest.fixture(scope="session")
+def model_path() -> Path:
+    """The compiled model the tests use: $FACEEDIT_MODEL or the user's installed one;
+    compiled from ../shared/models/ict-facekit.tar.xz when it is not there yet."""
+    from faceedit.model.ict import read_ict
+    from faceedit.model.store import save_model
+    from faceedit.paths import compiled_model_path
+
+    path = compiled_model_path()
+    if not path.exists():
+        save_model(read_ict(shared_path("models", "ict-facekit.tar.xz")), path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def model(model_path):
+    from faceedit.model import load_model
+
+    return load_model(model_path)
