@@ -28,3 +28,7 @@ class ModelNotInstalledError(ModelError):
 
 class FitError(FaceEditError):
     """A fit cannot succeed on the given input (e.g. degenerate landmarks)."""
+
+
+class Cancelled(FaceEditError):
+    """Long work was cancelled by the user (the ``should_cancel`` callback said so)."""

@@ -1,0 +1,1 @@
+"""Drawing and rendering on arrays: overlays on photos, texture projection, rasterization."""
