@@ -45,3 +45,15 @@ def model(model_path):
     from faceedit.model import load_model
 
     return load_model(model_path)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """With FACEEDIT_NO_SKIP=1 (set by `make test` and CI) a skipped test is a failure:
+    missing data, packages or a display must never pass silently."""
+    outcome = yield
+    report = outcome.get_result()
+    if os.environ.get("FACEEDIT_NO_SKIP") == "1" and report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.longrepr = f"skipped, which FACEEDIT_NO_SKIP=1 turns into a failure: {reason}"

@@ -1,0 +1,46 @@
+# FaceEdit — one entry point for set-up, running and testing.
+#   make run [IMAGE=photo.jpg]   create .venv if needed, install the face model, start the editor
+#   make test                    create .venv if needed, run the whole test suite headless (Xvfb)
+
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+SHARED ?= ../shared
+MODEL_ARCHIVE ?= $(SHARED)/models/ict-facekit.tar.xz
+TEST_MODEL := build/test-model/ict-facekit.npz
+IMAGE ?=
+
+.PHONY: install model run test bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $@
+
+install: $(BIN)/.installed
+
+# The user's face model (XDG data folder): from ../shared when it is there, else downloaded upstream.
+model: install
+	@$(BIN)/faceedit model info >/dev/null 2>&1 || \
+	  if [ -f "$(MODEL_ARCHIVE)" ]; then $(BIN)/faceedit model install "$(MODEL_ARCHIVE)"; \
+	  else $(BIN)/faceedit model install; fi
+
+run: model
+	$(BIN)/faceedit $(IMAGE)
+
+# The tests compile their own model from the local archive (never a download).
+$(TEST_MODEL): $(MODEL_ARCHIVE) | install
+	@test -f "$(MODEL_ARCHIVE)" || { echo "error: face model archive $(MODEL_ARCHIVE) is missing"; exit 1; }
+	$(BIN)/faceedit model install "$(MODEL_ARCHIVE)" --dest $@
+
+test: install $(TEST_MODEL)
+	@command -v xvfb-run >/dev/null || { echo "error: xvfb-run not found: apt-get install xvfb xauth (see README)"; exit 1; }
+	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) FACEEDIT_NO_SKIP=1 QT_QPA_PLATFORM=xcb \
+	  xvfb-run -a -s "-screen 0 1600x1000x24" $(BIN)/python -m pytest -q
+
+bench: install $(TEST_MODEL)
+	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) $(BIN)/python benchmarks/bench_fit.py
+
+clean:
+	rm -rf build $(VENV) .pytest_cache
