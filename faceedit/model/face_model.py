@@ -131,7 +131,7 @@ class FaceModel:
             nz = np.flatnonzero(w)
             if nz.size == 0:
                 continue
-            sub = basis[nz][:, idx] if indices is not None else basis[nz]
+            sub = basis[np.ix_(nz, idx)] if indices is not None else basis[nz]
             out += np.tensordot(w[nz], sub, axes=1)
         return out
 
