@@ -54,7 +54,9 @@ class FaceModel:
     Attributes (N vertices, F triangles, T texture coordinates):
       neutral (N,3) float32 cm; identity_basis (K_id,N,3) float32; expression_basis (K_exp,N,3) float32;
       expression_names tuple of K_exp ARKit-style names; triangles (F,3) int32 vertex ids;
-      uv_coords (T,2) float32 in [0,1], triangle_uvs (F,3) int32 ids into uv_coords;
+      uv_coords (T,2) float32, UDIM-style tiles: u in [k, k+1) on tile k (ICT: face and eyes 0,
+      back of the head 1, gums and tongue 2, teeth 3, lacrimal fluid 4-5, eyelashes 6), v in [0,1];
+      triangle_uvs (F,3) int32 ids into uv_coords;
       triangle_regions (F,) int16 material/geometry group id, region_names for those ids;
       landmark_vertices (68,) int64 iBUG-order vertex ids;
       jawline_right / jawline_left (8,), *_extended (17,) vertex ids (ICT README lists);
@@ -92,6 +94,10 @@ class FaceModel:
     @property
     def n_expression(self) -> int:
         return int(self.expression_basis.shape[0])
+
+    @property
+    def n_triangles(self) -> int:
+        return int(self.triangles.shape[0])
 
     def expression_index(self, name: str) -> int:
         """Index of an expression shape by its name (KeyError names the valid ones)."""

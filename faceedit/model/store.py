@@ -1,5 +1,11 @@
 """The compiled face model: one uncompressed ``.npz`` of float32 arrays in the
-user's data folder, so a start-up loads it in a fraction of a second."""
+user's data folder, so a start-up loads it in a fraction of a second.
+
+Layout: one array per ``FaceModel`` array field, ``mask_<name>`` per vertex mask
+and ``meta``, the UTF-8 bytes of a JSON object ``{"format": "faceedit-model",
+"version": 1, "name", "source", "expression_names", "masks", "created",
+"faceedit_version"}``.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,8 @@ import json
 import os
 import tempfile
 import zipfile
+from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +30,13 @@ _ARRAYS = (
     "landmark_vertices", "jawline_right", "jawline_left", "jawline_right_extended",
     "jawline_left_extended", "symmetry",
 )
+_READ_ERRORS = (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile, EOFError)
 
 
 def save_model(model: FaceModel, path: str | Path) -> Path:
-    """Write ``model`` to ``path`` atomically (temporary file, then rename)."""
+    """Write ``model`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    from faceedit import __version__
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {
@@ -35,6 +46,8 @@ def save_model(model: FaceModel, path: str | Path) -> Path:
         "source": model.source,
         "expression_names": list(model.expression_names),
         "masks": sorted(model.vertex_masks),
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "faceedit_version": __version__,
     }
     arrays = {k: getattr(model, k) for k in _ARRAYS}
     arrays.update({"mask_" + k: v for k, v in model.vertex_masks.items()})
@@ -45,11 +58,43 @@ def save_model(model: FaceModel, path: str | Path) -> Path:
             np.savez(f, **arrays)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it 0600; the model is not secret
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _not_installed(path: Path) -> ModelNotInstalledError:
+    return ModelNotInstalledError(
+        f"no face model installed at {path}. Install one with "
+        "`faceedit model install` (downloads ICT-FaceKit) or "
+        "`faceedit model install PATH_TO/ict-facekit(.zip|.tar.xz|folder)` "
+        f"(or set {MODEL_ENV} to a compiled model)."
+    )
+
+
+def _damaged(path: Path, why: object) -> ModelError:
+    return ModelError(f"the face model file {path} is damaged ({why}); install it again with `faceedit model install`")
+
+
+def _read_meta(z, path: Path) -> dict:
+    """The checked ``meta`` object of an open npz."""
+    meta = json.loads(bytes(z["meta"]).decode("utf-8"))
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ModelError(f"{path} is not a FaceEdit model file")
+    if meta.get("version") != FORMAT_VERSION:
+        raise ModelError(
+            f"{path} is a model file of format version {meta.get('version')}, this FaceEdit reads "
+            f"version {FORMAT_VERSION}: install the model again with `faceedit model install`"
+        )
+    names, masks = meta.get("expression_names"), meta.get("masks")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise _damaged(path, "expression names missing")
+    if not isinstance(masks, list) or not all(isinstance(n, str) for n in masks):
+        raise _damaged(path, "mask names missing")
+    return meta
 
 
 def load_model(path: str | Path | None = None) -> FaceModel:
@@ -59,32 +104,21 @@ def load_model(path: str | Path | None = None) -> FaceModel:
     """
     path = Path(path) if path is not None else compiled_model_path()
     if not path.exists():
-        raise ModelNotInstalledError(
-            f"no face model installed at {path}. Install one with "
-            "`faceedit model install PATH_TO/ict-facekit(.zip|.tar.xz|folder)` "
-            f"(or set {MODEL_ENV} to a compiled model)."
-        )
+        raise _not_installed(path)
     try:
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            if meta.get("format") != FORMAT:
-                raise ModelError(f"{path} is not a FaceEdit model file")
-            if meta.get("version") != FORMAT_VERSION:
-                raise ModelError(
-                    f"{path} is a model file of format version {meta.get('version')}, this FaceEdit reads "
-                    f"version {FORMAT_VERSION}: install the model again with `faceedit model install`"
-                )
+            meta = _read_meta(z, path)
             arrays = {k: z[k] for k in _ARRAYS}
             masks = {k: z["mask_" + k] for k in meta["masks"]}
     except ModelError:
         raise
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"the face model file {path} is damaged ({exc}); install it again with `faceedit model install`") from exc
+    except (*_READ_ERRORS, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _damaged(path, exc) from exc
     model = FaceModel(
         expression_names=tuple(meta["expression_names"]),
         vertex_masks=masks,
-        name=meta.get("name", ""),
-        source=meta.get("source", ""),
+        name=str(meta.get("name", "")),
+        source=str(meta.get("source", "")),
         **arrays,
     )
     _check_consistent(model, path)
@@ -94,13 +128,92 @@ def load_model(path: str | Path | None = None) -> FaceModel:
 def _check_consistent(model: FaceModel, path: Path) -> None:
     n = model.n_vertices
     problems = []
+    if model.neutral.ndim != 2 or model.neutral.shape[1:] != (3,):
+        problems.append("the neutral mesh is not (N,3)")
     if model.identity_basis.shape[1:] != (n, 3) or model.expression_basis.shape[1:] != (n, 3):
         problems.append("basis shapes do not match the neutral mesh")
     if len(model.expression_names) != model.n_expression:
         problems.append("expression names and shapes differ in number")
-    if model.triangles.max(initial=0) >= n or model.landmark_vertices.max(initial=0) >= n:
+    if model.triangles.ndim != 2 or model.triangles.shape[1:] != (3,) or model.triangle_uvs.shape != model.triangles.shape:
+        problems.append("triangle arrays have the wrong shape")
+    index_arrays = (model.triangles, model.landmark_vertices, model.symmetry, model.jawline_right, model.jawline_left,
+                    model.jawline_right_extended, model.jawline_left_extended)
+    if any(a.size and (a.min() < 0 or a.max() >= n) for a in index_arrays):
         problems.append("vertex indices out of range")
-    if model.symmetry.shape != (n,) or any(m.shape != (n,) for m in model.vertex_masks.values()):
+    if model.triangle_uvs.size and model.triangle_uvs.max() >= len(model.uv_coords):
+        problems.append("texture coordinate indices out of range")
+    if model.landmark_vertices.shape != (68,):
+        problems.append("there are not 68 landmark vertices")
+    if model.symmetry.shape != (n,) or any(m.shape != (n,) or m.dtype != bool for m in model.vertex_masks.values()):
         problems.append("per-vertex arrays have the wrong length")
     if problems:
         raise ModelError(f"the face model file {path} is inconsistent ({'; '.join(problems)}); install it again")
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What a compiled model file holds (``faceedit model info``)."""
+
+    path: Path
+    size_bytes: int
+    name: str
+    source: str
+    format_version: int
+    created: str
+    faceedit_version: str
+    n_vertices: int
+    n_triangles: int
+    n_identity: int
+    n_expression: int
+    n_landmarks: int
+    masks: tuple[str, ...]
+
+    def lines(self) -> list[str]:
+        """Human-readable ``label: value`` lines."""
+        return [
+            f"path:            {self.path}",
+            f"size:            {self.size_bytes / 1e6:.1f} MB",
+            f"name:            {self.name}",
+            f"source:          {self.source or '(unknown)'}",
+            f"format:          {FORMAT} version {self.format_version}",
+            f"installed:       {self.created or '(unknown)'}"
+            + (f" by FaceEdit {self.faceedit_version}" if self.faceedit_version else ""),
+            f"vertices:        {self.n_vertices}",
+            f"triangles:       {self.n_triangles}",
+            f"identity modes:  {self.n_identity}",
+            f"expressions:     {self.n_expression}",
+            f"landmarks:       {self.n_landmarks}",
+            f"vertex masks:    {', '.join(self.masks)}",
+        ]
+
+
+def model_info(path: str | Path | None = None) -> ModelInfo:
+    """Describe the compiled model at ``path`` (default ``compiled_model_path()``) -> ModelInfo.
+
+    Loads and checks the whole file, so a damaged one raises ModelError;
+    ModelNotInstalledError when there is none.
+    """
+    path = Path(path) if path is not None else compiled_model_path()
+    model = load_model(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = _read_meta(z, path)
+    except ModelError:
+        raise
+    except (*_READ_ERRORS, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _damaged(path, exc) from exc
+    return ModelInfo(
+        path=path.resolve(),
+        size_bytes=path.stat().st_size,
+        name=model.name,
+        source=model.source,
+        format_version=int(meta["version"]),
+        created=str(meta.get("created", "")),
+        faceedit_version=str(meta.get("faceedit_version", "")),
+        n_vertices=model.n_vertices,
+        n_triangles=model.n_triangles,
+        n_identity=model.n_identity,
+        n_expression=model.n_expression,
+        n_landmarks=int(model.landmark_vertices.shape[0]),
+        masks=tuple(sorted(model.vertex_masks)),
+    )

@@ -1,0 +1,30 @@
+"""``faceedit [IMAGE|PROJECT]`` / ``faceedit editor [IMAGE|PROJECT]``: the desktop editor."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "editor",
+        help="open the desktop editor (the default command)",
+        description=("Open the FaceEdit editor on a face photo or a .faceedit project "
+                     "(no argument: the demo photo). Landmarks are detected and the model fitted "
+                     "in the background; drag landmarks to correct them, use the FACS sliders to "
+                     "change the expression."),
+    )
+    parser.add_argument("path", nargs="?", type=Path, help="a face photo or a .faceedit project")
+    parser.add_argument("--landmarks", type=Path, help="68-point .pts file for the photo instead of detecting")
+    parser.add_argument("--method", choices=("adaptive", "fixed", "candidates"), help="fit method to start with")
+    parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
+    parser.add_argument("--no-demo", action="store_true", help="start with an empty window when no path is given")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from faceedit.gui.app import run_editor
+
+    return run_editor(args.path, landmarks=args.landmarks, method=args.method, model_path=args.model,
+                      demo=not args.no_demo)

@@ -1,0 +1,110 @@
+"""``faceedit landmarks IMAGE``: find the face and its 68 landmarks in a photo."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "find the face and its 68 landmarks in a photo"
+DESCRIPTION = """\
+Find the face in IMAGE with dlib (HOG face detector + 68-point shape predictor)
+and write its landmarks (iBUG 68-point order, image px) to a .pts (300-W) or
+.json file, and/or draw them on a copy of the photo.
+
+IMAGE may be `demo` for the built-in demo photo (a NASA astronaut portrait,
+public domain); to open a file that is called `demo`, write ./demo.
+
+Without --out the points are printed as a .pts file on standard output (and the
+summary goes to standard error), so `faceedit landmarks photo.jpg > photo.pts`
+works.  When the photo shows several faces the one with the highest detector
+score is used (or, with --box, the one overlapping the box most).
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("landmarks", help=HELP, description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("image", metavar="IMAGE", help="photo file (JPEG, PNG, TIFF...), or `demo`")
+    p.add_argument("--out", metavar="FILE", help="write the landmarks to FILE.pts or FILE.json")
+    p.add_argument("--overlay", metavar="FILE", help="write a copy of the photo with the landmarks drawn "
+                                                     "(FILE.png, .jpg, ...)")
+    p.add_argument("--upsample", type=int, choices=range(0, 4), metavar="N",
+                   help="run the face detector at upsample level N (0-3) only, instead of the automatic "
+                        "0, then 1, then 2 for small photos; higher finds smaller faces, slower")
+    p.add_argument("--box", type=_parse_box, metavar="X0,Y0,X1,Y1",
+                   help="use the face overlapping this box (px), or predict the landmarks inside it "
+                        "when no detected face does")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from faceedit.io.images import image_format_for, load_image, save_image
+    from faceedit.io.landmark_files import format_pts, landmark_format_for, write_landmarks
+    from faceedit.landmarks.detect import detect_landmarks
+
+    # refuse bad output names before the (slower) detection
+    if args.out:
+        landmark_format_for(args.out)
+    if args.overlay:
+        image_format_for(args.overlay)
+
+    image_path = _image_path(args.image)
+    image = load_image(image_path)
+    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample)
+
+    info = sys.stdout if args.out else sys.stderr
+    say = lambda text: print(text, file=info)  # noqa: E731
+    say(f"{image_path}: {image.width}x{image.height} px"
+        + (f", EXIF orientation {image.exif_orientation} applied" if image.orientation_applied else ""))
+    levels = ", ".join(str(v) for v in det.upsample_tried)
+    n = det.n_faces
+    if det.source == "box":
+        say(f"{n} face{'s' if n != 1 else ''} found, none overlapping --box: landmarks predicted "
+            "inside the box")
+    elif n > 1:
+        rule = "overlapping --box most" if args.box else "with the highest score"
+        say(f"{n} faces found, using the one {rule}")
+    else:
+        say("1 face found")
+    x0, y0, x1, y1 = det.box
+    box = f"box x0={x0:.0f} y0={y0:.0f} x1={x1:.0f} y1={y1:.0f} px"
+    if det.source == "box":
+        say(f"face: no detector score (given box), {box}; detector tried upsample {levels}")
+    else:
+        say(f"face: score {det.score:.3f}, {box}, found at upsample {det.upsample}")
+
+    if args.out:
+        source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor)"
+        written = write_landmarks(args.out, det.landmarks, image_path=image_path,
+                                  image_size=image.size, source=source)
+        say(f"landmarks written to {written}")
+    else:
+        sys.stdout.write(format_pts(det.landmarks))
+    if args.overlay:
+        from faceedit.render.overlay import landmark_overlay
+
+        others = [f.box for f in det.faces if f.box != det.box]
+        label = None if det.source == "box" else f"score {det.score:.2f}"
+        drawn = landmark_overlay(image.rgb, det.landmarks, box=det.box, other_boxes=others, label=label)
+        say(f"overlay written to {save_image(args.overlay, drawn)}")
+    return 0
+
+
+def _image_path(name: str) -> Path:
+    from faceedit.demo import DEMO_NAME, demo_image_path
+
+    if name == DEMO_NAME:
+        return demo_image_path()
+    return Path(name)
+
+
+def _parse_box(text: str) -> tuple[float, float, float, float]:
+    parts = text.replace(" ", "").split(",")
+    try:
+        box = tuple(float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a box is X0,Y0,X1,Y1 in px, got {text!r}") from None
+    if len(box) != 4 or not box[2] > box[0] + 1 or not box[3] > box[1] + 1:
+        raise argparse.ArgumentTypeError(f"a box is X0,Y0,X1,Y1 in px with X1 > X0 and Y1 > Y0, got {text!r}")
+    return box  # type: ignore[return-value]

@@ -1,0 +1,83 @@
+"""Write a fitted face: the mesh in model space, the result as JSON, an overlay on the photo."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from faceedit.errors import FaceEditError
+from faceedit.fit.result import FitResult
+
+
+def fitted_mesh(model, result: FitResult):
+    """The fitted mesh in model space (cm) as a :class:`faceedit.io.meshes.ExportMesh`
+    (all model triangles, one part, the model's UVs without texture)."""
+    from faceedit.io.meshes import ExportMesh, MeshPart
+
+    vertices = model.vertices(result.identity, result.expression).astype(np.float64)
+    part = MeshPart("face", np.asarray(model.triangles, np.int64))
+    return ExportMesh(vertices, [part])
+
+
+def write_mesh(path: str | Path, model, result: FitResult) -> list[Path]:
+    """Write the fitted mesh (.obj, .ply or .glb by suffix); returns the files written."""
+    from faceedit.io.meshes import save_mesh
+
+    return save_mesh(path, fitted_mesh(model, result))
+
+
+def write_json(path: str | Path, data: dict) -> Path:
+    """Write ``data`` as indented JSON atomically (temporary file + rename)."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=1, allow_nan=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise FaceEditError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def overlay_layers(model, result: FitResult) -> dict[str, np.ndarray]:
+    """What the fit overlay draws, in image px: ``targets`` (68,2) input landmarks, ``fitted``
+    (68,2) projected fitted landmarks, ``hull`` (H,2) and ``contacts`` (17,2) of the last
+    adaptive round (empty (0,2) otherwise), ``contour`` (17,2) the fitted contour."""
+    last = next((r for r in reversed(result.rounds) if r.hull.shape[0]), None)
+    empty = np.zeros((0, 2))
+    return {
+        "targets": result.target_landmarks,
+        "fitted": result.landmarks_2d,
+        "hull": last.hull if last is not None else empty,
+        "contacts": last.contact_points if last is not None else empty,
+        "contour": result.landmarks_2d[:17],
+    }
+
+
+def draw_overlay(rgb: np.ndarray, model, result: FitResult) -> np.ndarray:
+    """The photo (H,W,3) uint8 with the input landmarks (green), the fitted landmarks (red), the
+    hull (cyan, closed) and the contact points (yellow) joined to their targets -> (H,W,3) uint8."""
+    from PIL import Image, ImageDraw
+
+    lay = overlay_layers(model, result)
+    img = Image.fromarray(np.ascontiguousarray(rgb, np.uint8)).convert("RGB")
+    draw = ImageDraw.Draw(img)
+    r = max(1.5, 0.004 * max(img.size))
+    width = max(1, int(round(r / 2)))
+    if lay["hull"].shape[0] >= 2:
+        pts = [tuple(p) for p in lay["hull"].tolist()]
+        draw.line(pts + [pts[0]], fill=(0, 220, 255), width=width)
+    for a, b in zip(lay["targets"][:17][: lay["contacts"].shape[0]], lay["contacts"]):
+        draw.line([tuple(a), tuple(b)], fill=(255, 220, 0), width=width)
+    for p in lay["contacts"]:
+        draw.rectangle([p[0] - r, p[1] - r, p[0] + r, p[1] + r], outline=(255, 220, 0), width=width)
+    for p in lay["targets"]:
+        draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], fill=(0, 230, 0))
+    for p in lay["fitted"]:
+        draw.ellipse([p[0] - r * 0.8, p[1] - r * 0.8, p[0] + r * 0.8, p[1] + r * 0.8], fill=(255, 40, 40))
+    return np.asarray(img)

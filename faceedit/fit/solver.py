@@ -1,0 +1,446 @@
+"""``fit_face``: L-BFGS-B on the energy of :mod:`faceedit.fit.energy`, and the contour rounds.
+
+Methods:
+- ``fixed``: the 68 ICT landmark vertices (``model.landmark_vertices``), never updated;
+- ``candidates``: eos-style, iBUG 0-7 / 9-16 take the jawline candidate (ICT extended lists,
+  subject's right / left) whose projection is nearest to the target, refit, repeat;
+- ``adaptive``: Algorithm 1 of Hong et al. 2020 (hull, normals, contact points, visibility,
+  nearest visible vertex; see :mod:`faceedit.fit.contour`), refit, repeat.
+
+Rounds repeat until the energy stops decreasing (relative decrease < ``FitOptions.energy_tol``),
+the correspondences stop changing, or ``FitOptions.max_rounds``; the best round is returned.
+``rounds[0]`` is always the initial fit with the starting correspondences.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, fields, replace
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize
+
+from faceedit.errors import Cancelled, FitError
+from faceedit.fit import contour as C
+from faceedit.fit._blas import single_threaded_blas
+from faceedit.fit.camera import Pose, initial_pose, project
+from faceedit.fit.energy import N_POSE, LandmarkEnergy, Priors, ShapeRows, face_size
+from faceedit.fit.result import METHODS, ContourRound, FitResult
+
+N_LANDMARKS = 68
+INNER = np.arange(17, 68)
+CONTOUR = np.arange(0, 17)
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Parameters of :func:`fit_face` (all have working defaults; the energy is normalized by the
+    face size, so they do not depend on the image resolution).
+
+    identity_prior: lambda_id, weight of the ridge ||w_id||^2 (identity in std units).
+    expression_prior: lambda_exp, weight of the L1 term sum(w_exp) (w_exp in [0, 1]).
+    contour_weight: weight c_k of the 17 contour landmarks in the data term (inner ones: 1).
+    max_rounds: maximum contour update rounds after the initial fit (adaptive/candidates).
+    energy_tol: a round must lower the energy by this fraction to continue.
+    max_iter: L-BFGS-B iterations of the first (cold) fit.
+    refit_iter: L-BFGS-B iterations of each refit (contour round or warm start).
+    gtol: L-BFGS-B projected gradient tolerance; ftol: relative energy change tolerance.
+    candidate_region, candidate_max_y, candidate_center_x, candidate_center_min_y, candidate_jaw_margin,
+        candidate_rings:
+        the contour candidate vertices (see :func:`faceedit.fit.contour.contour_region` and
+        :func:`faceedit.fit.contour.silhouette_vertices`).
+    """
+
+    identity_prior: float = 2e-3
+    expression_prior: float = 1e-3
+    contour_weight: float = 1.0
+    max_rounds: int = 6
+    energy_tol: float = 1e-3
+    max_iter: int = 300
+    refit_iter: int = 60
+    gtol: float = 1e-6
+    ftol: float = 1e-9
+    candidate_region: str = "narrow_face"
+    candidate_max_y: float = C.CANDIDATE_MAX_Y
+    candidate_center_x: float = C.CENTER_X
+    candidate_center_min_y: float = C.CENTER_MIN_Y
+    candidate_jaw_margin: float | None = None
+    candidate_rings: int = 2
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not np.isfinite(v):
+                raise FitError(f"FitOptions.{f.name} must be finite")
+        if self.identity_prior < 0 or self.expression_prior < 0 or self.contour_weight < 0:
+            raise FitError("FitOptions priors and weights must be >= 0")
+        if self.max_iter < 1 or self.refit_iter < 1 or self.max_rounds < 0:
+            raise FitError("FitOptions bounds and iteration counts must be positive")
+
+
+# -- input checks ------------------------------------------------------------------------------
+
+def validate_landmarks(landmarks) -> np.ndarray:
+    """(68,2) finite, non-degenerate px landmarks as float64, or FitError saying what is wrong."""
+    try:
+        L = np.array(landmarks, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise FitError("landmarks must be a (68, 2) array of pixel coordinates") from None
+    if L.ndim != 2 or L.shape[1] != 2:
+        raise FitError(f"landmarks must have shape (68, 2), got {L.shape}")
+    if L.shape[0] != N_LANDMARKS:
+        raise FitError(f"the fit needs the 68 iBUG landmarks, got {L.shape[0]} points")
+    bad = ~np.all(np.isfinite(L), axis=1)
+    if bad.any():
+        raise FitError(f"landmarks {', '.join(map(str, np.flatnonzero(bad)))} are not finite numbers (NaN or inf)")
+    c = L - L.mean(0)
+    sv = np.linalg.svd(c, compute_uv=False)
+    if sv[0] < 1e-6:
+        raise FitError("all landmarks are at the same point; a face needs its 68 points spread out")
+    if sv[1] < 1e-3 * sv[0]:
+        raise FitError("the landmarks lie on one line; a face needs its 68 points spread in 2D")
+    inner = L[INNER] - L[INNER].mean(0)
+    if np.linalg.svd(inner, compute_uv=False)[1] < 1e-3 * sv[0]:
+        raise FitError("the inner landmarks (eyebrows, eyes, nose, mouth) lie on one line or point")
+    if face_size(L) < 2.0:
+        raise FitError("the landmarks span less than 2 px; the face is too small to fit")
+    return L
+
+
+# -- the model restricted to every vertex a correspondence may use --------------------------------
+
+@dataclass(frozen=True)
+class FitBasis:
+    """The model restricted once to every vertex the fitter evaluates.
+
+    ``rows`` a :class:`ShapeRows` over the landmark, jawline and contour-candidate vertices;
+    ``row`` (N,) position of a model vertex in ``rows`` (-1 if absent); ``candidates`` the
+    contour :class:`~faceedit.fit.contour.CandidateSet`; ``stencil_neutral`` (m,3) and
+    ``stencil_matrix`` (3m, K) float32 evaluate the candidates' stencil vertices (for the hull
+    and the normals, where float32 is plenty).
+    """
+
+    rows: ShapeRows
+    row: np.ndarray
+    candidates: C.CandidateSet
+    stencil_neutral: np.ndarray
+    stencil_matrix: np.ndarray
+
+    def take(self, ids: np.ndarray) -> ShapeRows:
+        """The rows of model vertices ``ids`` (k,) (all must be in the basis)."""
+        r = self.row[np.asarray(ids, np.int64)]
+        if np.any(r < 0):
+            raise FitError("internal: a correspondence vertex is outside the fitter's basis")
+        return self.rows.take(r)
+
+    def stencil_vertices(self, identity: np.ndarray, expression: np.ndarray) -> np.ndarray:
+        """The candidates' stencil vertices (m,3) cm (float64 from a float32 product)."""
+        w = np.concatenate([identity, expression]).astype(np.float32)
+        return (self.stencil_neutral + (self.stencil_matrix @ w).reshape(-1, 3)).astype(np.float64)
+
+
+def fit_basis(model, options: FitOptions) -> FitBasis:
+    """The :class:`FitBasis` of a model (cached on it per candidate region)."""
+    key = ("fit.basis", options.candidate_region, float(options.candidate_max_y), float(options.candidate_center_x),
+           float(options.candidate_center_min_y), options.candidate_jaw_margin, int(options.candidate_rings))
+    cache = getattr(model, "_cache", None)
+    if cache is not None and key in cache:
+        return cache[key]
+    cand = C.contour_candidates(model, options.candidate_region, options.candidate_max_y, options.candidate_center_x,
+                                options.candidate_center_min_y, options.candidate_jaw_margin, options.candidate_rings)
+    ids = np.unique(np.concatenate([
+        model.landmark_vertices, model.jawline_right_extended, model.jawline_left_extended, cand.ids
+    ]).astype(np.int64))
+    rows = ShapeRows.from_basis(model.restrict(ids))
+    row = np.full(model.n_vertices, -1, np.int64)
+    row[ids] = np.arange(ids.size)
+    st = ShapeRows.from_basis(model.restrict(cand.stencil_ids))
+    fb = FitBasis(rows, row, cand, st.neutral.astype(np.float32),
+                  np.ascontiguousarray(st.matrix.reshape(-1, st.matrix.shape[2]), np.float32))
+    if cache is not None:
+        cache[key] = fb
+    return fb
+
+
+# -- one L-BFGS-B solve ------------------------------------------------------------------------------
+
+class Preconditioner:
+    """Affine change of variables ``theta = theta0 + T @ z`` for L-BFGS-B.
+
+    From the Gauss-Newton Hessian ``H`` at ``theta0`` (unknowns ordered [pose+identity (n_u),
+    expression (n_e)]): the unbounded block gets ``T_u = L^-T`` (``H_uu = L L^T``), the expression
+    weights a diagonal scale ``D_e`` (1/sqrt of the diagonal of the Schur complement) plus the
+    coupling ``G = -H_uu^-1 H_ue D_e`` that moves pose/identity with them, so ``T^T H T`` is block
+    diagonal with unit diagonal. Each expression weight stays a single bounded variable
+    (``z_e`` in ``[(0 - e0)/D_e, (1 - e0)/D_e]``), which L-BFGS-B needs.
+    """
+
+    def __init__(self, H: np.ndarray, theta0: np.ndarray, n_u: int):
+        from scipy.linalg import cho_factor, cho_solve, solve_triangular
+
+        self.theta0 = np.asarray(theta0, np.float64).copy()
+        self.n_u = n_u
+        Huu = H[:n_u, :n_u].copy()
+        Hue = H[:n_u, n_u:]
+        Hee = H[n_u:, n_u:]
+        Huu[np.diag_indices(n_u)] += 1e-10 * max(float(np.trace(Huu)) / n_u, 1e-300)
+        try:
+            cf = cho_factor(Huu, lower=True)
+        except np.linalg.LinAlgError:
+            raise FitError("the landmarks do not determine the pose and shape (singular system)") from None
+        Lc = np.tril(cf[0])
+        self.T_u = solve_triangular(Lc, np.eye(n_u), lower=True).T  # L^-T
+        X = cho_solve(cf, Hue)  # H_uu^-1 H_ue
+        S = np.diag(Hee) - np.einsum("ij,ij->j", Hue, X)
+        floor = 1e-8 * max(float(S.max()), 1e-12)
+        self.D_e = 1.0 / np.sqrt(np.maximum(S, floor))
+        self.G = -X * self.D_e
+        self.T_u_t = np.ascontiguousarray(self.T_u.T)
+        self.G_t = np.ascontiguousarray(self.G.T)
+
+    def theta(self, z: np.ndarray) -> np.ndarray:
+        """z (n,) -> theta (n,)."""
+        n_u = self.n_u
+        out = self.theta0.copy()
+        out[:n_u] += self.T_u @ z[:n_u] + self.G @ z[n_u:]
+        out[n_u:] += self.D_e * z[n_u:]
+        return out
+
+    def gradient(self, g: np.ndarray) -> np.ndarray:
+        """dE/dtheta (n,) -> dE/dz = T^T dE/dtheta (n,)."""
+        n_u = self.n_u
+        out = np.empty_like(g)
+        out[:n_u] = self.T_u_t @ g[:n_u]
+        out[n_u:] = self.G_t @ g[:n_u] + self.D_e * g[n_u:]
+        return out
+
+    def z_bounds(self, lower: np.ndarray, upper: np.ndarray) -> list[tuple[float | None, float | None]]:
+        """L-BFGS-B bounds on z for expression bounds ``lower <= theta_e <= upper`` (n_e,)."""
+        e0 = self.theta0[self.n_u:]
+        lo = (lower - e0) / self.D_e
+        hi = (upper - e0) / self.D_e
+        return [(None, None)] * self.n_u + list(zip(lo.tolist(), hi.tolist()))
+
+
+def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_iter: int,
+          should_cancel: Callable[[], bool] | None = None) -> tuple[np.ndarray, float]:
+    """Minimize ``energy`` from ``theta0`` with L-BFGS-B and analytic gradients -> (theta, E).
+
+    Runs in the preconditioned variables of :class:`Preconditioner` (built at theta0), which
+    cuts the iterations needed by two orders of magnitude on this badly scaled problem.
+    """
+    n_u = N_POSE + energy.k_id
+    x0 = np.asarray(theta0, np.float64).copy()
+    x0[n_u:] = np.clip(x0[n_u:], 0.0, 1.0)
+    pre = Preconditioner(energy.gauss_newton_hessian(x0), x0, n_u)
+    calls = [0]
+
+    def f(z):
+        calls[0] += 1
+        if should_cancel is not None and calls[0] % 25 == 0 and should_cancel():
+            raise Cancelled("fit cancelled")
+        e, g = energy.value_and_grad(pre.theta(z))
+        return e, pre.gradient(g)
+
+    bounds = pre.z_bounds(np.zeros(energy.k_exp), np.ones(energy.k_exp))
+    res = minimize(f, np.zeros_like(x0), jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": int(max_iter), "gtol": options.gtol, "ftol": options.ftol, "maxcor": 10})
+    theta = pre.theta(np.asarray(res.x, np.float64))
+    theta[n_u:] = np.clip(theta[n_u:], 0.0, 1.0)  # round-off of the affine map
+    e, _ = energy.value_and_grad(theta)
+    if not (np.all(np.isfinite(theta)) and np.isfinite(e)):
+        raise FitError("the fit diverged (non-finite parameters); check the landmarks")
+    return theta, float(e)
+
+
+# -- state of the rounds loop --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _State:
+    pose: Pose
+    identity: np.ndarray
+    expression: np.ndarray
+    landmark_vertices: np.ndarray
+    energy: float
+
+
+def _weights(options: FitOptions) -> np.ndarray:
+    w = np.ones(N_LANDMARKS)
+    w[CONTOUR] = options.contour_weight
+    return w
+
+
+def refit(fb: FitBasis, targets: np.ndarray, state: _State, landmark_vertices: np.ndarray,
+          size: float, options: FitOptions, max_iter: int, should_cancel=None) -> _State:
+    """Fit pose and weights with the given correspondences, starting from ``state``."""
+    priors = Priors(options.identity_prior, options.expression_prior)
+    energy = LandmarkEnergy(fb.take(landmark_vertices), targets, state.pose, size, priors, _weights(options))
+    theta0 = energy.pack(state.identity, state.expression)
+    theta, e = solve(energy, theta0, options, max_iter, should_cancel)
+    ident, expr = energy.split(theta)
+    return _State(energy.pose(theta), ident, expr, np.asarray(landmark_vertices, np.int64).copy(), e)
+
+
+# -- contour updates -----------------------------------------------------------------------------------
+
+def candidate_geometry(fb: FitBasis, state: _State) -> tuple[np.ndarray, np.ndarray]:
+    """Projected contour candidates (n,2) px and their model-space unit normals (n,3)."""
+    verts = fb.stencil_vertices(state.identity, state.expression)  # (m,3) stencil vertices
+    n_cand = fb.candidates.ids.size
+    normals = C.vertex_normals(verts, fb.candidates.stencil_triangles)[:n_cand]
+    return project(verts[:n_cand], state.pose), normals
+
+
+@dataclass(frozen=True)
+class ContourUpdate:
+    """The outcome of one Algorithm 1 step: everything a ContourRound records but the energy."""
+
+    hull: np.ndarray
+    normals: np.ndarray
+    contact_points: np.ndarray
+    chosen_vertices: np.ndarray
+    visible_vertices: np.ndarray
+    landmark_vertices: np.ndarray
+
+
+def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State) -> ContourUpdate:
+    """Algorithm 1, one step: new correspondences for iBUG 0-16 from the hull of the projected
+    candidates, the normals of the target contour, their contact points and visibility."""
+    projected, normals3 = candidate_geometry(fb, state)
+    hull_idx = C.convex_hull(projected)
+    hull = projected[hull_idx]
+    center = targets[INNER].mean(0)
+    nrm = C.contour_normals(targets[CONTOUR], center)
+    contacts = C.contact_points(targets[CONTOUR], nrm, hull)
+    visible = C.visible_mask(normals3, state.pose.rotation)
+    chosen_local = C.nearest_visible(contacts, projected, visible)
+    chosen = fb.candidates.ids[chosen_local]
+    lv = state.landmark_vertices.copy()
+    lv[CONTOUR] = chosen
+    return ContourUpdate(hull, nrm, contacts, chosen, fb.candidates.ids[visible], lv)
+
+
+def candidates_update(model, fb: FitBasis, targets: np.ndarray, state: _State) -> ContourUpdate:
+    """eos-style step: iBUG 0-7 / 9-16 take the nearest projected jawline candidate of their side."""
+    right = np.asarray(model.jawline_right_extended, np.int64)
+    left = np.asarray(model.jawline_left_extended, np.int64)
+    proj = project(fb.take(np.concatenate([right, left])).vertices(state.identity, state.expression), state.pose)
+    ir, il = C.nearest_jawline_candidates(targets[CONTOUR], proj[: right.size], proj[right.size:])
+    lv = state.landmark_vertices.copy()
+    lv[C.RIGHT_CONTOUR] = right[ir]
+    lv[C.LEFT_CONTOUR] = left[il]
+    empty = np.zeros((0, 2))
+    return ContourUpdate(empty, empty, empty, lv[CONTOUR].copy(), np.zeros(0, np.int64), lv)
+
+
+def _round(update: ContourUpdate, energy: float) -> ContourRound:
+    return ContourRound(update.hull, update.normals, update.contact_points, update.chosen_vertices,
+                        update.visible_vertices, update.landmark_vertices, energy)
+
+
+def _initial_round(state: _State) -> ContourRound:
+    empty = np.zeros((0, 2))
+    return ContourRound(empty, empty, empty, state.landmark_vertices[CONTOUR], np.zeros(0, np.int64),
+                        state.landmark_vertices, state.energy)
+
+
+# -- the public entry point -----------------------------------------------------------------------
+
+def fit_face(
+    model,
+    landmarks,
+    method: str = "adaptive",
+    options: FitOptions | None = None,
+    init: FitResult | None = None,
+    progress: Callable[[int, float], None] | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+) -> FitResult:
+    """Fit the model's pose, identity and expression to 68 iBUG landmarks (68,2) px.
+
+    ``method`` "adaptive" | "fixed" | "candidates" (see the module docstring); ``options`` a
+    :class:`FitOptions`; ``init`` a previous FitResult to warm start from (its pose, weights and,
+    for the same method, correspondences); ``progress(round, energy)`` is called after each round
+    (round 0 = initial fit); ``should_cancel()`` is polled and a True answer raises Cancelled.
+    Raises FitError on degenerate landmarks.
+    """
+    t_start = time.perf_counter()
+    if method not in METHODS:
+        raise FitError(f"unknown fit method {method!r}; use one of {', '.join(METHODS)}")
+    options = options or FitOptions()
+    targets = validate_landmarks(landmarks)
+    if init is not None and not isinstance(init, FitResult):
+        raise FitError("init must be a FitResult from a previous fit")
+    if init is not None and (init.identity.shape[0] != model.n_identity or init.expression.shape[0] != model.n_expression):
+        raise FitError("init was fitted with a different face model")
+
+    def check_cancel():
+        if should_cancel is not None and should_cancel():
+            raise Cancelled("fit cancelled")
+
+    check_cancel()
+    size = face_size(targets)
+    with single_threaded_blas():
+        fb = fit_basis(model, options)
+        lv0 = np.asarray(model.landmark_vertices, np.int64).copy()
+        if init is not None:
+            if init.method == method and init.landmark_vertices.shape == (N_LANDMARKS,) and np.all(fb.row[init.landmark_vertices] >= 0):
+                lv0 = init.landmark_vertices.astype(np.int64).copy()
+            start = _State(init.pose, init.identity.copy(), init.expression.copy(), lv0, np.inf)
+            iters = options.refit_iter
+        else:
+            mean_lm = model.neutral[lv0[INNER]].astype(np.float64)
+            pose0 = initial_pose(mean_lm, targets[INNER])
+            start = _State(pose0, np.zeros(model.n_identity), np.zeros(model.n_expression), lv0, np.inf)
+            iters = options.max_iter
+        state = refit(fb, targets, start, lv0, size, options, iters, should_cancel)
+        rounds = [_initial_round(state)]
+        if progress is not None:
+            progress(0, state.energy)
+        best = state
+        if method != "fixed":
+            for k in range(1, options.max_rounds + 1):
+                check_cancel()
+                if method == "adaptive":
+                    upd = adaptive_update(fb, targets, best)
+                else:
+                    upd = candidates_update(model, fb, targets, best)
+                if np.array_equal(upd.landmark_vertices, best.landmark_vertices):
+                    rounds.append(_round(upd, best.energy))
+                    if progress is not None:
+                        progress(k, best.energy)
+                    break
+                new = refit(fb, targets, best, upd.landmark_vertices, size, options, options.refit_iter, should_cancel)
+                rounds.append(_round(upd, new.energy))
+                if progress is not None:
+                    progress(k, new.energy)
+                improved = new.energy < best.energy
+                enough = new.energy < best.energy * (1.0 - options.energy_tol)
+                if improved:
+                    best = new
+                if not enough:
+                    break
+        final = best
+        lm2 = project(fb.take(final.landmark_vertices).vertices(final.identity, final.expression), final.pose)
+    residuals = np.linalg.norm(lm2 - targets, axis=1)
+    return FitResult(
+        pose=final.pose,
+        identity=final.identity,
+        expression=final.expression,
+        expression_names=tuple(model.expression_names),
+        method=method,
+        landmark_vertices=final.landmark_vertices,
+        target_landmarks=targets,
+        landmarks_2d=lm2,
+        residuals=residuals,
+        energy=final.energy,
+        rounds=rounds,
+        fit_ms=(time.perf_counter() - t_start) * 1000.0,
+    )
+
+
+def prepare(model, options: FitOptions | None = None) -> None:
+    """Build the fitter's per-model caches now (~0.5 s once per model) instead of in the first
+    fit; the editor can call it right after loading the model, e.g. in a worker thread."""
+    with single_threaded_blas():
+        fit_basis(model, options or FitOptions())

@@ -1,0 +1,75 @@
+"""Starting the editor: ``run_editor(path)`` makes the QApplication and the main window,
+opens ``path`` (a photo or project; default the demo photo) and runs the event loop."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+START = time.perf_counter()
+
+
+def make_app(argv: list[str] | None = None):
+    """The QApplication (created once)."""
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is None:
+        app = QApplication(list(argv) if argv is not None else sys.argv[:1])
+        app.setApplicationName("FaceEdit")
+        app.setOrganizationName("FaceEdit")
+        app.setApplicationDisplayName("FaceEdit")
+    return app
+
+
+def create_window(model_path: str | Path | None = None, recent=None):
+    """The main window, with the installed (or given) model, or in the "no model" state
+    when it is missing or damaged."""
+    from faceedit.errors import ModelError
+    from faceedit.gui.main_window import MainWindow
+    from faceedit.model import load_model
+
+    try:
+        model = load_model(model_path)
+        error = None
+    except ModelError as exc:
+        model, error = None, exc
+    return MainWindow(model=model, model_error=error, recent=recent)
+
+
+def demo_path() -> Path | None:
+    """The demo photo, or None when it is not available."""
+    try:
+        from faceedit.demo import demo_image_path
+
+        return Path(demo_image_path())
+    except Exception:  # noqa: BLE001 - the editor starts empty then
+        return None
+
+
+def run_editor(path: str | Path | None = None, landmarks: str | Path | None = None, method: str | None = None,
+               model_path: str | Path | None = None, demo: bool = True) -> int:
+    """Run the editor until its window closes -> exit status."""
+    app = make_app()
+    window = create_window(model_path)
+    window.show()
+    if window.controller is not None:
+        if method:
+            window.controller.session.set_method(method)
+            window.facs_panel and window.facs_panel.show_method(method)
+        target = Path(path) if path is not None else (demo_path() if demo else None)
+        if target is not None:
+            if landmarks is not None and target.suffix.lower() != ".faceedit":
+                from faceedit.io.landmark_files import read_landmarks
+
+                try:
+                    lm = read_landmarks(landmarks)
+                except Exception as exc:  # noqa: BLE001 - reported
+                    window.dialogs.exception(exc, f"read the landmarks {Path(landmarks).name}")
+                    lm = None
+                if window.controller.open_image(target, landmarks=lm):
+                    window.recent.add(target)
+            else:
+                window.open_path(target)
+    return app.exec()

@@ -1,0 +1,119 @@
+"""Undoable edits of the :class:`~faceedit.session.Session` (QUndoCommand).
+
+Each command changes the session through its methods and tells the controller that the fit
+inputs changed (``controller.inputs_changed()``), which reuses a cached fit when the inputs
+were fitted before (so undo restores the earlier fit exactly) or starts a refit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtGui import QUndoCommand
+
+WEIGHT_COMMAND_ID = 1001
+
+
+class MoveLandmarksCommand(QUndoCommand):
+    """Move landmarks ``indices`` (k,) from ``old`` (k,2) px to ``new`` (k,2) px."""
+
+    def __init__(self, controller, indices, old, new, text: str | None = None) -> None:
+        idx = [int(i) for i in np.atleast_1d(indices)]
+        super().__init__(text or (f"Move landmark {idx[0]}" if len(idx) == 1 else f"Move {len(idx)} landmarks"))
+        self.controller = controller
+        self.indices = np.array(idx, np.int64)
+        self.old = np.array(old, np.float64).reshape(-1, 2)
+        self.new = np.array(new, np.float64).reshape(-1, 2)
+
+    def _apply(self, values: np.ndarray) -> None:
+        s = self.controller.session
+        lm = s.landmarks.copy()
+        lm[self.indices] = values
+        s.set_landmarks(lm, tuple(self.indices.tolist()))
+        self.controller.inputs_changed()
+
+    def redo(self) -> None:
+        self._apply(self.new)
+
+    def undo(self) -> None:
+        self._apply(self.old)
+
+
+class SetLocksCommand(QUndoCommand):
+    """Replace the lock flags (68,) bool."""
+
+    def __init__(self, controller, old, new, text: str = "Lock landmarks") -> None:
+        super().__init__(text)
+        self.controller = controller
+        self.old = np.array(old, bool)
+        self.new = np.array(new, bool)
+
+    def redo(self) -> None:
+        self.controller.session.set_locked(self.new)
+
+    def undo(self) -> None:
+        self.controller.session.set_locked(self.old)
+
+
+class SetWeightCommand(QUndoCommand):
+    """Set one expression slider; consecutive changes of the same slider merge into one command
+    until :meth:`close` (the slider was released)."""
+
+    def __init__(self, controller, name: str, old: float | None, new: float | None) -> None:
+        super().__init__(f"Set {name}")
+        self.controller = controller
+        self.name = name
+        self.old = old
+        self.new = new
+        self.closed = False
+
+    def id(self) -> int:  # noqa: A003 - Qt API
+        return WEIGHT_COMMAND_ID
+
+    def mergeWith(self, other) -> bool:  # noqa: N802 - Qt API
+        if self.closed or not isinstance(other, SetWeightCommand) or other.name != self.name:
+            return False
+        self.new = other.new
+        return True
+
+    def close(self) -> None:
+        self.closed = True
+
+    def redo(self) -> None:
+        self.controller.session.set_weight(self.name, self.new)
+
+    def undo(self) -> None:
+        self.controller.session.set_weight(self.name, self.old)
+
+
+class SetOverridesCommand(QUndoCommand):
+    """Replace all slider overrides at once (e.g. reset the expression)."""
+
+    def __init__(self, controller, old: dict, new: dict, text: str = "Reset expression") -> None:
+        super().__init__(text)
+        self.controller = controller
+        self.old = dict(old)
+        self.new = dict(new)
+
+    def redo(self) -> None:
+        self.controller.session.set_overrides(self.new)
+
+    def undo(self) -> None:
+        self.controller.session.set_overrides(self.old)
+
+
+class SetMethodCommand(QUndoCommand):
+    """Switch the fit method (adaptive / fixed / candidates)."""
+
+    def __init__(self, controller, old: str, new: str) -> None:
+        super().__init__(f"Fit method {new}")
+        self.controller = controller
+        self.old = old
+        self.new = new
+
+    def redo(self) -> None:
+        self.controller.session.set_method(self.new)
+        self.controller.inputs_changed()
+
+    def undo(self) -> None:
+        self.controller.session.set_method(self.old)
+        self.controller.inputs_changed()

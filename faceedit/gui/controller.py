@@ -1,0 +1,527 @@
+"""The editor's controller: owns the :class:`~faceedit.session.Session`, the undo stack and the
+background work (detection, fitting, texture projection), and turns user intents into
+undoable commands.  Views observe ``session.changed`` and the signals here; they never change
+the session themselves.
+
+Fit scheduling: at most one fit runs at a time.  A change of the fit inputs while one runs
+marks a pending refit, started with the newest inputs (warm-started from the current fit via
+``init=``) as soon as the running one ends.  During a landmark drag, fits are "live" (fewer
+rounds and iterations, see ``LIVE_OPTIONS``) and their results are shown even when the drag
+has moved on; after the drop a full fit settles.  Fits are remembered per input
+(``Session.cached_fit``), so undo/redo shows the earlier fit at once.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtGui import QUndoStack
+
+from faceedit.errors import Cancelled, FaceEditError
+from faceedit.gui import commands as C
+from faceedit.gui.workers import Task, TaskRunner
+from faceedit.session import (
+    EXPRESSION, FIT, IMAGE, METHOD, Session, load_project, save_project,
+)
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
+
+
+def skin_triangles(model) -> np.ndarray:
+    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks)."""
+    m = model.vertex_masks
+    skin = m["face"] | m["head_neck"]
+    return np.flatnonzero(skin[model.triangles].all(1))
+
+
+def interior_triangles(model) -> np.ndarray:
+    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue)."""
+    m = model.vertex_masks
+    parts = np.zeros(model.n_vertices, bool)
+    for name in ("eyeball_left", "eyeball_right", "teeth", "gums_tongue", "mouth_socket"):
+        if name in m:
+            parts |= m[name]
+    return np.flatnonzero(parts[model.triangles].all(1))
+
+
+class TextureResult:
+    """A photo projection for one fit: ``texture`` (ProjectedTexture of the skin, tiles 0-1) and
+    ``interior_colors`` (N,3) uint8 per-vertex colours for the eyes and mouth."""
+
+    def __init__(self, fit, texture, interior_colors) -> None:
+        self.fit = fit
+        self.texture = texture
+        self.interior_colors = interior_colors
+
+
+class EditorController(QObject):
+    """See the module docstring.  ``model`` is a FaceModel (required for everything but the
+    "no model installed" state, where the window does not build a controller)."""
+
+    busyChanged = Signal(bool)
+    progress = Signal(str, float)          # status text, fraction (-1: unknown)
+    failed = Signal(object, str)           # exception, what was being done ("open the photo")
+    textureChanged = Signal(object)        # TextureResult or None
+    imageOpened = Signal(object)           # Path or None
+    projectPathChanged = Signal(object)    # Path or None
+    idle = Signal()                        # nothing is running any more
+
+    TEXTURE_TILE = 512
+    LIVE_OPTIONS = dict(max_rounds=1, refit_iter=12, max_iter=60)
+
+    def __init__(self, model, parent: QObject | None = None) -> None:
+        super().__init__(parent)
+        self.model = model
+        self.session = Session(model.expression_names)
+        self.undo_stack = QUndoStack(self)
+        self.runner = TaskRunner()
+        self.project_path: Path | None = None
+        self.texture: TextureResult | None = None
+        self._textures: OrderedDict[int, TextureResult] = OrderedDict()
+        self._fit_task: Task | None = None
+        self._fit_live = False
+        self._pending = False
+        self._pending_live = False
+        self._open_task: Task | None = None
+        self._texture_task: Task | None = None
+        self._dragging = False
+        self._layout = None
+        self._layout_lock = threading.Lock()
+        self._skin = skin_triangles(model)
+        self._interior = interior_triangles(model)
+        self.last_fit_ms = 0.0
+        self.project_warnings: list[str] = []
+        self._cold_pending = False
+        self.session.changed.connect(self._on_session_changed)
+
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def busy(self) -> bool:
+        return any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
+
+    @property
+    def settled(self) -> bool:
+        """True when the fit and texture are up to date with the inputs and nothing runs."""
+        s = self.session
+        return (not self.busy and not self._pending and s.fit is not None and s.cached_fit() is s.fit
+                and self.texture is not None and self.texture.fit is s.fit)
+
+    def _notify_busy(self) -> None:
+        busy = self.busy
+        self.busyChanged.emit(busy)
+        if not busy:
+            self.idle.emit()
+
+    def _on_session_changed(self, kind, detail) -> None:
+        if kind == IMAGE:
+            self.texture = None
+            self._textures.clear()
+            self.textureChanged.emit(None)
+        elif kind == FIT:
+            fit = self.session.fit
+            tex = self._textures.get(id(fit)) if fit is not None else None
+            if tex is not None and tex.fit is fit:
+                self.texture = tex
+                self.textureChanged.emit(tex)
+
+    # -- opening ----------------------------------------------------------------------------
+    def open_image(self, path: str | Path, landmarks: np.ndarray | None = None) -> bool:
+        """Load a photo (errors go to ``failed``) and start detection + fit in the background.
+        ``landmarks`` (68,2) px skips detection.  Returns False when the photo cannot be read."""
+        from faceedit.io.images import load_image
+
+        path = Path(path)
+        self.cancel()
+        try:
+            loaded = load_image(path)
+        except Exception as exc:  # noqa: BLE001 - reported to the user
+            self.failed.emit(exc, f"open {path.name}")
+            return False
+        self.undo_stack.clear()
+        self.project_path = None
+        self.projectPathChanged.emit(None)
+        self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
+        self.imageOpened.emit(path)
+        if landmarks is not None:
+            self.session.set_detected(landmarks)
+            self.inputs_changed()
+        else:
+            self.detect()
+        return True
+
+    def detect(self) -> None:
+        """Find the face in the photo (background); unlocked landmarks move to the detection."""
+        s = self.session
+        if s.image is None:
+            return
+        rgb = s.image
+        image_revision = s.input_revision
+
+        def work(report, should_cancel):
+            from faceedit.landmarks.detect import detect_landmarks
+
+            report("Finding the face…", -1.0)
+            face = detect_landmarks(rgb)
+            return np.asarray(face.landmarks, np.float64)
+
+        def done(lm):
+            self._open_task = None
+            if self.session.image is rgb:
+                if self.session.input_revision == image_revision or self.session.landmarks is None:
+                    self.session.set_detected(lm)
+                    self.inputs_changed()
+            self._notify_busy()
+
+        def failed(exc):
+            self._open_task = None
+            if not isinstance(exc, Cancelled):
+                self.failed.emit(exc, "find a face in the photo")
+            self.progress.emit("", 0.0)
+            self._notify_busy()
+
+        self._open_task = self.runner.start(Task(work, "detection"), done, failed, self.progress.emit)
+        self._notify_busy()
+
+    def open_project(self, path: str | Path) -> bool:
+        """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
+        path = Path(path)
+        self.cancel()
+        try:
+            loaded, info = load_project(path, self.model.expression_names)
+        except Exception as exc:  # noqa: BLE001 - reported to the user
+            self.failed.emit(exc, f"open the project {path.name}")
+            return False
+        self.undo_stack.clear()
+        self.session.assign(loaded)
+        self.project_path = path
+        self.projectPathChanged.emit(path)
+        self.imageOpened.emit(self.session.image_path)
+        for w in info.warnings:
+            self.progress.emit(w, -1.0)
+        self.project_warnings = info.warnings
+        if self.session.landmarks is not None:
+            self.inputs_changed()
+        elif self.session.image is not None:
+            self.detect()
+        return True
+
+    def save_project(self, path: str | Path, embed_image: bool | None = None) -> Path:
+        """Write the session (raises FaceEditError/OSError for the caller to report)."""
+        written = save_project(self.session, path, embed_image)
+        self.project_path = written
+        self.undo_stack.setClean()
+        self.projectPathChanged.emit(written)
+        return written
+
+    # -- fitting -------------------------------------------------------------------------------
+    def inputs_changed(self, live: bool = False) -> None:
+        """The landmarks or the method changed: show a cached fit or (re)fit in the background."""
+        s = self.session
+        if s.landmarks is None:
+            return
+        cached = s.cached_fit()
+        if cached is not None:
+            if s.fit is not cached:
+                s.set_fit(cached, cache=False)
+            self._pending = False
+            if self._fit_task is not None and not self._dragging:
+                self._fit_task.cancel()
+            self._ensure_texture()
+            self._notify_busy()
+            return
+        if self._fit_task is not None:
+            if not self._dragging and not self._fit_live:
+                self._fit_task.cancel()  # its inputs are gone; the pending fit replaces it
+            self._pending_live = live if not self._pending else (self._pending_live and live)
+            self._pending = True
+            return
+        self._start_fit(live)
+
+    def refit(self) -> None:
+        """Fit again from scratch (no warm start), replacing the remembered fit."""
+        s = self.session
+        if s.landmarks is None:
+            return
+        if self._fit_task is not None:
+            self._fit_task.cancel()
+            self._pending = True
+            self._pending_live = False
+            self._cold_pending = True
+            return
+        self._start_fit(False, cold=True)
+
+    def _start_fit(self, live: bool, cold: bool = False) -> None:
+        from faceedit.fit import FitOptions, fit_face
+
+        s = self.session
+        landmarks = s.landmarks.copy()
+        method = s.method
+        revision = s.input_revision
+        init = None if cold else s.fit
+        options = FitOptions(**self.LIVE_OPTIONS) if live else None
+        model = self.model
+
+        def work(report, should_cancel):
+            def progress(k, energy):
+                report(f"Fitting ({method}): round {k}, energy {energy:.4g}", -1.0)
+
+            if not live:
+                report(f"Fitting ({method})…", -1.0)
+            return fit_face(model, landmarks, method, options=options, init=init, progress=progress,
+                            should_cancel=should_cancel)
+
+        def done(fit):
+            self._fit_task = None
+            self.last_fit_ms = fit.fit_ms
+            cur = self.session
+            if cur.input_revision == revision:
+                cur.set_fit(fit, cache=not live)
+                if not live:
+                    self._ensure_texture()
+            elif self._dragging or live:
+                cur.set_fit(fit, cache=False)  # close to the current inputs: show it meanwhile
+            self._next_fit()
+            self._notify_busy()
+
+        def failed(exc):
+            self._fit_task = None
+            if not isinstance(exc, Cancelled) and self.session.input_revision == revision:
+                self.failed.emit(exc, "fit the face model")
+                self.progress.emit("", 0.0)
+            self._next_fit()
+            self._notify_busy()
+
+        self._fit_live = live
+        self._fit_task = self.runner.start(Task(work, "fit"), done, failed, self.progress.emit)
+        self._notify_busy()
+
+    def _next_fit(self) -> None:
+        cold = self._cold_pending
+        self._cold_pending = False
+        if self._pending and self.session.landmarks is not None:
+            self._pending = False
+            if not cold and self.session.cached_fit() is not None:
+                self.inputs_changed()
+                return
+            self._start_fit(self._pending_live and self._dragging, cold=cold)
+
+    def cancel(self) -> None:
+        """Cancel detection, fit and texture work (their results are dropped)."""
+        self._pending = False
+        for t in (self._open_task, self._fit_task, self._texture_task):
+            if t is not None:
+                t.cancel()
+
+    # -- texture -------------------------------------------------------------------------------
+    def texture_layout(self):
+        """The skin's UV texture layout (built once, thread-safe)."""
+        from faceedit.render.texture import TextureLayout
+
+        with self._layout_lock:
+            if self._layout is None:
+                m = self.model
+                self._layout = TextureLayout.build(m.triangles[self._skin], m.uv_coords, m.triangle_uvs[self._skin],
+                                                   first_tile=0, tile_count=2, tile_size=self.TEXTURE_TILE)
+            return self._layout
+
+    def _ensure_texture(self) -> None:
+        fit = self.session.fit
+        if fit is None:
+            return
+        if self.texture is not None and self.texture.fit is fit:
+            return
+        tex = self._textures.get(id(fit))
+        if tex is not None and tex.fit is fit:
+            self.texture = tex
+            self.textureChanged.emit(tex)
+            return
+        if self._texture_task is not None:
+            self._texture_task.cancel()
+        photo = self.session.image
+        model = self.model
+        interior = model.triangles[self._interior]
+        skin = model.triangles[self._skin]
+
+        def work(report, should_cancel):
+            from faceedit.render.texture import project_texture, vertex_colors
+
+            report("Projecting the photo onto the mesh…", -1.0)
+            layout = self.texture_layout()
+            v = model.vertices(fit.identity, fit.expression)
+            occluders = np.concatenate([skin, interior])
+            tex = project_texture(photo, v, fit.pose, layout, occluders=occluders)
+            colors, _ = vertex_colors(photo, v, interior, fit.pose, occluders=occluders)
+            return TextureResult(fit, tex, colors)
+
+        def done(result):
+            if self._texture_task is task:
+                self._texture_task = None
+            self._textures[id(result.fit)] = result
+            while len(self._textures) > 8:
+                self._textures.popitem(last=False)
+            if self.session.fit is result.fit:
+                self.texture = result
+                self.textureChanged.emit(result)
+                self.progress.emit("Ready", 1.0)
+            self._notify_busy()
+
+        def failed(exc):
+            if self._texture_task is task:
+                self._texture_task = None
+            if not isinstance(exc, Cancelled):
+                self.failed.emit(exc, "project the photo onto the mesh")
+            self._notify_busy()
+
+        task = Task(work, "texture")
+        self._texture_task = task
+        self.runner.start(task, done, failed, self.progress.emit)
+        self._notify_busy()
+
+    # -- edits (undoable) --------------------------------------------------------------------
+    def begin_drag(self, index: int) -> bool:
+        """A landmark drag starts; False when it is locked (the view must not move it)."""
+        s = self.session
+        if s.landmarks is None or s.locked[int(index)]:
+            return False
+        self._dragging = True
+        self._drag_start = (int(index), s.landmarks[int(index)].copy())
+        return True
+
+    def preview_landmark(self, index: int, xy) -> None:
+        """During a drag: move the landmark without an undo step; the fit follows (throttled)."""
+        s = self.session
+        if s.landmarks is None or s.locked[int(index)]:
+            return
+        s.move_landmark(int(index), xy)
+        self.inputs_changed(live=True)
+
+    def end_drag(self, index: int, xy) -> None:
+        """The drop: one undoable move from where the drag started, then a settling fit."""
+        index = int(index)
+        start = getattr(self, "_drag_start", None)
+        self._dragging = False
+        s = self.session
+        if s.landmarks is None or s.locked[index]:
+            return
+        old = start[1] if start is not None and start[0] == index else s.landmarks[index].copy()
+        new = np.asarray(xy, np.float64).reshape(2)
+        if np.allclose(old, new):
+            s.move_landmark(index, old)
+            self.inputs_changed()
+            return
+        self.undo_stack.push(C.MoveLandmarksCommand(self, [index], [old], [new]))
+
+    def move_landmarks(self, indices, positions, text: str | None = None) -> None:
+        """Move unlocked landmarks ``indices`` (k,) to ``positions`` (k,2) px in one undo step."""
+        s = self.session
+        if s.landmarks is None:
+            return
+        idx = [int(i) for i in np.atleast_1d(indices) if not s.locked[int(i)]]
+        if not idx:
+            return
+        pos = np.asarray(positions, np.float64).reshape(-1, 2)
+        pos = pos[[k for k, i in enumerate(np.atleast_1d(indices)) if not s.locked[int(i)]]]
+        old = s.landmarks[idx].copy()
+        if np.allclose(old, pos):
+            return
+        self.undo_stack.push(C.MoveLandmarksCommand(self, idx, old, pos, text))
+
+    def reset_landmarks(self, indices=None) -> None:
+        """Move unlocked landmarks (default all) back to the detected positions."""
+        s = self.session
+        if s.landmarks is None or s.detected is None:
+            return
+        idx = np.arange(68) if indices is None else np.atleast_1d(indices)
+        text = "Reset landmarks" if indices is None or len(idx) > 1 else f"Reset landmark {int(idx[0])}"
+        self.move_landmarks(idx, s.detected[idx], text)
+
+    def set_locked(self, indices, locked: bool) -> None:
+        s = self.session
+        new = s.locked.copy()
+        new[np.atleast_1d(indices).astype(int)] = bool(locked)
+        if np.array_equal(new, s.locked):
+            return
+        n = len(np.atleast_1d(indices))
+        what = f"landmark {int(np.atleast_1d(indices)[0])}" if n == 1 else f"{n} landmarks"
+        self.undo_stack.push(C.SetLocksCommand(self, s.locked, new, ("Lock " if locked else "Unlock ") + what))
+
+    def toggle_lock(self, index: int) -> None:
+        self.set_locked([index], not bool(self.session.locked[int(index)]))
+
+    def set_weight(self, name: str, value: float | None) -> None:
+        """Set one expression slider (consecutive moves of one slider merge into one undo step)."""
+        s = self.session
+        old = s.overrides.get(name)
+        if value is not None and old is not None and abs(old - value) < 1e-9:
+            return
+        self.undo_stack.push(C.SetWeightCommand(self, name, old, value))
+
+    def end_weight_drag(self) -> None:
+        """The slider was released: the next move starts a new undo step."""
+        top = self.undo_stack.command(self.undo_stack.index() - 1) if self.undo_stack.index() > 0 else None
+        if isinstance(top, C.SetWeightCommand):
+            top.close()
+
+    def reset_weights(self) -> None:
+        s = self.session
+        if s.overrides:
+            self.undo_stack.push(C.SetOverridesCommand(self, s.overrides, {}))
+
+    def set_overrides(self, overrides: dict, text: str = "Set expression") -> None:
+        self.undo_stack.push(C.SetOverridesCommand(self, self.session.overrides, overrides, text))
+
+    def set_method(self, method: str) -> None:
+        s = self.session
+        if method != s.method:
+            self.undo_stack.push(C.SetMethodCommand(self, s.method, method))
+
+    def import_landmarks(self, path: str | Path) -> bool:
+        """Read a .pts file for the current photo (undoable when landmarks exist)."""
+        from faceedit.io.landmark_files import read_landmarks
+
+        try:
+            lm = np.asarray(read_landmarks(path), np.float64).reshape(68, 2)
+        except Exception as exc:  # noqa: BLE001 - reported
+            self.failed.emit(exc, f"import the landmarks {Path(path).name}")
+            return False
+        s = self.session
+        if s.image is None:
+            self.failed.emit(FaceEditError("Open a photo first; the landmarks belong to a photo."), "import landmarks")
+            return False
+        if self._open_task is not None:
+            self._open_task.cancel()
+        if s.landmarks is None:
+            s.set_detected(lm)
+            self.inputs_changed()
+        else:
+            self.undo_stack.push(C.MoveLandmarksCommand(self, np.arange(68), s.landmarks.copy(), lm,
+                                                        "Import landmarks"))
+        return True
+
+    # -- the mesh shown --------------------------------------------------------------------
+    def displayed_vertices(self) -> np.ndarray | None:
+        """The mesh as shown (fitted identity, expression with the slider edits) (N,3) cm."""
+        fit = self.session.fit
+        if fit is None:
+            return None
+        return self.model.vertices(fit.identity, self.session.expression())
+
+    def wait_settled(self, timeout_s: float = 60.0) -> bool:
+        """Process events until :attr:`settled` (scripts and benchmarks; the GUI never blocks)."""
+        from PySide6.QtCore import QCoreApplication
+
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            QCoreApplication.processEvents()
+            if self.settled:
+                return True
+            time.sleep(0.002)
+        return False
+
+
+__all__ = ["EditorController", "IMAGE_SUFFIXES", "skin_triangles", "interior_triangles", "METHOD", "EXPRESSION"]

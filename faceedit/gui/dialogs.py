@@ -1,0 +1,92 @@
+"""Every message the editor shows goes through :class:`Dialogs`, so each says what to do and
+tests can watch them: ``history`` records (kind, title, text) and a ``responder`` callable, when
+set, answers instead of a modal QMessageBox."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from PySide6.QtWidgets import QMessageBox, QWidget
+
+from faceedit.errors import (
+    Cancelled, FaceEditError, FitError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError,
+    NoFaceError,
+)
+
+# what to do after each kind of error (shown under the error's own message)
+ADVICE = {
+    ImageError: "Choose a JPEG, PNG, BMP, TIFF or WebP photo of a face.",
+    NoFaceError: ("Try a photo where the face is larger, sharper and closer to frontal, or place the "
+                  "68 landmarks yourself with File > Import Landmarks (.pts)."),
+    LandmarkFileError: "Choose a 68-point .pts file in the 300-W format (version/n_points header).",
+    ModelNotInstalledError: ("Import the ICT-FaceKit model (a folder, .zip or .tar.xz of its FaceXModel files) "
+                             "with File > Import Face Model, or run `faceedit model install PATH`."),
+    ModelError: "Import the ICT-FaceKit model again with File > Import Face Model.",
+    FitError: "Move the landmarks so they outline the face (eyes above the mouth, jaw around it) and fit again.",
+}
+
+
+def advice_for(exc: BaseException) -> str:
+    """The what-to-do sentence for an error, or ''."""
+    for cls in type(exc).__mro__:
+        if cls in ADVICE:
+            return ADVICE[cls]
+    return ""
+
+
+def describe(exc: BaseException, action: str) -> tuple[str, str]:
+    """(title, text) of a message about ``exc`` raised while doing ``action`` (e.g. 'open the photo')."""
+    if isinstance(exc, Cancelled):
+        return "Cancelled", f"Could not {action}: it was cancelled."
+    if isinstance(exc, FaceEditError):
+        text = str(exc)
+    elif isinstance(exc, MemoryError):
+        text = "FaceEdit ran out of memory. Close other programs or use a smaller photo."
+    elif isinstance(exc, OSError):
+        text = f"{exc.strerror or exc}" + (f": {exc.filename}" if getattr(exc, "filename", None) else "")
+    else:
+        text = f"An unexpected error happened ({type(exc).__name__}: {exc}). Please report it with the photo used."
+    advice = advice_for(exc)
+    title = {NoFaceError: "No face found", ImageError: "Cannot read the photo",
+             ModelNotInstalledError: "No face model installed"}.get(type(exc), f"Could not {action}")
+    return title, f"Could not {action}.\n\n{text}" + (f"\n\n{advice}" if advice else "")
+
+
+class Dialogs:
+    """Message boxes of one window.  ``responder(kind, title, text) -> bool`` replaces them when set."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        self.parent = parent
+        self.history: list[tuple[str, str, str]] = []
+        self.responder: Callable[[str, str, str], bool] | None = None
+
+    def _show(self, kind: str, title: str, text: str) -> bool:
+        self.history.append((kind, title, text))
+        if self.responder is not None:
+            return bool(self.responder(kind, title, text))
+        icon = {"error": QMessageBox.Critical, "warning": QMessageBox.Warning,
+                "info": QMessageBox.Information, "question": QMessageBox.Question}[kind]
+        box = QMessageBox(icon, title, text, parent=self.parent)
+        box.setObjectName(f"faceedit-{kind}")
+        if kind == "question":
+            box.setStandardButtons(QMessageBox.Yes | QMessageBox.No)
+            box.setDefaultButton(QMessageBox.Yes)
+        return box.exec() in (QMessageBox.Yes, QMessageBox.Ok)
+
+    def error(self, title: str, text: str) -> None:
+        self._show("error", title, text)
+
+    def warning(self, title: str, text: str) -> None:
+        self._show("warning", title, text)
+
+    def info(self, title: str, text: str) -> None:
+        self._show("info", title, text)
+
+    def question(self, title: str, text: str) -> bool:
+        return self._show("question", title, text)
+
+    def exception(self, exc: BaseException, action: str) -> None:
+        """Show ``exc`` raised while trying to ``action`` as an error that says what to do."""
+        if isinstance(exc, Cancelled):
+            return
+        self.error(*describe(exc, action))

@@ -1,0 +1,209 @@
+"""The FACS panel: one slider per expression shape of the model, grouped by face region and
+labelled with its FACS action unit (``faceedit.model.facs``), a filter box, a reset button and
+the fit-method switch.
+
+Sliders report through signals; :meth:`FacsPanel.show_weights` moves them without reporting
+(so undo/redo and new fits update the panel without creating edits).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QFont
+from PySide6.QtWidgets import (
+    QComboBox, QFormLayout, QGridLayout, QGroupBox, QHBoxLayout, QLabel, QLineEdit, QPushButton, QScrollArea,
+    QSlider, QVBoxLayout, QWidget,
+)
+
+from faceedit.session import METHODS
+
+STEPS = 1000  # slider resolution: weight = value / STEPS
+
+_PREFIX_REGIONS = (("brow", "Brows"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nose"),
+                   ("mouth", "Mouth"), ("jaw", "Jaw"))
+
+
+@dataclass(frozen=True)
+class SliderSpec:
+    """One slider: model shape ``name``, display ``label``, ``au`` e.g. "AU12 Lip corner puller"
+    (None when the table names none), ``region`` label."""
+
+    name: str
+    label: str
+    au: str | None
+    region: str
+
+
+def slider_specs(expression_names: tuple[str, ...]) -> list[SliderSpec]:
+    """Sliders for every shape of the model, in region order (FACS table; names the table does not
+    know go to an "Other" group, and without a table the shapes are grouped by name prefix)."""
+    names = list(expression_names)
+    specs: list[SliderSpec] = []
+    try:
+        from faceedit.model.facs import load_facs
+
+        table = load_facs()
+        for region in table.regions:
+            for shape in region.shapes:
+                if shape.name in names:
+                    specs.append(SliderSpec(shape.name, shape.label, shape.au_label, region.label))
+    except Exception:  # noqa: BLE001 - no (valid) table: group by name prefix below
+        specs = []
+    known = {s.name for s in specs}
+    for name in names:
+        if name in known:
+            continue
+        region = next((label for p, label in _PREFIX_REGIONS if name.lower().startswith(p)), "Other")
+        specs.append(SliderSpec(name, name, None, region))
+    if not known:  # prefix grouping: keep regions together in the prefix order
+        order = {label: k for k, (_, label) in enumerate(_PREFIX_REGIONS)}
+        specs.sort(key=lambda s: (order.get(s.region, 99), names.index(s.name)))
+    return specs
+
+
+class WeightSlider(QWidget):
+    """A labelled slider for one shape."""
+
+    def __init__(self, spec: SliderSpec, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.spec = spec
+        self.setObjectName(f"slider-{spec.name}")
+        grid = QGridLayout(self)
+        grid.setContentsMargins(2, 1, 2, 1)
+        grid.setHorizontalSpacing(6)
+        grid.setVerticalSpacing(0)
+        self.label = QLabel(spec.label)
+        self.label.setToolTip(spec.name)
+        self.au = QLabel(spec.au or "")
+        small = QFont(self.au.font())
+        small.setPointSizeF(max(6.0, small.pointSizeF() * 0.85))
+        self.au.setFont(small)
+        self.au.setStyleSheet("color: palette(mid);")
+        self.au.setToolTip(f"FACS: {spec.au}" if spec.au else "no FACS action unit listed for this shape")
+        self.slider = QSlider(Qt.Horizontal)
+        self.slider.setRange(0, STEPS)
+        self.slider.setSingleStep(10)
+        self.slider.setPageStep(100)
+        self.slider.setToolTip(f"{spec.name}: 0 = neutral, 1 = full")
+        self.value = QLabel("0.00")
+        self.value.setMinimumWidth(34)
+        self.value.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
+        self.mark = QLabel("")  # "•" when the user set this slider
+        self.mark.setToolTip("set by you (Reset gives it back to the fit)")
+        grid.addWidget(self.label, 0, 0)
+        grid.addWidget(self.au, 0, 1, 1, 2, Qt.AlignRight)
+        grid.addWidget(self.slider, 1, 0, 1, 2)
+        grid.addWidget(self.value, 1, 2)
+        grid.addWidget(self.mark, 1, 3)
+
+    def matches(self, text: str) -> bool:
+        t = text.strip().lower()
+        return not t or any(t in s.lower() for s in (self.spec.name, self.spec.label, self.spec.au or "", self.spec.region))
+
+    def show_value(self, w: float, overridden: bool) -> None:
+        self.slider.blockSignals(True)
+        self.slider.setValue(int(round(float(np.clip(w, 0, 1)) * STEPS)))
+        self.slider.blockSignals(False)
+        self.value.setText(f"{w:.2f}")
+        self.mark.setText("•" if overridden else "")
+
+
+class FacsPanel(QWidget):
+    """Signals: ``weightChanged(name, value)`` while a slider moves, ``weightReleased(name)`` when
+    it is let go, ``resetRequested()``, ``methodChanged(method)``."""
+
+    weightChanged = Signal(str, float)
+    weightReleased = Signal(str)
+    resetRequested = Signal()
+    methodChanged = Signal(str)
+
+    def __init__(self, expression_names: tuple[str, ...], parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.setObjectName("facs-panel")
+        outer = QVBoxLayout(self)
+        outer.setContentsMargins(4, 4, 4, 4)
+        form = QFormLayout()
+        self.method_box = QComboBox()
+        self.method_box.setObjectName("method-box")
+        for m in METHODS:
+            self.method_box.addItem(m)
+        self.method_box.setToolTip("adaptive: contour landmarks follow the silhouette (Hong et al. 2020); "
+                                   "fixed: fixed landmark vertices; candidates: nearest jawline candidate")
+        self.method_box.currentTextChanged.connect(self._method_chosen)
+        form.addRow("Fit method", self.method_box)
+        outer.addLayout(form)
+        top = QHBoxLayout()
+        self.filter = QLineEdit()
+        self.filter.setObjectName("facs-filter")
+        self.filter.setPlaceholderText("Filter (name, AU, region)…")
+        self.filter.setClearButtonEnabled(True)
+        self.filter.textChanged.connect(self.apply_filter)
+        self.reset_button = QPushButton("Reset")
+        self.reset_button.setObjectName("facs-reset")
+        self.reset_button.setToolTip("Give every slider back to the fitted expression")
+        self.reset_button.clicked.connect(self.resetRequested)
+        top.addWidget(self.filter, 1)
+        top.addWidget(self.reset_button)
+        outer.addLayout(top)
+        self.scroll = QScrollArea()
+        self.scroll.setWidgetResizable(True)
+        body = QWidget()
+        self.body_layout = QVBoxLayout(body)
+        self.body_layout.setContentsMargins(0, 0, 0, 0)
+        self.scroll.setWidget(body)
+        outer.addWidget(self.scroll, 1)
+        self.sliders: dict[str, WeightSlider] = {}
+        self.groups: dict[str, QGroupBox] = {}
+        for spec in slider_specs(tuple(expression_names)):
+            box = self.groups.get(spec.region)
+            if box is None:
+                box = QGroupBox(spec.region)
+                box.setObjectName(f"region-{spec.region}")
+                QVBoxLayout(box).setContentsMargins(2, 2, 2, 2)
+                self.groups[spec.region] = box
+                self.body_layout.addWidget(box)
+            row = WeightSlider(spec)
+            box.layout().addWidget(row)
+            self.sliders[spec.name] = row
+            row.slider.valueChanged.connect(lambda v, n=spec.name: self._moved(n, v))
+            row.slider.sliderReleased.connect(lambda n=spec.name: self.weightReleased.emit(n))
+        self.body_layout.addStretch(1)
+        self.set_enabled(False)
+
+    def _moved(self, name: str, value: int) -> None:
+        w = value / STEPS
+        self.sliders[name].value.setText(f"{w:.2f}")
+        self.weightChanged.emit(name, w)
+
+    def _method_chosen(self, method: str) -> None:
+        if method:
+            self.methodChanged.emit(method)
+
+    def apply_filter(self, text: str) -> None:
+        """Show only sliders whose name, label, AU or region contains ``text``."""
+        for region, box in self.groups.items():
+            any_shown = False
+            for row in box.findChildren(WeightSlider):
+                ok = row.matches(text)
+                row.setVisible(ok)
+                any_shown |= ok
+            box.setVisible(any_shown)
+
+    def show_weights(self, names: tuple[str, ...], weights: np.ndarray, overrides: dict) -> None:
+        """Move the sliders ``names`` to ``weights`` without emitting anything."""
+        for n, w in zip(names, np.asarray(weights, np.float64)):
+            row = self.sliders.get(n)
+            if row is not None:
+                row.show_value(float(w), n in overrides)
+
+    def show_method(self, method: str) -> None:
+        self.method_box.blockSignals(True)
+        self.method_box.setCurrentText(method)
+        self.method_box.blockSignals(False)
+
+    def set_enabled(self, on: bool) -> None:
+        self.scroll.setEnabled(on)
+        self.reset_button.setEnabled(on)

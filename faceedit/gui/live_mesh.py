@@ -1,0 +1,58 @@
+"""The mesh shown in the 3D view, kept up to date incrementally (numpy only).
+
+A slider move changes one expression weight; instead of re-evaluating the whole model
+(100 identity + 53 expression modes) the vertices move by ``dw * expression_basis[k]``.
+A full evaluation happens when the identity changes or many weights change at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class LiveMesh:
+    """``vertices`` (N,3) float32 cm = neutral + identity . B_id + expression . B_exp."""
+
+    FULL_AFTER = 8  # re-evaluate from scratch when more weights than this change
+
+    def __init__(self, model) -> None:
+        self.model = model
+        self.identity = np.zeros(model.n_identity)
+        self.expression = np.zeros(model.n_expression)
+        self._base = np.array(model.neutral, np.float32, copy=True)
+        self.vertices = self._base.copy()
+        self._steps = 0
+
+    def set_identity(self, identity: np.ndarray) -> None:
+        """New identity weights (K_id,): recompute the base shape and the vertices."""
+        identity = np.asarray(identity, np.float64).ravel()
+        if np.array_equal(identity, self.identity):
+            return
+        self.identity = identity.copy()
+        self._base = self.model.vertices(identity, None)
+        self._full()
+
+    def set_expression(self, expression: np.ndarray) -> np.ndarray:
+        """New expression weights (K_exp,) -> the ids of the shapes that changed."""
+        expression = np.asarray(expression, np.float64).ravel()
+        delta = expression - self.expression
+        changed = np.flatnonzero(np.abs(delta) > 1e-12)
+        if changed.size == 0:
+            return changed
+        self.expression = expression.copy()
+        if changed.size > self.FULL_AFTER or self._steps > 200:
+            self._full()
+        else:
+            basis = self.model.expression_basis
+            for k in changed:
+                self.vertices += np.float32(delta[k]) * basis[k]
+            self._steps += 1
+        return changed
+
+    def _full(self) -> None:
+        v = self._base.copy()
+        nz = np.flatnonzero(self.expression)
+        if nz.size:
+            v += np.tensordot(self.expression[nz].astype(np.float32), self.model.expression_basis[nz], axes=1)
+        self.vertices = v
+        self._steps = 0

@@ -1,0 +1,801 @@
+"""The FaceEdit main window: photo view (left), 3D view (right), docked panels, menus.
+
+The window observes the controller's session (``session.changed``) and forwards user intents
+to the controller; panels come from the registry in :mod:`faceedit.gui.panels` (the FACS
+sliders and the fit summary are registered here, later features register their own).
+With no face model installed it shows a page that offers to import one.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QSize, Qt, QTimer
+from PySide6.QtGui import QAction, QActionGroup, QKeySequence
+from PySide6.QtWidgets import (
+    QDockWidget, QFileDialog, QFormLayout, QLabel, QMainWindow, QProgressBar, QPushButton, QSplitter,
+    QStackedWidget, QToolButton, QVBoxLayout, QWidget,
+)
+
+from faceedit import __version__
+from faceedit.errors import FaceEditError
+from faceedit.gui.dialogs import Dialogs
+from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
+from faceedit.gui.recent import RecentFiles
+from faceedit.session import EXPRESSION, FIT, IMAGE, LANDMARKS, LOCKS, METHOD, METHODS, PROJECT_SUFFIX
+
+IMAGE_FILTER = "Photos (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.webp *.pgm *.ppm)"
+PROJECT_FILTER = f"FaceEdit projects (*{PROJECT_SUFFIX})"
+OPEN_FILTER = f"Photos and projects (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.webp *.pgm *.ppm *{PROJECT_SUFFIX});;" \
+              f"{IMAGE_FILTER};;{PROJECT_FILTER};;All files (*)"
+MESH_FILTERS = {"Wavefront OBJ with texture (*.obj)": ".obj", "PLY with vertex colours (*.ply)": ".ply",
+                "glTF binary (*.glb)": ".glb"}
+
+
+# -- built-in panels ----------------------------------------------------------------------------
+def _make_facs_panel(window: "MainWindow") -> QWidget:
+    from faceedit.gui.facs_panel import FacsPanel
+
+    panel = FacsPanel(window.model.expression_names)
+    ctrl = window.controller
+    panel.weightChanged.connect(ctrl.set_weight)
+    panel.weightReleased.connect(lambda name: ctrl.end_weight_drag())
+    panel.resetRequested.connect(ctrl.reset_weights)
+    panel.methodChanged.connect(ctrl.set_method)
+    window.facs_panel = panel
+    return panel
+
+
+class FitInfoPanel(QWidget):
+    """A summary of the current fit (method, energy, residuals, pose, timing)."""
+
+    def __init__(self, window: "MainWindow") -> None:
+        super().__init__()
+        self.setObjectName("fit-info")
+        form = QFormLayout(self)
+        self.fields = {}
+        for key, text in (("method", "Method"), ("energy", "Energy"), ("residual", "Mean residual"),
+                          ("pose", "Yaw / pitch / roll"), ("scale", "Scale"), ("rounds", "Rounds"),
+                          ("time", "Fit time")):
+            lab = QLabel("–")
+            lab.setTextInteractionFlags(Qt.TextSelectableByMouse)
+            form.addRow(text, lab)
+            self.fields[key] = lab
+        self.session = window.controller.session
+        self.session.changed.connect(self._on_session)
+        window.teardown_hooks.append(lambda: self.session.changed.disconnect(self._on_session))
+
+    def _on_session(self, kind, detail) -> None:
+        if kind == FIT:
+            self.show_fit(self.session.fit)
+
+    def show_fit(self, fit) -> None:
+        if fit is None:
+            for lab in self.fields.values():
+                lab.setText("–")
+            return
+        p = fit.pose
+        self.fields["method"].setText(fit.method)
+        self.fields["energy"].setText(f"{fit.energy:.4g}")
+        self.fields["residual"].setText(f"{float(np.mean(fit.residuals)):.2f} px (max {float(np.max(fit.residuals)):.1f})")
+        self.fields["pose"].setText(f"{p.yaw:.1f}° / {p.pitch:.1f}° / {p.roll:.1f}°")
+        self.fields["scale"].setText(f"{p.scale:.2f} px/cm")
+        self.fields["rounds"].setText(str(max(0, len(fit.rounds) - 1)))
+        self.fields["time"].setText(f"{fit.fit_ms:.0f} ms")
+
+
+register_panel(PanelSpec("facs", "Expression (FACS)", _make_facs_panel, Qt.RightDockWidgetArea, True, 10))
+register_panel(PanelSpec("fit", "Fit", FitInfoPanel, Qt.RightDockWidgetArea, True, 20))
+
+
+class NoModelPage(QWidget):
+    """Shown when no face model is installed: what is missing and a button to import one."""
+
+    def __init__(self, window: "MainWindow", message: str) -> None:
+        super().__init__()
+        self.setObjectName("no-model-page")
+        lay = QVBoxLayout(self)
+        lay.addStretch(1)
+        title = QLabel("<h2>No face model installed</h2>")
+        title.setAlignment(Qt.AlignCenter)
+        self.text = QLabel(
+            f"{message}<br><br>FaceEdit needs the ICT-FaceKit face model (MIT licence). Download it from "
+            "<a href='https://github.com/ICT-VGL/ICT-FaceKit'>github.com/ICT-VGL/ICT-FaceKit</a> "
+            "and import the downloaded .zip (or a .tar.xz or folder holding FaceXModel/).")
+        self.text.setWordWrap(True)
+        self.text.setOpenExternalLinks(True)
+        self.text.setAlignment(Qt.AlignCenter)
+        self.text.setMaximumWidth(640)
+        self.button = QPushButton("Import Face Model…")
+        self.button.setObjectName("import-model")
+        self.button.clicked.connect(window.import_model_dialog)
+        self.folder_button = QPushButton("Import Face Model Folder…")
+        self.folder_button.clicked.connect(lambda: window.import_model_dialog(folder=True))
+        lay.addWidget(title)
+        lay.addWidget(self.text, 0, Qt.AlignHCenter)
+        lay.addWidget(self.button, 0, Qt.AlignHCenter)
+        lay.addWidget(self.folder_button, 0, Qt.AlignHCenter)
+        lay.addStretch(2)
+
+
+class MainWindow(QMainWindow):
+    """``model``: a FaceModel, or None with ``model_error`` saying why there is none."""
+
+    def __init__(self, model=None, model_error: BaseException | None = None,
+                 recent: RecentFiles | None = None) -> None:
+        super().__init__()
+        self.setObjectName("faceedit-main")
+        self.setWindowTitle("FaceEdit")
+        self.resize(1500, 900)
+        self.setAcceptDrops(True)
+        self.dialogs = Dialogs(self)
+        self.recent = recent if recent is not None else RecentFiles()
+        self.model = None
+        self.controller = None
+        self.photo_view = None
+        self.mesh_view = None
+        self.facs_panel = None
+        self.docks: dict[str, QDockWidget] = {}
+        self.teardown_hooks: list = []  # called when the window closes (panels disconnect here)
+        self._torn_down = False
+        self._install_task = None
+        self.stack = QStackedWidget()
+        self.setCentralWidget(self.stack)
+        self._build_status_bar()
+        self._build_menus()
+        if model is not None:
+            self.set_model(model)
+        else:
+            msg = str(model_error) if model_error is not None else "No face model was found."
+            self.no_model_page = NoModelPage(self, msg)
+            self.stack.addWidget(self.no_model_page)
+            self.stack.setCurrentWidget(self.no_model_page)
+        self._update_actions()
+
+    # -- building ---------------------------------------------------------------------------------
+    def _build_status_bar(self) -> None:
+        bar = self.statusBar()
+        self.status_label = QLabel("")
+        self.progress_bar = QProgressBar()
+        self.progress_bar.setObjectName("progress")
+        self.progress_bar.setMaximumWidth(180)
+        self.progress_bar.setRange(0, 0)
+        self.progress_bar.setVisible(False)
+        self.cancel_button = QToolButton()
+        self.cancel_button.setObjectName("cancel")
+        self.cancel_button.setText("Cancel")
+        self.cancel_button.setVisible(False)
+        self.cancel_button.clicked.connect(self.cancel_work)
+        bar.addWidget(self.status_label, 1)
+        bar.addPermanentWidget(self.progress_bar)
+        bar.addPermanentWidget(self.cancel_button)
+
+    def _action(self, text: str, slot=None, shortcut=None, checkable=False, checked=False, name=None) -> QAction:
+        act = QAction(text, self)
+        if shortcut:
+            act.setShortcut(QKeySequence(shortcut))
+        if checkable:
+            act.setCheckable(True)
+            act.setChecked(checked)
+        if slot is not None:
+            (act.toggled if checkable else act.triggered).connect(slot)
+        if name:
+            act.setObjectName(name)
+        return act
+
+    def _build_menus(self) -> None:
+        mb = self.menuBar()
+        a = self.actions_by_name = {}
+
+        def add(menu, key, *args, **kw):
+            act = self._action(*args, name=key, **kw)
+            a[key] = act
+            menu.addAction(act)
+            return act
+
+        f = mb.addMenu("&File")
+        add(f, "open", "&Open…", self.open_dialog, QKeySequence.Open)
+        self.recent_menu = f.addMenu("Open &Recent")
+        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
+        add(f, "open_demo", "Open &Demo Photo", self.open_demo)
+        f.addSeparator()
+        add(f, "save", "&Save Project", self.save_project, QKeySequence.Save)
+        add(f, "save_as", "Save Project &As…", self.save_project_as, QKeySequence.SaveAs)
+        add(f, "embed", "Embed Photo in Project", None, checkable=True, checked=True)
+        f.addSeparator()
+        add(f, "import_landmarks", "Import &Landmarks (.pts)…", self.import_landmarks_dialog)
+        ex = f.addMenu("&Export")
+        add(ex, "export_mesh", "&Mesh (OBJ, PLY, GLB)…", self.export_mesh_dialog, "Ctrl+E")
+        add(ex, "export_landmarks", "&Landmarks (.pts)…", self.export_landmarks_dialog)
+        add(ex, "export_overlay", "&Overlay Image…", self.export_overlay_dialog)
+        f.addSeparator()
+        add(f, "import_model", "Import Face &Model…", self.import_model_dialog)
+        f.addSeparator()
+        add(f, "quit", "&Quit", self.close, QKeySequence.Quit)
+
+        self.edit_menu = mb.addMenu("&Edit")
+        self.edit_undo_anchor = self.edit_menu.addSeparator()
+        add(self.edit_menu, "lock", "&Lock / Unlock Selected Landmarks", self.toggle_lock_selected, "L")
+        add(self.edit_menu, "reset_selected", "&Reset Selected Landmarks", self.reset_selected, "R")
+        add(self.edit_menu, "reset_all", "Reset &All Landmarks", lambda: self.controller.reset_landmarks())
+        self.edit_menu.addSeparator()
+        add(self.edit_menu, "reset_expression", "Reset &Expression", lambda: self.controller.reset_weights())
+
+        self.view_menu = mb.addMenu("&View")
+        self.overlay_menu = self.view_menu.addMenu("Photo &Overlays")
+        add(self.view_menu, "zoom_fit", "&Zoom Photo to Fit", lambda: self.photo_view.zoom_to_fit(), "Ctrl+0")
+        add(self.view_menu, "zoom_face", "Zoom Photo to &Face", self.zoom_to_face, "Ctrl+1")
+        self.view_menu.addSeparator()
+        add(self.view_menu, "textured", "3D: &Texture", lambda on: self.mesh_view.set_textured(on),
+            checkable=True, checked=True)
+        add(self.view_menu, "smooth", "3D: &Smooth Shading", lambda on: self.mesh_view.set_smooth(on),
+            checkable=True, checked=True)
+        add(self.view_menu, "wireframe3d", "3D: &Wireframe", lambda on: self.mesh_view.set_wireframe(on),
+            checkable=True)
+        add(self.view_menu, "landmarks3d", "3D: &Landmark Vertices", lambda on: self.mesh_view.set_landmarks_visible(on),
+            checkable=True)
+        add(self.view_menu, "interior3d", "3D: &Eyes and Mouth Interior", lambda on: self.mesh_view.set_interior_visible(on),
+            checkable=True)
+        add(self.view_menu, "cam_front", "3D Camera: &Frontal", lambda: self.mesh_view.reset_camera_frontal(), "F")
+        add(self.view_menu, "cam_pose", "3D Camera: &Photo Pose", self.camera_to_pose, "P")
+        self.view_menu.addSeparator()
+        self.panels_menu = self.view_menu.addMenu("&Panels")
+
+        fm = mb.addMenu("F&it")
+        self.method_group = QActionGroup(self)
+        self.method_actions = {}
+        for m in METHODS:
+            act = add(fm, f"method_{m}", f"{m.capitalize()} contour", lambda on, m=m: on and self.controller.set_method(m),
+                      checkable=True, checked=(m == "adaptive"))
+            self.method_group.addAction(act)
+            self.method_actions[m] = act
+        fm.addSeparator()
+        add(fm, "refit", "&Refit from Scratch", lambda: self.controller.refit(), "Ctrl+R")
+        add(fm, "detect", "&Detect Landmarks Again", lambda: self.controller.detect())
+        add(fm, "cancel", "&Cancel", self.cancel_work, "Esc")
+
+        hm = mb.addMenu("&Help")
+        add(hm, "about", "&About FaceEdit", self.about)
+
+    def set_model(self, model) -> None:
+        """Build the editor around ``model`` (once)."""
+        from faceedit.gui.controller import EditorController
+        from faceedit.gui.live_mesh import LiveMesh
+        from faceedit.gui.mesh_view import MeshView
+        from faceedit.gui.photo_view import PhotoView
+
+        if self.controller is not None:
+            return
+        self.model = model
+        ctrl = self.controller = EditorController(model, self)
+        face = model.vertex_masks["face"]
+        wire = model.triangles[face[model.triangles].all(1)]
+        self.photo_view = PhotoView(wire, self)
+        self.photo_view.drag_policy = ctrl.begin_drag
+        self.photo_view.landmarkDragged.connect(lambda i, x, y: ctrl.preview_landmark(i, (x, y)))
+        self.photo_view.landmarkDropped.connect(lambda i, x, y: ctrl.end_drag(i, (x, y)))
+        self.photo_view.lockToggled.connect(ctrl.toggle_lock)
+        self.photo_view.resetRequested.connect(lambda i: ctrl.reset_landmarks([i]))
+        for act in self.photo_view.overlay_actions.values():
+            self.overlay_menu.addAction(act)
+        from faceedit.gui.controller import interior_triangles, skin_triangles
+
+        self.mesh_view = MeshView(model, skin_triangles(model), interior_triangles(model), self)
+        self.live_mesh = LiveMesh(model)
+        self.splitter = QSplitter(Qt.Horizontal)
+        self.splitter.addWidget(self.photo_view)
+        self.splitter.addWidget(self.mesh_view)
+        self.splitter.setSizes([600, 600])
+        self.stack.addWidget(self.splitter)
+        self.stack.setCurrentWidget(self.splitter)
+        undo = ctrl.undo_stack.createUndoAction(self, "&Undo")
+        undo.setShortcut(QKeySequence.Undo)
+        undo.setObjectName("undo")
+        redo = ctrl.undo_stack.createRedoAction(self, "&Redo")
+        redo.setShortcut(QKeySequence.Redo)
+        redo.setObjectName("redo")
+        self.edit_menu.insertAction(self.edit_undo_anchor, undo)
+        self.edit_menu.insertAction(self.edit_undo_anchor, redo)
+        self.actions_by_name["undo"] = undo
+        self.actions_by_name["redo"] = redo
+        ctrl.session.changed.connect(self._on_session_changed)
+        ctrl.failed.connect(self._on_failed)
+        ctrl.progress.connect(self._on_progress)
+        ctrl.busyChanged.connect(self._on_busy)
+        ctrl.textureChanged.connect(self._on_texture)
+        ctrl.undo_stack.cleanChanged.connect(self._update_title)
+        ctrl.undo_stack.indexChanged.connect(self._update_actions)
+        ctrl.projectPathChanged.connect(self._update_title)
+        ctrl.imageOpened.connect(self._update_title)
+        self._wire_timer = QTimer(self)
+        self._wire_timer.setSingleShot(True)
+        self._wire_timer.setInterval(0)
+        self._wire_timer.timeout.connect(self._update_wireframe)
+        self._build_panels()
+        self._update_actions()
+        self._update_title()
+
+    def _build_panels(self) -> None:
+        for spec in registered_panels():
+            if spec.id in self.docks:
+                continue
+            try:
+                widget = spec.factory(self)
+            except Exception as exc:  # noqa: BLE001 - a broken panel must not take the editor down
+                self.dialogs.warning("Panel unavailable", f"The panel '{spec.title}' could not be built ({exc}).")
+                continue
+            dock = QDockWidget(spec.title, self)
+            dock.setObjectName(f"dock-{spec.id}")
+            dock.setWidget(widget)
+            self.addDockWidget(spec.area, dock)
+            dock.setVisible(spec.visible)
+            self.docks[spec.id] = dock
+            self.panels_menu.addAction(dock.toggleViewAction())
+        if "facs" in self.docks:
+            self.resizeDocks([self.docks["facs"]], [330], Qt.Horizontal)
+
+    # -- session -> views -----------------------------------------------------------------------
+    def _on_session_changed(self, kind: str, detail) -> None:
+        s = self.controller.session
+        if kind == IMAGE:
+            self.photo_view.set_photo(s.image)
+            self._zoom_face_pending = True
+            self.mesh_view.set_texture(None, render=False)
+            self.mesh_view.set_interior_colors(None)
+            if self.facs_panel is not None:
+                self.facs_panel.set_enabled(False)
+        elif kind == LANDMARKS:
+            self.photo_view.set_landmarks(s.landmarks, s.locked)
+            if getattr(self, "_zoom_face_pending", False) and s.landmarks is not None:
+                self._zoom_face_pending = False
+                self.photo_view.zoom_to_face(s.landmarks)
+        elif kind == LOCKS:
+            self.photo_view.set_locks(s.locked)
+        elif kind == METHOD:
+            if self.facs_panel is not None:
+                self.facs_panel.show_method(s.method)
+            act = self.method_actions.get(s.method)
+            if act is not None and not act.isChecked():
+                act.blockSignals(True)
+                act.setChecked(True)
+                act.blockSignals(False)
+        elif kind == FIT:
+            self._show_fit()
+        elif kind == EXPRESSION:
+            self._show_expression()
+        self._update_actions()
+
+    def _project_fitted(self, ids: np.ndarray) -> np.ndarray:
+        from faceedit.fit import project
+
+        fit = self.controller.session.fit
+        return project(self.live_mesh.vertices[np.asarray(ids, np.int64)], fit.pose)
+
+    def _show_fit(self) -> None:
+        s = self.controller.session
+        fit = s.fit
+        if fit is None:
+            self.photo_view.set_fit(None, None)
+            self.photo_view.set_wireframe_points(None)
+            return
+        self.live_mesh.set_identity(fit.identity)
+        self.live_mesh.set_expression(s.expression())
+        self.mesh_view.set_landmark_vertices(fit.landmark_vertices)
+        self.mesh_view.set_vertices(self.live_mesh.vertices)
+        self.photo_view.set_fit(fit, self._project_fitted)
+        self._update_wireframe()
+        if self.facs_panel is not None:
+            self.facs_panel.set_enabled(True)
+            self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
+        if not getattr(self, "_camera_set", False):
+            self._camera_set = True
+            self.mesh_view.reset_camera_frontal()
+
+    def _show_expression(self) -> None:
+        s = self.controller.session
+        if s.fit is None:
+            return
+        self.live_mesh.set_expression(s.expression())
+        self.mesh_view.set_vertices(self.live_mesh.vertices)
+        if self.facs_panel is not None:
+            self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
+        if self.photo_view.overlay_visible("wireframe"):
+            self._wire_timer.start()  # coalesce: at most one redraw per event-loop pass
+
+    def _update_wireframe(self) -> None:
+        from faceedit.fit import project
+
+        fit = self.controller.session.fit
+        if fit is None:
+            self.photo_view.set_wireframe_points(None)
+            return
+        self.photo_view.set_wireframe_points(project(self.live_mesh.vertices, fit.pose))
+
+    def _on_texture(self, result) -> None:
+        if result is None:
+            self.mesh_view.set_texture(None)
+            self.mesh_view.set_interior_colors(None)
+            return
+        self.mesh_view.set_interior_colors(result.interior_colors)
+        self.mesh_view.set_texture(result.texture.image)
+
+    def _on_failed(self, exc: BaseException, action: str) -> None:
+        self.status_label.setText(f"Could not {action}.")
+        self.dialogs.exception(exc, action)
+
+    def _on_progress(self, text: str, fraction: float) -> None:
+        if text:
+            self.status_label.setText(text)
+        if fraction < 0:
+            self.progress_bar.setRange(0, 0)
+        else:
+            self.progress_bar.setRange(0, 100)
+            self.progress_bar.setValue(int(fraction * 100))
+
+    def _on_busy(self, busy: bool) -> None:
+        self.progress_bar.setVisible(busy)
+        self.cancel_button.setVisible(busy)
+        self.cancel_button.setEnabled(busy)
+        if not busy and self.controller.session.fit is not None:
+            fit = self.controller.session.fit
+            self.status_label.setText(
+                f"Fitted ({fit.method}): mean residual {float(np.mean(fit.residuals)):.2f} px, {fit.fit_ms:.0f} ms")
+
+    def _update_title(self, *_) -> None:
+        name = "FaceEdit"
+        ctrl = self.controller
+        if ctrl is not None:
+            if ctrl.project_path is not None:
+                doc = Path(ctrl.project_path).name
+            elif ctrl.session.image_path is not None:
+                doc = Path(ctrl.session.image_path).name
+            else:
+                doc = None
+            if doc:
+                star = "" if ctrl.undo_stack.isClean() else " *"
+                name = f"{doc}{star} — FaceEdit"
+        self.setWindowTitle(name)
+
+    def _update_actions(self, *_) -> None:
+        a = self.actions_by_name
+        have_model = self.controller is not None
+        s = self.controller.session if have_model else None
+        have_image = bool(s is not None and s.image is not None)
+        have_lm = bool(s is not None and s.landmarks is not None)
+        have_fit = bool(s is not None and s.fit is not None)
+        for key in ("open", "open_demo"):
+            a[key].setEnabled(have_model)
+        self.recent_menu.setEnabled(have_model)
+        for key in ("save", "save_as", "import_landmarks", "export_overlay", "detect"):
+            a[key].setEnabled(have_image)
+        for key in ("export_landmarks", "zoom_face", "lock", "reset_selected", "reset_all"):
+            a[key].setEnabled(have_lm)
+        for key in ("export_mesh", "reset_expression", "cam_pose", "refit"):
+            a[key].setEnabled(have_fit)
+        for key in ("zoom_fit", "textured", "smooth", "wireframe3d", "landmarks3d", "interior3d", "cam_front"):
+            a[key].setEnabled(have_model)
+        for act in self.method_actions.values():
+            act.setEnabled(have_model)
+
+    # -- commands from the menus ----------------------------------------------------------------
+    def _confirm_discard(self) -> bool:
+        ctrl = self.controller
+        if ctrl is None or ctrl.undo_stack.isClean() or ctrl.session.image is None:
+            return True
+        return self.dialogs.question("Unsaved changes",
+                                     "The current photo has edits that are not saved in a project. Discard them?")
+
+    def open_path(self, path: str | Path) -> bool:
+        """Open a photo, a .faceedit project or (for the current photo) a .pts landmark file."""
+        path = Path(path)
+        if self.controller is None:
+            self.dialogs.error("No face model installed",
+                               "Import the face model first (File > Import Face Model), then open the photo again.")
+            return False
+        suffix = path.suffix.lower()
+        if suffix in (".pts", ".json") and self.controller.session.image is not None:
+            return self.controller.import_landmarks(path)
+        if not self._confirm_discard():
+            return False
+        if suffix == PROJECT_SUFFIX:
+            ok = self.controller.open_project(path)
+            if ok and self.controller.project_warnings:
+                self.dialogs.warning("Project opened with warnings", "\n".join(self.controller.project_warnings))
+        else:
+            ok = self.controller.open_image(path)
+        if ok:
+            self.recent.add(path)
+            self._camera_set = False
+        self._update_actions()
+        self._update_title()
+        return ok
+
+    def open_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open a photo or project", str(self._last_dir()), OPEN_FILTER)
+        if path:
+            self.open_path(path)
+
+    def open_demo(self) -> None:
+        try:
+            from faceedit.demo import demo_image_path
+
+            path = demo_image_path()
+        except Exception as exc:  # noqa: BLE001 - reported
+            self.dialogs.exception(exc, "find the demo photo")
+            return
+        self.open_path(path)
+
+    def _fill_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        paths = self.recent.paths()
+        for p in paths:
+            act = self.recent_menu.addAction(p.name)
+            act.setToolTip(str(p))
+            act.setStatusTip(str(p))
+            act.triggered.connect(lambda checked=False, p=p: self.open_path(p))
+        if not paths:
+            self.recent_menu.addAction("(none)").setEnabled(False)
+        else:
+            self.recent_menu.addSeparator()
+            self.recent_menu.addAction("Clear List", self.recent.clear)
+
+    def _last_dir(self) -> Path:
+        paths = self.recent.paths()
+        return paths[0].parent if paths else Path.home()
+
+    def save_project(self) -> bool:
+        ctrl = self.controller
+        if ctrl.project_path is not None:
+            return self.save_project_to(ctrl.project_path)
+        return self.save_project_as()
+
+    def save_project_as(self) -> bool:
+        s = self.controller.session
+        base = Path(s.image_path).with_suffix(PROJECT_SUFFIX) if s.image_path else self._last_dir() / f"face{PROJECT_SUFFIX}"
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", str(base), PROJECT_FILTER)
+        return bool(path) and self.save_project_to(path)
+
+    def save_project_to(self, path: str | Path) -> bool:
+        try:
+            written = self.controller.save_project(path, self.actions_by_name["embed"].isChecked())
+        except (FaceEditError, OSError) as exc:
+            self.dialogs.exception(exc, "save the project")
+            return False
+        self.recent.add(written)
+        self.status_label.setText(f"Saved {written}")
+        return True
+
+    def import_landmarks_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Import landmarks", str(self._last_dir()),
+                                              "Landmark files (*.pts *.json);;All files (*)")
+        if path:
+            self.controller.import_landmarks(path)
+
+    # exports
+    def export_mesh_dialog(self) -> None:
+        s = self.controller.session
+        stem = Path(s.image_path).stem if s.image_path else "face"
+        path, chosen = QFileDialog.getSaveFileName(self, "Export mesh", str(self._last_dir() / f"{stem}.obj"),
+                                                   ";;".join(MESH_FILTERS))
+        if path:
+            if not Path(path).suffix and chosen in MESH_FILTERS:
+                path += MESH_FILTERS[chosen]
+            self.export_mesh_to(path)
+
+    def export_mesh(self):
+        """The mesh as shown -> ExportMesh (skin textured; eyes/mouth when they are shown)."""
+        from faceedit.gui.controller import interior_triangles, skin_triangles
+        from faceedit.io.meshes import ExportMesh, MeshPart
+
+        m = self.model
+        tex = self.controller.texture
+        skin = skin_triangles(m)
+        parts = []
+        if tex is not None:
+            parts.append(MeshPart("skin", m.triangles[skin], tex.texture.strip_uv(m.uv_coords),
+                                  m.triangle_uvs[skin], tex.texture.image))
+        else:
+            parts.append(MeshPart("skin", m.triangles[skin]))
+        if self.actions_by_name["interior3d"].isChecked():
+            parts.append(MeshPart("interior", m.triangles[interior_triangles(m)], color=(235, 225, 215)))
+        return ExportMesh(self.live_mesh.vertices.copy(), parts)
+
+    def export_mesh_to(self, path: str | Path) -> list[Path]:
+        from faceedit.io.meshes import save_mesh
+
+        try:
+            written = save_mesh(path, self.export_mesh())
+        except (FaceEditError, OSError) as exc:
+            self.dialogs.exception(exc, "export the mesh")
+            return []
+        self.status_label.setText("Exported " + ", ".join(p.name for p in written))
+        return written
+
+    def export_landmarks_dialog(self) -> None:
+        s = self.controller.session
+        stem = Path(s.image_path).stem if s.image_path else "face"
+        path, _ = QFileDialog.getSaveFileName(self, "Export landmarks", str(self._last_dir() / f"{stem}.pts"),
+                                              "300-W landmarks (*.pts);;FaceEdit landmarks (*.json)")
+        if path:
+            self.export_landmarks_to(path)
+
+    def export_landmarks_to(self, path: str | Path) -> Path | None:
+        from faceedit.io.landmark_files import write_landmarks
+
+        s = self.controller.session
+        try:
+            h, w = s.image.shape[:2]
+            out = write_landmarks(path, s.landmarks, image_path=s.image_path, image_size=(w, h),
+                                  source="faceedit editor")
+        except (FaceEditError, OSError) as exc:
+            self.dialogs.exception(exc, "export the landmarks")
+            return None
+        self.status_label.setText(f"Exported {out}")
+        return out
+
+    def export_overlay_dialog(self) -> None:
+        s = self.controller.session
+        stem = Path(s.image_path).stem if s.image_path else "face"
+        path, _ = QFileDialog.getSaveFileName(self, "Export overlay image", str(self._last_dir() / f"{stem}_overlay.png"),
+                                              "PNG image (*.png);;JPEG image (*.jpg)")
+        if path:
+            self.export_overlay_to(path)
+
+    def export_overlay_to(self, path: str | Path) -> Path | None:
+        """The photo with the visible overlays, at the photo's resolution (atomic write)."""
+        path = Path(path)
+        if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+            path = path.with_suffix(".png")
+        img = self.photo_view.render_overlay_image()
+        try:
+            fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=path.suffix, dir=path.parent)
+            os.close(fd)
+            if not img.save(tmp, "JPG" if path.suffix.lower() in (".jpg", ".jpeg") else "PNG"):
+                raise OSError(f"cannot encode {path.name}")
+            os.replace(tmp, path)
+        except OSError as exc:
+            Path(tmp).unlink(missing_ok=True) if "tmp" in locals() else None
+            self.dialogs.exception(exc, "export the overlay image")
+            return None
+        self.status_label.setText(f"Exported {path}")
+        return path
+
+    # landmarks
+    def toggle_lock_selected(self) -> None:
+        sel = self.photo_view.selected_landmarks()
+        if sel:
+            s = self.controller.session
+            self.controller.set_locked(sel, not bool(s.locked[sel].all()))
+
+    def reset_selected(self) -> None:
+        sel = self.photo_view.selected_landmarks()
+        if sel:
+            self.controller.reset_landmarks(sel)
+
+    def zoom_to_face(self) -> None:
+        s = self.controller.session
+        if s.landmarks is not None:
+            self.photo_view.zoom_to_face(s.landmarks)
+
+    def camera_to_pose(self) -> None:
+        fit = self.controller.session.fit
+        if fit is not None:
+            self.mesh_view.reset_camera_to_pose(fit.pose.rotation)
+
+    def cancel_work(self) -> None:
+        if self.controller is not None and self.controller.busy:
+            self.controller.cancel()
+            self.status_label.setText("Cancelled.")
+        if self._install_task is not None:
+            self._install_task.cancel()
+
+    # model import
+    def import_model_dialog(self, folder: bool = False) -> None:
+        if folder:
+            path = QFileDialog.getExistingDirectory(self, "Choose the ICT-FaceKit folder (holding FaceXModel/)")
+        else:
+            path, _ = QFileDialog.getOpenFileName(self, "Import the ICT-FaceKit face model", str(Path.home()),
+                                                  "Model archives (*.zip *.tar *.tar.gz *.tgz *.tar.xz *.tar.bz2);;All files (*)")
+        if path:
+            self.import_model(path)
+
+    def import_model(self, source: str | Path) -> None:
+        """Install the model from ``source`` in the background (faceedit.model.install)."""
+        from faceedit.gui.workers import Task, TaskRunner
+
+        def work(report, should_cancel):
+            from faceedit.model.install import install_model
+
+            def progress(done, total, what):
+                if should_cancel():
+                    from faceedit.errors import Cancelled
+
+                    raise Cancelled("model import cancelled")
+                report(f"Importing the face model: {what}", done / total if total else -1.0)
+
+            return install_model(source, progress=progress)
+
+        def done(result):
+            self._install_task = None
+            self._on_busy_install(False)
+            if result.warnings:
+                self.dialogs.warning("Face model imported with warnings", "\n".join(result.warnings))
+            if self.controller is None:
+                self.set_model(result.model)
+                self.status_label.setText(f"Face model installed at {result.path}. Open a photo to start.")
+            else:
+                self.dialogs.info("Face model imported",
+                                  f"The face model was installed at {result.path}. It is used the next time FaceEdit starts.")
+
+        def failed(exc):
+            self._install_task = None
+            self._on_busy_install(False)
+            self.dialogs.exception(exc, "import the face model")
+
+        self._runner = getattr(self, "_runner", None) or TaskRunner()
+        self._install_task = Task(work, "model import")
+        self._on_busy_install(True)
+        self._runner.start(self._install_task, done, failed, self._on_progress)
+
+    def _on_busy_install(self, busy: bool) -> None:
+        self.progress_bar.setVisible(busy)
+        self.cancel_button.setVisible(busy)
+        if hasattr(self, "no_model_page"):
+            self.no_model_page.button.setEnabled(not busy)
+            self.no_model_page.folder_button.setEnabled(not busy)
+
+    def about(self) -> None:
+        self.dialogs.info("About FaceEdit",
+                          f"FaceEdit {__version__}\n\nFits the ICT-FaceKit face model to one photo (adaptive contour "
+                          "fitting, Hong et al., Sensors 2020) and edits its expression with FACS sliders.")
+
+    # -- drag and drop, closing ----------------------------------------------------------------
+    def dragEnterEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.mimeData().hasUrls() and any(u.isLocalFile() for u in event.mimeData().urls()):
+            event.acceptProposedAction()
+
+    def dropEvent(self, event) -> None:  # noqa: N802 - Qt API
+        files = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        if files:
+            event.acceptProposedAction()
+            QTimer.singleShot(0, lambda: self.open_path(files[0]))
+
+    def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if not self._confirm_discard():
+            event.ignore()
+            return
+        self.teardown()
+        super().closeEvent(event)
+
+    def teardown(self) -> None:
+        """Stop background work and detach from the session (the window is going away)."""
+        if self._torn_down:
+            return
+        self._torn_down = True
+        ctrl = self.controller
+        if ctrl is not None:
+            ctrl.cancel()
+            ctrl.runner.wait(20000)
+            ctrl.session.changed.disconnect(self._on_session_changed)
+            for sig, slot in ((ctrl.failed, self._on_failed), (ctrl.progress, self._on_progress),
+                              (ctrl.busyChanged, self._on_busy), (ctrl.textureChanged, self._on_texture),
+                              (ctrl.undo_stack.cleanChanged, self._update_title),
+                              (ctrl.undo_stack.indexChanged, self._update_actions),
+                              (ctrl.projectPathChanged, self._update_title),
+                              (ctrl.imageOpened, self._update_title)):
+                try:
+                    sig.disconnect(slot)
+                except (RuntimeError, TypeError):
+                    pass
+        for hook in self.teardown_hooks:
+            hook()
+        if self._install_task is not None:
+            self._install_task.cancel()
+        if self.mesh_view is not None:
+            self.mesh_view.close_plotter()
+
+    def sizeHint(self) -> QSize:  # noqa: N802 - Qt API
+        return QSize(1500, 900)

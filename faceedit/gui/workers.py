@@ -1,0 +1,94 @@
+"""Long work off the UI thread: a :class:`Task` runs ``fn(report, should_cancel)`` on the
+global QThreadPool and reports back through Qt signals (queued to the UI thread)."""
+
+from __future__ import annotations
+
+import threading
+import traceback
+from typing import Any, Callable
+
+from PySide6.QtCore import QObject, QRunnable, QThreadPool, Signal
+
+from faceedit.errors import Cancelled
+
+Report = Callable[[str, float], None]  # (message, fraction 0..1 or -1 when unknown)
+
+
+class TaskSignals(QObject):
+    progress = Signal(str, float)
+    finished = Signal(object)   # the result
+    failed = Signal(object)     # the exception (Cancelled when cancelled)
+
+
+class Task(QRunnable):
+    """One background job.  ``fn(report, should_cancel) -> result``; ``cancel()`` makes
+    ``should_cancel()`` return True (the engine then raises Cancelled).  Keep a reference to the
+    Task until ``finished`` or ``failed`` fired (``pool`` holds one for you)."""
+
+    def __init__(self, fn: Callable[[Report, Callable[[], bool]], Any], name: str = "task") -> None:
+        super().__init__()
+        self.setAutoDelete(False)
+        self.fn = fn
+        self.name = name
+        self.signals = TaskSignals()
+        self._cancel = threading.Event()
+        self.done = threading.Event()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+    def run(self) -> None:  # worker thread
+        try:
+            result = self.fn(self.signals.progress.emit, self._cancel.is_set)
+            if self._cancel.is_set():
+                raise Cancelled(f"{self.name} cancelled")
+        except BaseException as exc:  # noqa: BLE001 - every failure goes back to the UI thread
+            exc.__traceback_text__ = traceback.format_exc()
+            self.done.set()
+            self.signals.failed.emit(exc)
+            return
+        self.done.set()
+        self.signals.finished.emit(result)
+
+
+class TaskRunner:
+    """Starts Tasks on a thread pool and keeps them alive until they end."""
+
+    def __init__(self, pool: QThreadPool | None = None) -> None:
+        self.pool = pool or QThreadPool.globalInstance()
+        self._live: set[Task] = set()
+
+    def start(self, task: Task, on_done: Callable[[Any], None], on_failed: Callable[[BaseException], None],
+              on_progress: Callable[[str, float], None] | None = None) -> Task:
+        self._live.add(task)
+
+        def finished(result, task=task):
+            self._live.discard(task)
+            on_done(result)
+
+        def failed(exc, task=task):
+            self._live.discard(task)
+            on_failed(exc)
+
+        task.signals.finished.connect(finished)
+        task.signals.failed.connect(failed)
+        if on_progress is not None:
+            task.signals.progress.connect(on_progress)
+        self.pool.start(task)
+        return task
+
+    @property
+    def busy(self) -> bool:
+        return bool(self._live)
+
+    def cancel_all(self) -> None:
+        for t in list(self._live):
+            t.cancel()
+
+    def wait(self, timeout_ms: int = 30000) -> bool:
+        """Block until every task ended (for shutdown and tests)."""
+        return self.pool.waitForDone(timeout_ms)

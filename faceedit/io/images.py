@@ -1,0 +1,352 @@
+"""Reading and writing photos.
+
+``load_image(path)`` gives an upright ``(H, W, 3) uint8`` RGB array whatever the
+file holds, or raises :class:`~faceedit.errors.ImageError` with a message for the
+user.  What it does to the pixels, deliberately:
+
+* **EXIF orientation** (tag 0x0112, values 1-8) is applied, so the array is the
+  photo as a viewer shows it.  ``LoadedImage.exif_orientation`` keeps the tag.
+* **Grey** (``L``, 1-bit ``1``) is repeated into the three channels.
+* **Palette** (``P``) is expanded through its palette.
+* **Alpha** (``RGBA``, ``LA``, ``PA``, a palette or ``tRNS`` transparency) is
+  composited on **white**: ``out = a * rgb + (1 - a) * 255``.  A transparent
+  background then looks like paper, never like black, which would turn a cut-out
+  portrait's outline into a strong edge for the face detector.
+* **16 bits per sample** (PNG, TIFF) is decoded with OpenCV
+  (``cv2.IMREAD_UNCHANGED``: Pillow silently keeps only the high byte of 16-bit
+  RGB) and scaled, not truncated: ``v8 = round(v16 * 255 / 65535)``.
+* CMYK, YCbCr, LAB and HSV are converted to RGB by Pillow.  Multi-frame files
+  (GIF, TIFF) give their first frame.
+
+Refused with ImageError: a missing file, a folder, an empty file, a file whose
+content is not an image (whatever its name), a damaged or truncated image, an image
+smaller than ``MIN_SIDE`` px on a side (too small to hold a face), and an image of
+more than ``MAX_PIXELS`` pixels (a guard against decompression bombs, checked from
+the header before anything is decoded).
+
+``save_image(path, rgb)`` writes atomically: a temporary file in the same folder,
+then a rename, so a crash never leaves half an image under the final name.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import tempfile
+import warnings
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from faceedit.errors import ImageError
+
+#: smallest accepted width and height in px (the detector needs a face >= ~20 px)
+MIN_SIDE = 40
+#: largest accepted image, in pixels (100 megapixels, e.g. 12000 x 8333); bigger files are
+#: refused before decoding (decompression-bomb guard; 100 MP of RGB is 300 MB of memory)
+MAX_PIXELS = 100_000_000
+
+#: file extensions save_image writes, and the Pillow format used
+SAVE_FORMATS = {
+    ".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".bmp": "BMP",
+    ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP",
+}
+_IMAGE_SUFFIXES = set(SAVE_FORMATS) | {".gif", ".jp2", ".ppm", ".pgm", ".pbm", ".ico", ".heic", ".avif"}
+_EXIF_ORIENTATION = 0x0112
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedImage:
+    """A photo as loaded: upright 8-bit RGB pixels plus what the file held.
+
+    ``rgb``: ``(H, W, 3) uint8``, C-contiguous, after EXIF orientation.
+    ``mode``: the Pillow mode of the file (``"RGB"``, ``"L"``, ``"P"``, ``"RGBA"``,
+    ``"I;16"``, ``"CMYK"``...; 16-bit colour PNGs report ``"RGB"``/``"RGBA"`` with
+    ``bit_depth == 16``).  ``bit_depth``: bits per sample in the file (1, 2, 4, 8, 16).
+    ``had_alpha``: the file had transparency (composited on white).
+    ``exif_orientation``: the EXIF tag value (1 when absent), ``orientation_applied``:
+    whether the pixels were flipped/rotated for it.  ``stored_size``: ``(width, height)``
+    as stored in the file, before orientation.
+    """
+
+    rgb: np.ndarray
+    path: Path | None
+    format: str
+    mode: str
+    bit_depth: int
+    had_alpha: bool = False
+    exif_orientation: int = 1
+    orientation_applied: bool = False
+    stored_size: tuple[int, int] = field(default=(0, 0))
+
+    @property
+    def width(self) -> int:
+        return int(self.rgb.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.rgb.shape[0])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` in px of the upright image."""
+        return self.width, self.height
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_image(path: str | os.PathLike) -> LoadedImage:
+    """Read an image file -> :class:`LoadedImage` (upright ``(H, W, 3) uint8`` RGB).
+
+    Raises ImageError (missing, folder, empty, not an image, damaged, too small,
+    too large); see the module docstring for the conversions.
+    """
+    path = Path(path).expanduser()
+    _check_file(path)
+    with warnings.catch_warnings():
+        # our own MAX_PIXELS check replaces Pillow's bomb warning
+        warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        try:
+            im = Image.open(path)
+        except UnidentifiedImageError:
+            raise ImageError(_not_an_image(path)) from None
+        except Image.DecompressionBombError as exc:
+            raise ImageError(
+                f"{path} is larger than the {MAX_PIXELS / 1e6:.0f}-megapixel limit (a guard against "
+                f"decompression bombs): {exc}"
+            ) from None
+        except (OSError, SyntaxError, ValueError, EOFError) as exc:
+            raise ImageError(f"{path} could not be read as an image: {exc}") from None
+        with im:
+            fmt = im.format or "unknown"
+            _check_size(path, im.size)
+            depth = _bit_depth(path, im)
+            orientation = _orientation(path, im)
+            if depth > 8 and fmt in ("PNG", "TIFF"):
+                rgb, had_alpha = _decode_16bit(path, fmt)
+            else:
+                rgb, had_alpha = _decode_pillow(path, im, fmt)
+            mode, stored = im.mode, im.size
+    if rgb.shape[:2] != (stored[1], stored[0]):
+        raise ImageError(f"{path}: decoded {rgb.shape[1]}x{rgb.shape[0]} px but the header says "
+                         f"{stored[0]}x{stored[1]}; the file is damaged")
+    applied = orientation in range(2, 9)
+    if applied:
+        rgb = apply_exif_orientation(rgb, orientation)
+    return LoadedImage(
+        rgb=np.ascontiguousarray(rgb), path=path, format=fmt, mode=mode, bit_depth=depth,
+        had_alpha=had_alpha, exif_orientation=orientation, orientation_applied=applied,
+        stored_size=(int(stored[0]), int(stored[1])),
+    )
+
+
+def apply_exif_orientation(pixels: np.ndarray, orientation: int) -> np.ndarray:
+    """Turn ``pixels`` ``(H, W, ...)`` as stored into the upright view for an EXIF
+    orientation tag (1-8; other values leave it unchanged).  Returns a view."""
+    a = pixels
+    if orientation == 2:
+        return a[:, ::-1]  # mirrored left-right
+    if orientation == 3:
+        return a[::-1, ::-1]  # rotated 180
+    if orientation == 4:
+        return a[::-1]  # mirrored top-bottom
+    if orientation == 5:
+        return a.swapaxes(0, 1)  # transpose (mirror + rotate 270 CW)
+    if orientation == 6:
+        return np.rot90(a, -1)  # stored rotated 90 CCW: turn 90 clockwise
+    if orientation == 7:
+        return np.rot90(a, 2).swapaxes(0, 1)  # transverse (mirror + rotate 90 CW)
+    if orientation == 8:
+        return np.rot90(a, 1)  # stored rotated 90 CW: turn 90 counter-clockwise
+    return a
+
+
+def _check_file(path: Path) -> None:
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        raise ImageError(f"{path}: no such file") from None
+    except PermissionError:
+        raise ImageError(f"{path}: permission denied") from None
+    except OSError as exc:
+        raise ImageError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if path.is_dir():
+        raise ImageError(f"{path} is a folder, not an image file")
+    if st.st_size == 0:
+        raise ImageError(f"{path} is empty (0 bytes), not an image")
+    if not os.access(path, os.R_OK):
+        raise ImageError(f"{path}: permission denied")
+
+
+def _not_an_image(path: Path) -> str:
+    msg = f"{path} is not an image FaceEdit can read (its content is not a known image format"
+    if path.suffix.lower() in _IMAGE_SUFFIXES:
+        msg += f", although its name ends in {path.suffix}"
+    return msg + ")"
+
+
+def _check_size(path: Path, size: tuple[int, int]) -> None:
+    w, h = int(size[0]), int(size[1])
+    if w * h > MAX_PIXELS:
+        raise ImageError(
+            f"{path} is {w}x{h} px ({w * h / 1e6:.0f} megapixels), more than the "
+            f"{MAX_PIXELS / 1e6:.0f}-megapixel limit (a guard against decompression bombs); "
+            "downscale it first"
+        )
+    if min(w, h) < MIN_SIDE:
+        raise ImageError(
+            f"{path} is only {w}x{h} px, too small to hold a face: FaceEdit needs at least "
+            f"{MIN_SIDE}x{MIN_SIDE} px"
+        )
+
+
+def _bit_depth(path: Path, im: Image.Image) -> int:
+    """Bits per sample in the file (PNG from its IHDR chunk, TIFF from BitsPerSample)."""
+    if im.format == "PNG":
+        with open(path, "rb") as f:
+            head = f.read(26)
+        if len(head) == 26 and head[12:16] == b"IHDR":
+            return int(head[24])
+    if im.format == "TIFF":
+        bits = getattr(im, "tag_v2", {}).get(258)
+        if bits:
+            return int(max(bits) if isinstance(bits, tuple) else bits)
+    if im.mode.startswith("I;16"):
+        return 16
+    if im.mode == "1":
+        return 1
+    if im.mode in ("I", "F"):
+        return 32
+    return 8
+
+
+def _orientation(path: Path, im: Image.Image) -> int:
+    try:
+        value = im.getexif().get(_EXIF_ORIENTATION, 1)
+        return int(value) if isinstance(value, int) else 1
+    except (OSError, SyntaxError, ValueError, EOFError, zlib.error, TypeError) as exc:
+        raise ImageError(f"{path} is a damaged {im.format} file ({exc})") from None
+
+
+def _decode_pillow(path: Path, im: Image.Image, fmt: str) -> tuple[np.ndarray, bool]:
+    """8-bit (or less) pixels through Pillow -> ``((H,W,3) uint8, had_alpha)``."""
+    try:
+        im.load()
+    except (OSError, SyntaxError, ValueError, EOFError, zlib.error, MemoryError) as exc:
+        raise ImageError(f"{path} is a damaged or truncated {fmt} file ({exc})") from None
+    mode = im.mode
+    if mode in ("I", "F") or mode.startswith("I;"):
+        raise ImageError(
+            f"{path} holds {mode!r} samples ({'floating point' if mode == 'F' else 'wide integer'}), "
+            "which FaceEdit does not read; save it as an 8- or 16-bit PNG or a JPEG"
+        )
+    has_alpha = mode in ("RGBA", "RGBa", "LA", "La", "PA") or "transparency" in im.info
+    try:
+        if has_alpha:
+            rgba = np.asarray(im.convert("RGBA"))
+            return _composite_on_white(rgba[..., :3], rgba[..., 3], 255), True
+        return np.asarray(im.convert("RGB")), False
+    except (OSError, ValueError) as exc:
+        raise ImageError(f"{path}: cannot convert its {mode!r} pixels to RGB ({exc})") from None
+
+
+def _decode_16bit(path: Path, fmt: str) -> tuple[np.ndarray, bool]:
+    """16-bit PNG/TIFF through OpenCV, scaled to 8 bits -> ``((H,W,3) uint8, had_alpha)``."""
+    import cv2
+
+    buf = np.fromfile(str(path), dtype=np.uint8)
+    a = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)  # keeps 16 bits; ignores EXIF orientation
+    if a is None:
+        raise ImageError(f"{path} is a damaged or truncated 16-bit {fmt} file")
+    peak = float(np.iinfo(a.dtype).max) if a.dtype.kind == "u" else 1.0
+    if a.ndim == 2:
+        a = a[:, :, None]
+    channels = a.shape[2]
+    if channels == 1:
+        rgb, alpha = np.repeat(a, 3, axis=2), None
+    elif channels == 2:  # grey + alpha
+        rgb, alpha = np.repeat(a[:, :, :1], 3, axis=2), a[:, :, 1]
+    elif channels == 3:
+        rgb, alpha = a[:, :, ::-1], None
+    elif channels == 4:
+        rgb, alpha = a[:, :, 2::-1], a[:, :, 3]
+    else:
+        raise ImageError(f"{path} has {channels} channels; FaceEdit reads grey, RGB and RGBA")
+    if alpha is not None:
+        return _composite_on_white(rgb, alpha, peak), True
+    return _to_uint8(rgb.astype(np.float64) * (255.0 / peak)), False
+
+
+def _composite_on_white(rgb: np.ndarray, alpha: np.ndarray, peak: float) -> np.ndarray:
+    """``rgb (H,W,3)`` and ``alpha (H,W)``, both in ``[0, peak]`` -> ``(H,W,3) uint8`` on white."""
+    a = alpha.astype(np.float64)[:, :, None] / peak
+    out = rgb.astype(np.float64) * (255.0 / peak) * a + 255.0 * (1.0 - a)
+    return _to_uint8(out)
+
+
+def _to_uint8(x: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------- saving
+
+
+def image_format_for(path: str | os.PathLike) -> str:
+    """The Pillow format ``save_image`` uses for ``path``'s extension; ImageError if none."""
+    suffix = Path(path).suffix.lower()
+    try:
+        return SAVE_FORMATS[suffix]
+    except KeyError:
+        known = ", ".join(sorted(SAVE_FORMATS))
+        raise ImageError(
+            f"{path}: cannot write images with extension {suffix or '(none)'!r}; use one of {known}"
+        ) from None
+
+
+def save_image(path: str | os.PathLike, rgb: np.ndarray, quality: int = 95) -> Path:
+    """Write ``rgb`` (``(H, W, 3)`` or grey ``(H, W)``, uint8) to ``path`` atomically.
+
+    The format follows the extension (``SAVE_FORMATS``); ``quality`` is for JPEG/WebP.
+    The folder must exist.  Raises ImageError for an unknown extension, a missing
+    folder, a wrong array, or a write failure (the old file, if any, is kept).
+    """
+    path = Path(path).expanduser()
+    fmt = image_format_for(path)
+    arr = np.asarray(rgb)
+    if arr.dtype != np.uint8 or not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] == 3)):
+        raise ImageError(
+            f"cannot save {path}: expected a (H, W, 3) or (H, W) uint8 array, got "
+            f"{arr.shape} {arr.dtype}"
+        )
+    if arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ImageError(f"cannot save {path}: the image is empty ({arr.shape})")
+    folder = path.parent
+    if not folder.is_dir():
+        raise ImageError(f"cannot save {path}: the folder {folder} does not exist")
+    options = {"quality": int(quality)} if fmt in ("JPEG", "WEBP") else {}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            Image.fromarray(np.ascontiguousarray(arr)).save(f, format=fmt, **options)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise ImageError(f"cannot save {path}: {exc}") from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+@functools.cache
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

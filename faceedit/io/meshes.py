@@ -1,0 +1,254 @@
+"""Write fitted meshes: Wavefront OBJ (+ MTL + PNG texture), PLY (vertex colours), glTF binary (GLB).
+
+Every file is written atomically (a temporary file beside it, then a rename), so an
+interrupted export never leaves a half-written file under the final name.  Units are the
+model's (cm), axes +y up, +z toward the viewer.
+
+A mesh to export is an :class:`ExportMesh`: shared vertices and one or more :class:`MeshPart`
+(e.g. the textured skin and an untextured eyes/mouth interior).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from faceedit.errors import FaceEditError
+
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
+
+
+class MeshExportError(FaceEditError):
+    """A mesh cannot be written (unknown format, unwritable folder, inconsistent arrays)."""
+
+
+@dataclass
+class MeshPart:
+    """Triangles (F,3) ids into the shared vertices; optionally textured: ``uv`` (T,2) in [0,1]
+    (v up), ``triangle_uvs`` (F,3) ids into ``uv`` and ``texture`` (H,W,3) uint8 (row 0 at v = 1).
+    ``color`` (3,) uint8 is used when there is no texture."""
+
+    name: str
+    triangles: np.ndarray
+    uv: np.ndarray | None = None
+    triangle_uvs: np.ndarray | None = None
+    texture: np.ndarray | None = None
+    color: tuple[int, int, int] = (200, 170, 150)
+
+    @property
+    def textured(self) -> bool:
+        return self.texture is not None and self.uv is not None and self.triangle_uvs is not None
+
+
+@dataclass
+class ExportMesh:
+    """``vertices`` (N,3) cm shared by ``parts``."""
+
+    vertices: np.ndarray
+    parts: list[MeshPart] = field(default_factory=list)
+
+    def check(self) -> None:
+        """Raise MeshExportError when the arrays do not fit together."""
+        v = np.asarray(self.vertices)
+        if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+            raise MeshExportError(f"vertices must be a finite (N, 3) array, got {v.shape}")
+        if not self.parts:
+            raise MeshExportError("the mesh has no triangles to export")
+        for p in self.parts:
+            t = np.asarray(p.triangles)
+            if t.ndim != 2 or t.shape[1] != 3 or (t.size and (t.min() < 0 or t.max() >= len(v))):
+                raise MeshExportError(f"part {p.name!r}: triangles must be (F, 3) ids below {len(v)}")
+            if p.textured:
+                tu = np.asarray(p.triangle_uvs)
+                if tu.shape != t.shape or tu.min() < 0 or tu.max() >= len(p.uv):
+                    raise MeshExportError(f"part {p.name!r}: triangle_uvs must match the triangles and the uv array")
+                tex = np.asarray(p.texture)
+                if tex.ndim != 3 or tex.shape[2] != 3 or tex.dtype != np.uint8:
+                    raise MeshExportError(f"part {p.name!r}: the texture must be an (H, W, 3) uint8 image")
+
+
+# -- atomic writing -----------------------------------------------------------------------------
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise MeshExportError(f"cannot write to {path.parent}: {exc.strerror or exc}. Choose another folder.") from exc
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise MeshExportError(f"cannot write {path}: {exc.strerror or exc}. Choose another folder.") from exc
+        raise
+    return path
+
+
+def _png_bytes(rgb: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(rgb)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _rows(fmt: str, arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    if len(arr):
+        np.savetxt(buf, arr, fmt=fmt)
+    return buf.getvalue()
+
+
+# -- OBJ -------------------------------------------------------------------------------------
+def write_obj(path: str | Path, mesh: ExportMesh) -> list[Path]:
+    """Write ``path`` (.obj), ``<stem>.mtl`` and ``<stem>_<part>.png`` per textured part.
+
+    Vertex normals are written too (smooth shading in viewers).  Returns the paths written
+    (the OBJ last, so it never refers to files that do not exist yet).
+    """
+    from faceedit.render.texture import vertex_normals
+
+    mesh.check()
+    path = Path(path)
+    stem = path.stem
+    v = np.asarray(mesh.vertices, np.float64)
+    all_tris = np.concatenate([np.asarray(p.triangles, np.int64) for p in mesh.parts])
+    normals = vertex_normals(v, all_tris)
+    written: list[Path] = []
+    mtl = ["# FaceEdit materials"]
+    for p in mesh.parts:
+        mtl += ["", f"newmtl {p.name}", "Ka 1 1 1", "Ks 0 0 0", "illum 1"]
+        if p.textured:
+            tex_name = f"{stem}_{p.name}.png"
+            written.append(atomic_write_bytes(path.with_name(tex_name), _png_bytes(p.texture)))
+            mtl += ["Kd 1 1 1", f"map_Kd {tex_name}"]
+        else:
+            c = np.asarray(p.color, np.float64) / 255.0
+            mtl.append(f"Kd {c[0]:.4f} {c[1]:.4f} {c[2]:.4f}")
+    mtl_path = path.with_name(stem + ".mtl")
+    written.append(atomic_write_bytes(mtl_path, ("\n".join(mtl) + "\n").encode()))
+    out = [f"# FaceEdit mesh: {len(v)} vertices, {len(all_tris)} triangles, units cm, +y up\n".encode(),
+           f"mtllib {mtl_path.name}\n".encode(), b"o face\n",
+           _rows("v %.6f %.6f %.6f", v), _rows("vn %.5f %.5f %.5f", normals)]
+    uv_offset = 0
+    for p in mesh.parts:
+        tris = np.asarray(p.triangles, np.int64) + 1
+        out.append(f"g {p.name}\nusemtl {p.name}\n".encode())
+        if p.textured:
+            uv = np.asarray(p.uv, np.float64)
+            out.append(_rows("vt %.6f %.6f", uv))
+            tuv = np.asarray(p.triangle_uvs, np.int64) + 1 + uv_offset
+            uv_offset += len(uv)
+            face = np.stack([tris[:, 0], tuv[:, 0], tris[:, 0], tris[:, 1], tuv[:, 1], tris[:, 1],
+                             tris[:, 2], tuv[:, 2], tris[:, 2]], axis=1)
+            out.append(_rows("f %d/%d/%d %d/%d/%d %d/%d/%d", face))
+        else:
+            face = np.stack([tris[:, 0], tris[:, 0], tris[:, 1], tris[:, 1], tris[:, 2], tris[:, 2]], axis=1)
+            out.append(_rows("f %d//%d %d//%d %d//%d", face))
+    written.append(atomic_write_bytes(path, b"".join(out)))
+    return written
+
+
+# -- colours per vertex (PLY) --------------------------------------------------------------------
+def vertex_colors_of(mesh: ExportMesh) -> np.ndarray:
+    """Per-vertex colours (N,3) uint8: textured parts sample their texture at each vertex's UVs
+    (averaged over the corners that use the vertex), other parts use their colour."""
+    n = len(mesh.vertices)
+    acc = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    for p in mesh.parts:
+        tris = np.asarray(p.triangles, np.int64).ravel()
+        if p.textured:
+            tex = np.asarray(p.texture)
+            h, w = tex.shape[:2]
+            uv = np.asarray(p.uv, np.float64)[np.asarray(p.triangle_uvs, np.int64).ravel()]
+            cols = np.clip(np.rint(uv[:, 0] * w - 0.5), 0, w - 1).astype(np.int64)
+            rows = np.clip(np.rint((1.0 - uv[:, 1]) * h - 0.5), 0, h - 1).astype(np.int64)
+            c = tex[rows, cols].astype(np.float64)
+        else:
+            c = np.broadcast_to(np.asarray(p.color, np.float64), (len(tris), 3))
+        np.add.at(acc, tris, c)
+        np.add.at(cnt, tris, 1.0)
+    out = np.full((n, 3), 128, np.uint8)
+    used = cnt > 0
+    out[used] = np.clip(np.rint(acc[used] / cnt[used, None]), 0, 255).astype(np.uint8)
+    return out
+
+
+def write_ply(path: str | Path, mesh: ExportMesh) -> list[Path]:
+    """Binary little-endian PLY with float32 positions, uchar RGB colours and all triangles."""
+    mesh.check()
+    v = np.asarray(mesh.vertices, np.float32)
+    col = vertex_colors_of(mesh)
+    tris = np.concatenate([np.asarray(p.triangles, np.int32) for p in mesh.parts])
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment FaceEdit mesh, units cm, +y up\n"
+        f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+        f"element face {len(tris)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    vrec = np.zeros(len(v), dtype=[("p", "<f4", 3), ("c", "u1", 3)])
+    vrec["p"] = v
+    vrec["c"] = col
+    frec = np.zeros(len(tris), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    frec["n"] = 3
+    frec["i"] = tris
+    return [atomic_write_bytes(path, header + vrec.tobytes() + frec.tobytes())]
+
+
+# -- glTF --------------------------------------------------------------------------------------
+def write_glb(path: str | Path, mesh: ExportMesh) -> list[Path]:
+    """glTF 2.0 binary (.glb) with embedded textures, via trimesh (one primitive per part)."""
+    import trimesh
+    from PIL import Image
+
+    from faceedit.render.texture import unweld_uv
+
+    mesh.check()
+    v = np.asarray(mesh.vertices, np.float64)
+    scene = trimesh.Scene()
+    for p in mesh.parts:
+        tris = np.asarray(p.triangles, np.int64)
+        if p.textured:
+            vid, uvid, new_tris = unweld_uv(tris, np.asarray(p.triangle_uvs, np.int64))
+            material = trimesh.visual.material.PBRMaterial(
+                name=p.name, baseColorTexture=Image.fromarray(np.ascontiguousarray(p.texture)),
+                metallicFactor=0.0, roughnessFactor=0.9)
+            visual = trimesh.visual.TextureVisuals(uv=np.asarray(p.uv, np.float64)[uvid], material=material)
+            part = trimesh.Trimesh(vertices=v[vid], faces=new_tris, visual=visual, process=False)
+        else:
+            used, inverse = np.unique(tris, return_inverse=True)
+            material = trimesh.visual.material.PBRMaterial(
+                name=p.name, baseColorFactor=[*np.asarray(p.color, np.uint8).tolist(), 255],
+                metallicFactor=0.0, roughnessFactor=0.9)
+            part = trimesh.Trimesh(vertices=v[used], faces=inverse.reshape(-1, 3),
+                                   visual=trimesh.visual.TextureVisuals(material=material), process=False)
+        scene.add_geometry(part, node_name=p.name, geom_name=p.name)
+    data = scene.export(file_type="glb")
+    return [atomic_write_bytes(path, data)]
+
+
+def save_mesh(path: str | Path, mesh: ExportMesh) -> list[Path]:
+    """Write ``mesh`` in the format of ``path``'s suffix (.obj, .ply, .glb; .gltf is written as
+    GLB under a .glb name).  Returns the files written."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        return write_obj(path, mesh)
+    if suffix == ".ply":
+        return write_ply(path, mesh)
+    if suffix in (".glb", ".gltf"):
+        return write_glb(path.with_suffix(".glb"), mesh)
+    raise MeshExportError(f"cannot export a mesh as {suffix or 'a file without suffix'}: "
+                          f"use one of {', '.join(MESH_SUFFIXES)}")

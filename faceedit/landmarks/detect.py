@@ -1,0 +1,356 @@
+"""Faces and their 68 landmarks with dlib: HOG frontal face detector + 68-point
+shape predictor (``face_recognition_models``).  No Qt.
+
+Coordinates are image px of the array given (origin top-left, y down).
+Landmarks use pixel *centres* (pixel ``(i, j)`` is the point ``x = j, y = i``);
+boxes ``(x0, y0, x1, y1)`` use pixel *edges* (``x1 - x0`` is the width) and may
+reach outside the image.
+
+How faces are searched (``detect_faces``):
+
+1. Photos whose longest side exceeds ``DETECT_MAX_SIDE`` are searched on a copy
+   downscaled to that size (INTER_AREA); boxes are mapped back to the original.
+   Measured on 55 HELEN faces upscaled 4x (~4096 px): detection on the full image
+   takes 2.8 s, on the 1024 px copy 0.17 s, with the same faces found.
+2. The detector runs at upsample level 0; only when it finds nothing, at level 1,
+   and at level 2 only when the searched image's longest side is at most
+   ``UPSAMPLE2_MAX_SIDE`` (a 640 px image at level 2 takes 0.7 s).  Upsampling
+   makes false faces more likely (on the einstein fixture level 1 finds a false face
+   with a higher score than the real one, which level 0 finds), so a level that
+   found something is never followed by a higher one.
+3. Faces are sorted by detector score, highest first.
+4. The shape predictor then runs at full resolution, on a crop around each box,
+   resampled so the box is at least ``PREDICT_MIN_BOX`` px wide: dlib returns
+   whole-pixel positions, and on small faces that rounding costs accuracy
+   (measured on 54 HELEN faces shrunk to 80 px boxes: normalized error 0.0283 at
+   native size, 0.0265 on the 200 px resampled crop; on large faces full resolution
+   and a downscaled copy give the same 0.0257, so large crops are never shrunk).
+
+The dlib models are loaded once per process (``load_models``); the detector is
+not thread-safe, so its calls are serialized with a lock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from faceedit.errors import ImageError, ModelError, NoFaceError
+
+#: longest side (px) of the copy the detector searches; larger photos are downscaled
+DETECT_MAX_SIDE = 1024
+#: upsample level 2 is tried only on images whose longest side is at most this (px)
+UPSAMPLE2_MAX_SIDE = 640
+#: highest upsample level accepted from callers (level 3 on 1024 px is ~8k x 8k)
+MAX_UPSAMPLE = 3
+#: the predictor sees each face box at least this wide (px), resampling the crop up
+PREDICT_MIN_BOX = 200
+#: crop margin around a box for the predictor, as a fraction of the box size
+PREDICT_MARGIN = 0.6
+#: a detected face matches a given box when their intersection-over-union is at least this
+MATCH_IOU = 0.3
+#: the frontal detector's scanning window (px): the smallest face found at level 0
+HOG_WINDOW = 80
+
+Box = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class Face:
+    """One face: ``box`` ``(x0, y0, x1, y1)`` px (edges), detector ``score`` (higher is
+    more face-like; NaN when the box was given, not detected), ``landmarks`` ``(68, 2)
+    float64`` px (pixel centres), the ``upsample`` level it was found at (None when
+    given), and ``source``: ``"detector"`` or ``"box"`` (predictor run in a given box)."""
+
+    box: Box
+    score: float
+    landmarks: np.ndarray
+    upsample: int | None = 0
+    source: str = "detector"
+
+    @property
+    def width(self) -> float:
+        return self.box[2] - self.box[0]
+
+    @property
+    def height(self) -> float:
+        return self.box[3] - self.box[1]
+
+
+@dataclass(frozen=True, eq=False)
+class Detection(Face):
+    """The face ``detect_landmarks`` chose, plus how it was found.
+
+    ``faces``: every face the detector found at the level that ended the search,
+    best score first (the chosen one is among them unless ``source == "box"``);
+    ``image_size`` / ``detect_size``: ``(width, height)`` of the image and of the copy
+    searched; ``upsample_tried``: the levels run, in order.
+    """
+
+    faces: tuple[Face, ...] = ()
+    image_size: tuple[int, int] = (0, 0)
+    detect_size: tuple[int, int] = (0, 0)
+    upsample_tried: tuple[int, ...] = ()
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def face(self) -> Face:
+        """The chosen face as a plain :class:`Face`."""
+        return Face(self.box, self.score, self.landmarks, self.upsample, self.source)
+
+
+# --------------------------------------------------------------------------- models
+
+_load_lock = threading.Lock()
+_detect_lock = threading.Lock()
+_models: tuple | None = None
+
+
+def load_models():
+    """``(detector, predictor)``: dlib's frontal face detector and the 68-point shape
+    predictor, loaded on first call and cached.  Raises ModelError when missing."""
+    global _models
+    with _load_lock:
+        if _models is None:
+            _models = _load_models()
+        return _models
+
+
+def _load_models():
+    try:
+        import dlib
+    except ImportError:
+        raise ModelError("dlib is not installed; install it with `pip install dlib-bin`") from None
+    try:
+        import face_recognition_models
+    except ImportError:
+        raise ModelError(
+            "the 68-point landmark model is not installed; install it with "
+            "`pip install face-recognition-models`"
+        ) from None
+    location = face_recognition_models.pose_predictor_model_location()
+    try:
+        predictor = dlib.shape_predictor(location)
+    except RuntimeError as exc:
+        raise ModelError(f"the 68-point landmark model {location} cannot be loaded ({exc}); "
+                         "reinstall face-recognition-models") from None
+    return dlib.get_frontal_face_detector(), predictor
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def detect_faces(rgb: np.ndarray, upsample: int | None = None) -> list[Face]:
+    """All faces in ``rgb`` ``(H, W, 3) uint8``, best score first, each with 68 landmarks.
+
+    ``upsample=None`` runs the automatic ladder (0, then 1, then 2 for small images,
+    stopping at the first level that finds a face); an int runs that level only.
+    Returns an empty list when no face is found (``detect_landmarks`` raises instead).
+    """
+    faces, _, _, _ = _search(rgb, upsample, None)
+    return list(faces)
+
+
+def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | None = None) -> Detection:
+    """The best face in ``rgb`` ``(H, W, 3) uint8`` -> :class:`Detection` (a Face).
+
+    Without ``box``: the face with the highest detector score.  With ``box``
+    ``(x0, y0, x1, y1)`` px (e.g. ``face_box_from_landmarks(annotated_points)``): the
+    detected face that overlaps it most (IoU >= ``MATCH_IOU``; the upsample ladder goes
+    on while none does), else the predictor is run inside ``box`` itself
+    (``source == "box"``).  Several faces are not an error: all are in ``.faces``.
+
+    Raises NoFaceError (saying the image size and the levels tried) when no face is
+    found and no box is given; ImageError for an array that is not an RGB image.
+    """
+    rgb = _check_rgb(rgb)
+    h, w = rgb.shape[:2]
+    if box is not None:
+        box = _check_box(box)
+    faces, tried, detect_size, chosen = _search(rgb, upsample, box)
+    common = dict(faces=tuple(faces), image_size=(w, h), detect_size=detect_size, upsample_tried=tried)
+    if chosen is not None:
+        f = faces[chosen]
+        return Detection(f.box, f.score, f.landmarks, f.upsample, f.source, **common)
+    if box is not None:
+        points = predict_landmarks(rgb, box)
+        return Detection(box, math.nan, points, None, "box", **common)
+    raise NoFaceError(_no_face_message(w, h, detect_size, tried))
+
+
+def predict_landmarks(rgb: np.ndarray, box: Box) -> np.ndarray:
+    """Run the 68-point shape predictor in ``box`` ``(x0, y0, x1, y1)`` px (edges, the
+    detector's convention: a square from about the eyebrows to the chin) -> ``(68, 2)
+    float64`` px.  Raises NoFaceError when the box lies outside the image."""
+    rgb = _check_rgb(rgb)
+    box = _check_box(box)
+    _, predictor = load_models()
+    return _predict(predictor, rgb, box)
+
+
+def face_box_from_landmarks(points: np.ndarray) -> Box:
+    """A detector-style box ``(x0, y0, x1, y1)`` px for 68 landmarks ``(68, 2)`` px.
+
+    The detector's boxes are squares; measured on 326 HELEN and fixture faces
+    against the bounding box (w x h) of their annotated points, the median box is
+    ``1.05 * sqrt(w * h)`` wide, centred on the points' box horizontally and
+    ``0.085 * h`` above its centre.  Use it as ``box=`` for ``detect_landmarks``.
+    """
+    p = np.asarray(points, np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.isfinite(p).all():
+        raise ValueError(f"expected finite (N, 2) points, got {p.shape}")
+    x0, y0 = p.min(axis=0)
+    x1, y1 = p.max(axis=0)
+    w, h = x1 - x0, y1 - y0
+    side = 1.05 * math.sqrt(max(w, 1.0) * max(h, 1.0))
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2 - 0.085 * h
+    return (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
+
+
+def box_iou(a: Box, b: Box) -> float:
+    """Intersection over union of two boxes ``(x0, y0, x1, y1)`` (0 when disjoint)."""
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+# --------------------------------------------------------------------------- internals
+
+
+def _search(rgb, upsample, box):
+    """Run the detector ladder -> ``(faces best first, levels tried, detect_size, chosen)``;
+    ``chosen`` indexes ``faces`` (best score, or best match for ``box``), or None."""
+    rgb = _check_rgb(rgb)
+    detector, predictor = load_models()
+    small, sx, sy = _detection_copy(rgb)
+    detect_size = (small.shape[1], small.shape[0])
+    if upsample is None:
+        levels = [0, 1] + ([2] if max(small.shape[:2]) <= UPSAMPLE2_MAX_SIDE else [])
+    else:
+        if isinstance(upsample, bool) or not isinstance(upsample, (int, np.integer)) \
+                or not 0 <= upsample <= MAX_UPSAMPLE:
+            raise ValueError(f"upsample must be an integer 0-{MAX_UPSAMPLE}, got {upsample!r}")
+        levels = [int(upsample)]
+    tried: list[int] = []
+    found: list[tuple[Box, float, int]] = []
+    for level in levels:
+        tried.append(level)
+        with _detect_lock:
+            rects, scores, _ = detector.run(small, level, 0.0)
+        if not rects:
+            continue
+        found = sorted(
+            (((r.left() / sx, r.top() / sy, (r.right() + 1) / sx, (r.bottom() + 1) / sy), float(s), level)
+             for r, s in zip(rects, scores)),
+            key=lambda t: -t[1],
+        )
+        if box is None or max(box_iou(b, box) for b, _, _ in found) >= MATCH_IOU:
+            break
+    faces = [Face(b, s, _predict(predictor, rgb, b), lvl) for b, s, lvl in found]
+    chosen = None
+    if faces:
+        if box is None:
+            chosen = 0
+        else:
+            ious = [box_iou(f.box, box) for f in faces]
+            k = int(np.argmax(ious))
+            chosen = k if ious[k] >= MATCH_IOU else None
+    return faces, tuple(tried), detect_size, chosen
+
+
+def _detection_copy(rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``rgb`` downscaled so its longest side is at most DETECT_MAX_SIDE -> (copy, sx, sy),
+    with ``copy_px = original_px * s`` along each axis."""
+    h, w = rgb.shape[:2]
+    longest = max(h, w)
+    if longest <= DETECT_MAX_SIDE:
+        return rgb, 1.0, 1.0
+    import cv2
+
+    s = DETECT_MAX_SIDE / longest
+    nw, nh = max(1, round(w * s)), max(1, round(h * s))
+    small = cv2.resize(rgb, (nw, nh), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(small), nw / w, nh / h
+
+
+def _predict(predictor, rgb: np.ndarray, box: Box) -> np.ndarray:
+    """Shape predictor on a crop around ``box`` (resampled so the box is at least
+    PREDICT_MIN_BOX px wide) -> ``(68, 2) float64`` px in ``rgb``'s coordinates."""
+    import dlib
+
+    h, w = rgb.shape[:2]
+    x0, y0, x1, y1 = box
+    bw, bh = x1 - x0, y1 - y0
+    m = PREDICT_MARGIN * max(bw, bh)
+    cx0, cy0 = max(0, math.floor(x0 - m)), max(0, math.floor(y0 - m))
+    cx1, cy1 = min(w, math.ceil(x1 + m)), min(h, math.ceil(y1 + m))
+    if cx1 - cx0 < 2 or cy1 - cy0 < 2 or x1 <= 0 or y1 <= 0 or x0 >= w or y0 >= h:
+        raise NoFaceError(f"the face box ({x0:.0f}, {y0:.0f}, {x1:.0f}, {y1:.0f}) lies outside "
+                          f"the {w}x{h} image")
+    crop = rgb[cy0:cy1, cx0:cx1]
+    s = max(1.0, PREDICT_MIN_BOX / min(bw, bh))
+    if s > 1.0:
+        import cv2
+
+        cw, ch = round((cx1 - cx0) * s), round((cy1 - cy0) * s)
+        crop = cv2.resize(crop, (cw, ch), interpolation=cv2.INTER_LINEAR)
+        sx, sy = cw / (cx1 - cx0), ch / (cy1 - cy0)
+    else:
+        sx = sy = 1.0
+    crop = np.ascontiguousarray(crop)
+    rect = dlib.rectangle(
+        round((x0 - cx0) * sx), round((y0 - cy0) * sy),
+        round((x1 - cx0) * sx) - 1, round((y1 - cy0) * sy) - 1,
+    )
+    shape = predictor(crop, rect)
+    p = np.array([(shape.part(i).x, shape.part(i).y) for i in range(shape.num_parts)], np.float64)
+    if sx != 1.0 or sy != 1.0:
+        p[:, 0] = (p[:, 0] + 0.5) / sx - 0.5
+        p[:, 1] = (p[:, 1] + 0.5) / sy - 0.5
+    p[:, 0] += cx0
+    p[:, 1] += cy0
+    return p
+
+
+def _check_rgb(rgb) -> np.ndarray:
+    a = np.asarray(rgb)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+        raise ImageError(f"expected an RGB image as a (H, W, 3) uint8 array, got {a.shape} {a.dtype} "
+                         "(load photos with faceedit.io.load_image)")
+    if min(a.shape[:2]) < 8:
+        raise ImageError(f"the image is only {a.shape[1]}x{a.shape[0]} px, too small to hold a face")
+    return np.ascontiguousarray(a)
+
+
+def _check_box(box) -> Box:
+    try:
+        b = tuple(float(v) for v in box)
+    except (TypeError, ValueError):
+        raise ValueError(f"a face box is four numbers (x0, y0, x1, y1), got {box!r}") from None
+    if len(b) != 4 or not all(math.isfinite(v) for v in b) or b[2] - b[0] < 2 or b[3] - b[1] < 2:
+        raise ValueError(f"a face box is four finite numbers (x0, y0, x1, y1) with x1 > x0 and "
+                         f"y1 > y0 (at least 2 px apart), got {box!r}")
+    return b  # type: ignore[return-value]
+
+
+def _no_face_message(w: int, h: int, detect_size: tuple[int, int], tried: tuple[int, ...]) -> str:
+    names = [str(t) for t in tried]
+    levels = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+    scale = detect_size[0] / w
+    searched = "" if detect_size == (w, h) else f" (searched on a {detect_size[0]}x{detect_size[1]} copy)"
+    smallest = HOG_WINDOW / (2 ** max(tried)) / scale  # the detector's window at the last level
+    return (
+        f"no face found in the {w}x{h} image{searched}: the dlib HOG face detector ran at "
+        f"upsample level{'s' if len(tried) > 1 else ''} {levels}; it finds faces that look roughly "
+        f"toward the camera (turned less than about 30 degrees) and are at least about "
+        f"{smallest:.0f} px wide. Try a frontal, well-lit photo where the face is "
+        "larger, or load landmarks from a .pts or .json file"
+    )

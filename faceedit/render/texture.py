@@ -1,0 +1,339 @@
+"""Project the photo onto the fitted mesh: a UV texture (or per-vertex colours) and what the photo saw.
+
+No Qt.  Camera: the weak perspective of ``faceedit.fit``: a model point v (cm) lands at
+``s * P R v + t`` px with ``P = [[1,0,0],[0,-1,0]]``; its depth toward the viewer is
+``s * (R v)_z`` px (larger = nearer).  Pixel centres are at integer coordinates.
+
+UV space: the ICT model's UVs are tiled along u (tile k covers ``k <= u < k+1``: 0 face and
+eyeballs, 1 head/neck and sockets, 2 gums, 3 teeth, ...).  A :class:`ProjectedTexture` covers a
+run of consecutive tiles side by side; texel row 0 is ``v = 1`` (image convention of OBJ/glTF).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+
+def camera_points(vertices: np.ndarray, pose) -> tuple[np.ndarray, np.ndarray]:
+    """Model points (N,3) cm -> (image points (N,2) px, depth (N,) px, larger is nearer)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    r = np.asarray(pose.rotation, dtype=np.float64)
+    cam = v @ r.T
+    s = float(pose.scale)
+    t = np.asarray(pose.translation, dtype=np.float64).reshape(2)
+    xy = np.empty((v.shape[0], 2))
+    xy[:, 0] = s * cam[:, 0] + t[0]
+    xy[:, 1] = -s * cam[:, 1] + t[1]
+    return xy, s * cam[:, 2]
+
+
+def face_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unnormalised triangle normals (F,3) (outward for the ICT winding)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    a, b, c = v[triangles[:, 0]], v[triangles[:, 1]], v[triangles[:, 2]]
+    return np.cross(b - a, c - a)
+
+
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Area-weighted unit vertex normals (N,3) float32; vertices in no triangle get (0,0,1)."""
+    v = np.asarray(vertices, dtype=np.float32)
+    fn = np.cross(v[triangles[:, 1]] - v[triangles[:, 0]], v[triangles[:, 2]] - v[triangles[:, 0]])
+    n = np.zeros((v.shape[0], 3), dtype=np.float32)
+    for k in range(3):
+        for d in range(3):
+            n[:, d] += np.bincount(triangles[:, k], weights=fn[:, d], minlength=v.shape[0]).astype(np.float32)
+    length = np.linalg.norm(n, axis=1)
+    empty = length < 1e-12
+    n[empty] = (0.0, 0.0, 1.0)
+    length[empty] = 1.0
+    n /= length[:, None]
+    if out is not None:
+        out[...] = n
+        return out
+    return n
+
+
+def rasterize(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, int],
+              depth: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scan-convert 2-D triangles onto a pixel grid (pixel centres at integer coordinates).
+
+    ``points`` (V,2) px (x, y), ``triangles`` (F,3) ids into them, ``shape`` (H, W),
+    ``depth`` (V,) (larger is nearer; None: triangles are assumed not to overlap).
+    Returns ``tri`` (H,W) int32 triangle index or -1, ``bary`` (H,W,3) float32 barycentric
+    weights of the three corners and ``zbuf`` (H,W) float64 (-inf where empty).
+
+    The triangles are painted with OpenCV (1/16 px precision) far to near, so where they
+    overlap the nearest wins (painter's order by mean depth: exact for the small triangles
+    of a face mesh).
+    """
+    import cv2
+
+    h, w = int(shape[0]), int(shape[1])
+    pts = np.asarray(points, dtype=np.float64)
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if tris.shape[0] >= (1 << 24) - 1:
+        raise ValueError("too many triangles to rasterize (at most 2**24 - 2)")
+    ids_img = np.zeros((h, w, 3), np.uint8)
+    p = pts[tris]  # F,3,2
+    e1 = p[:, 1] - p[:, 0]
+    e2 = p[:, 2] - p[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    lo, hi = p.min(1), p.max(1)
+    ok = (np.abs(det) > 1e-12) & (hi[:, 0] >= -0.5) & (hi[:, 1] >= -0.5) & (lo[:, 0] <= w - 0.5) & (lo[:, 1] <= h - 0.5)
+    order = np.flatnonzero(ok)
+    if depth is not None and order.size:
+        z = np.asarray(depth, dtype=np.float64)[tris[order]].mean(1)
+        order = order[np.argsort(z, kind="stable")]
+    fixed = np.rint(p[order] * 16.0).clip(-(1 << 26), 1 << 26).astype(np.int32)
+    code = order + 1
+    colors = np.stack([code & 255, (code >> 8) & 255, (code >> 16) & 255], axis=1).tolist()
+    fill = cv2.fillConvexPoly
+    for poly, color in zip(fixed, colors):
+        fill(ids_img, poly, color, 8, 4)
+    code_img = ids_img[:, :, 0].astype(np.int32) | (ids_img[:, :, 1].astype(np.int32) << 8) | (
+        ids_img[:, :, 2].astype(np.int32) << 16)
+    tri_out = code_img - 1
+    bary_out = np.zeros((h, w, 3), dtype=np.float32)
+    zbuf = np.full((h, w), -np.inf)
+    yy, xx = np.nonzero(tri_out >= 0)
+    if yy.size:
+        t = tri_out[yy, xx]
+        dx = xx - p[t, 0, 0]
+        dy = yy - p[t, 0, 1]
+        inv = 1.0 / det[t]
+        b1 = np.clip((dx * e2[t, 1] - dy * e2[t, 0]) * inv, 0.0, 1.0)
+        b2 = np.clip((e1[t, 0] * dy - e1[t, 1] * dx) * inv, 0.0, 1.0)
+        over = b1 + b2
+        scale = np.where(over > 1.0, 1.0 / np.maximum(over, 1e-12), 1.0)
+        b1 *= scale
+        b2 *= scale
+        b0 = 1.0 - b1 - b2
+        bary_out[yy, xx, 0] = b0
+        bary_out[yy, xx, 1] = b1
+        bary_out[yy, xx, 2] = b2
+        if depth is not None:
+            tz = np.asarray(depth, dtype=np.float64)[tris[t]]
+            zbuf[yy, xx] = b0 * tz[:, 0] + b1 * tz[:, 1] + b2 * tz[:, 2]
+    return tri_out, bary_out, zbuf
+
+
+def depth_buffer(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Nearest depth per pixel (H,W) float64 of the projected triangles (-inf where empty)."""
+    return rasterize(xy, triangles, shape, depth)[2]
+
+
+def _visible_points(xy: np.ndarray, z: np.ndarray, zbuf: np.ndarray, tol: float) -> np.ndarray:
+    """Which points (M,) pass the depth test against ``zbuf`` (and fall inside the image)."""
+    h, w = zbuf.shape
+    xi = np.rint(xy[:, 0]).astype(np.int64)
+    yi = np.rint(xy[:, 1]).astype(np.int64)
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    out = np.zeros(xy.shape[0], dtype=bool)
+    ref = zbuf[yi[inside], xi[inside]]
+    out[inside] = z[inside] >= ref - tol
+    return out
+
+
+def _sample(photo: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Bilinear colours (M,3) uint8 of ``photo`` at points (M,2) px (clamped to the border)."""
+    import cv2
+
+    n = xy.shape[0]
+    if n == 0:
+        return np.zeros((0, 3), np.uint8)
+    width = 4096  # cv2.remap wants maps narrower and shorter than 32767
+    rows = -(-n // width)
+    mx = np.zeros(rows * width, np.float32)
+    my = np.zeros(rows * width, np.float32)
+    mx[:n] = xy[:, 0]
+    my[:n] = xy[:, 1]
+    out = cv2.remap(np.ascontiguousarray(photo), mx.reshape(rows, width), my.reshape(rows, width),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, 3)[:n]
+
+
+def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, pose,
+                  occluders: np.ndarray | None = None, tol_cm: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex photo colours -> (colors (N,3) uint8, visible (N,) bool).
+
+    A vertex is visible when it faces the camera, lies in the photo and no triangle of
+    ``occluders`` (F',3) (default ``triangles``) is nearer than ``tol_cm``; invisible ones get
+    the mean visible colour.
+    """
+    photo = np.asarray(photo)
+    xy, z = camera_points(vertices, pose)
+    occ = triangles if occluders is None else occluders
+    zbuf = depth_buffer(xy, z, occ, photo.shape[:2])
+    r = np.asarray(pose.rotation, dtype=np.float64)
+    facing = (vertex_normals(vertices, triangles) @ r.T)[:, 2] > 0
+    used = np.zeros(len(xy), bool)
+    used[np.unique(triangles)] = True
+    visible = facing & used & _visible_points(xy, z, zbuf, tol_cm * float(pose.scale))
+    colors = np.zeros((len(xy), 3), np.uint8)
+    colors[visible] = _sample(photo, xy[visible])
+    if visible.any():
+        colors[~visible] = colors[visible].mean(0).astype(np.uint8)
+    return colors, visible
+
+
+@dataclass
+class TextureLayout:
+    """Which mesh triangle and where in it each texel of a UV texture lies (depends only on the UVs,
+    so it is built once per model and reused for every fit).
+
+    ``triangles`` (F,3) vertex ids of the textured triangles; ``first``, ``count``: the run of UV
+    tiles the texture covers side by side; ``shape`` (H, W) = (tile_size, tile_size * count);
+    ``texel_index`` (M,) flat indices of the covered texels, ``texel_triangle`` (M,) their row in
+    ``triangles`` and ``texel_bary`` (M,3) float32 their barycentric weights.
+    """
+
+    triangles: np.ndarray
+    first: int
+    count: int
+    shape: tuple[int, int]
+    texel_index: np.ndarray
+    texel_triangle: np.ndarray
+    texel_bary: np.ndarray
+
+    @property
+    def texel_corners(self) -> np.ndarray:
+        """(M,3) vertex ids of each covered texel's triangle corners (cached)."""
+        c = self.__dict__.get("_corners")
+        if c is None:
+            c = self.__dict__["_corners"] = self.triangles[self.texel_triangle]
+        return c
+
+    @classmethod
+    def build(cls, triangles: np.ndarray, uv_coords: np.ndarray, triangle_uvs: np.ndarray,
+              first_tile: int = 0, tile_count: int = 2, tile_size: int = 512) -> "TextureLayout":
+        """Rasterize the UV layout of ``triangles`` (F,3) whose corners use ``triangle_uvs`` (F,3)
+        ids into ``uv_coords`` (T,2); triangles outside the tile run are left out."""
+        tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+        tuv = np.asarray(triangle_uvs, dtype=np.int64).reshape(-1, 3)
+        uv = np.asarray(uv_coords, dtype=np.float64)
+        th, tw = int(tile_size), int(tile_size) * int(tile_count)
+        tile = np.floor(uv[tuv][:, :, 0].mean(1)).astype(np.int64)
+        keep = (tile >= first_tile) & (tile < first_tile + tile_count)
+        tris, tuv = tris[keep], tuv[keep]
+        corner_uv = uv[tuv]  # F,3,2
+        tpts = np.empty((tris.shape[0] * 3, 2))
+        tpts[:, 0] = ((corner_uv[:, :, 0] - first_tile) / tile_count * tw - 0.5).reshape(-1)
+        tpts[:, 1] = ((1.0 - corner_uv[:, :, 1]) * th - 0.5).reshape(-1)
+        local = np.arange(tris.shape[0] * 3, dtype=np.int64).reshape(-1, 3)
+        tri_id, bary, _ = rasterize(tpts, local, (th, tw))
+        flat = tri_id.ravel()
+        idx = np.flatnonzero(flat >= 0)
+        return cls(triangles=tris, first=int(first_tile), count=int(tile_count), shape=(th, tw),
+                   texel_index=idx, texel_triangle=flat[idx].astype(np.int64),
+                   texel_bary=bary.reshape(-1, 3)[idx])
+
+    def strip_uv(self, uv: np.ndarray) -> np.ndarray:
+        """Model UVs (T,2) (tiled u) -> UVs (T,2) in [0,1] of this layout's texture image."""
+        uv = np.asarray(uv, dtype=np.float64)
+        out = uv.copy()
+        out[:, 0] = (uv[:, 0] - self.first) / self.count
+        return out
+
+
+@dataclass
+class ProjectedTexture:
+    """A UV texture made from the photo.
+
+    ``image`` (H, W, 3) uint8 with the layout's tiles side by side; ``visible`` (H, W) bool:
+    texels the photo saw; ``covered`` (H, W) bool: texels inside some triangle.  Texels the
+    photo did not see are filled from the nearest seen ones (so seams and hidden parts take
+    plausible colours).
+    """
+
+    image: np.ndarray
+    visible: np.ndarray
+    covered: np.ndarray
+    layout: TextureLayout
+
+    def strip_uv(self, uv: np.ndarray) -> np.ndarray:
+        return self.layout.strip_uv(uv)
+
+    @property
+    def visible_fraction(self) -> float:
+        """Share of covered texels the photo saw."""
+        c = int(self.covered.sum())
+        return float((self.visible & self.covered).sum()) / c if c else 0.0
+
+
+def project_texture(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
+                    occluders: np.ndarray | None = None, tol_cm: float = 0.3,
+                    fill: bool = True) -> ProjectedTexture:
+    """Project ``photo`` (H,W,3) uint8 onto the mesh ``vertices`` (N,3) cm seen with ``pose`` and
+    unwrap it into the UV texture described by ``layout``.
+
+    ``occluders`` (F',3): triangles that can hide others in the photo (default the layout's).
+    A texel is seen when its triangle faces the camera and nothing is nearer than ``tol_cm``.
+    """
+    photo = np.ascontiguousarray(photo)
+    tris = layout.triangles
+    th, tw = layout.shape
+    xy, z = camera_points(vertices, pose)
+    xy32 = xy.astype(np.float32)
+    z32 = z.astype(np.float32)
+    corners = layout.texel_corners  # M,3
+    b = layout.texel_bary
+    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
+    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
+    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
+    zbuf = depth_buffer(xy, z, occ, photo.shape[:2])
+    r = np.asarray(pose.rotation, dtype=np.float64)
+    facing_tri = (face_normals(vertices, tris) @ r.T)[:, 2] > 0
+    vis = facing_tri[layout.texel_triangle] & _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale))
+    image = np.zeros((th, tw, 3), np.uint8)
+    visible = np.zeros((th, tw), bool)
+    covered = np.zeros((th, tw), bool)
+    covered.reshape(-1)[layout.texel_index] = True
+    seen = layout.texel_index[vis]
+    image.reshape(-1, 3)[seen] = _sample(photo, txy[vis])
+    visible.reshape(-1)[seen] = True
+    if fill:
+        _fill_from_visible(image, visible)
+    return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout)
+
+
+def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) -> None:
+    """Fill texels not in ``visible`` in place with the colour of the nearest visible texel
+    (computed on a ``factor``-times smaller grid, then scaled up)."""
+    import cv2
+    from scipy import ndimage
+
+    if visible.all() or not visible.any():
+        if not visible.any():
+            image[...] = 128
+        return
+    h, w = visible.shape
+    sh, sw = max(1, h // factor), max(1, w // factor)
+    m = visible.astype(np.float32)
+    num = cv2.resize(image.astype(np.float32) * m[:, :, None], (sw, sh), interpolation=cv2.INTER_AREA)
+    den = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_AREA)
+    small_vis = den > 1e-3
+    small = np.zeros((sh, sw, 3), np.float32)
+    small[small_vis] = num[small_vis] / den[small_vis][:, None]
+    if not small_vis.all():
+        idx = ndimage.distance_transform_edt(~small_vis, return_distances=False, return_indices=True)
+        small = small[idx[0], idx[1]]
+    big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+    hole = ~visible
+    image[hole] = np.clip(big[hole], 0, 255).astype(np.uint8)
+
+
+def unweld_uv(triangles: np.ndarray, triangle_uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split vertices along UV seams so every point has one texture coordinate.
+
+    ``triangles`` (F,3) vertex ids, ``triangle_uvs`` (F,3) uv ids.  Returns ``vertex_ids`` (M,)
+    and ``uv_ids`` (M,) of the M distinct (vertex, uv) corners and ``new_triangles`` (F,3) ids
+    into them, so the split mesh is ``vertices[vertex_ids]`` with ``uv[uv_ids]``.
+    """
+    t = np.asarray(triangles, np.int64).ravel()
+    u = np.asarray(triangle_uvs, np.int64).ravel()
+    key = t * (int(u.max(initial=0)) + 1) + u
+    uniq, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    return t[first], u[first], inverse.reshape(-1, 3).astype(np.int64)
