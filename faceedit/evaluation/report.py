@@ -79,6 +79,10 @@ def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, ext
     yaw_sources: dict[str, int] = {}
     for r in evaluated:
         yaw_sources[r["yaw_source"]] = yaw_sources.get(r["yaw_source"], 0) + 1
+    detect_sources: dict[str, int] = {}
+    for r in evaluated:
+        src = r["rows"][DETECTOR].get("source", "detector")
+        detect_sources[src] = detect_sources.get(src, 0) + 1
     summary = {
         "dataset": str(dataset.root),
         "dataset_name": dataset.name,
@@ -92,6 +96,7 @@ def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, ext
         "bins": list(metrics.YAW_BIN_LABELS),
         "bin_counts": bin_counts,
         "yaw_sources": yaw_sources,
+        "detection_sources": detect_sources,
         "rows_order": rows,
         "rows": out_rows,
     }
@@ -158,7 +163,9 @@ def report_markdown(summary: dict) -> str:
         f"primary metric: `{summary['primary_metric']}`",
         "- errors: mean over images of Eq. 8-9, the mean point distance divided by the annotation's "
         "outer-eye-corner distance (iBUG 36-45)",
-        "- landmarks: dlib on the box of the annotated points; every fit uses the detected points",
+        "- landmarks: dlib on the box of the annotated points; every fit uses the detected points ("
+        + ", ".join(f"{v} by {k}" for k, v in summary.get("detection_sources", {}).items())
+        + "; 'box' = no detected face matched the box, the shape predictor ran in the box itself)",
         "- yaw bins: " + ", ".join(f"{k}: {v} images" for k, v in summary["yaw_sources"].items())
         + " (the yaw of an image comes from pose.json if present, else the adaptive fit's yaw)",
         "- fit time: wall time of the fit call only (detection excluded)",
