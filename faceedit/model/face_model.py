@@ -57,7 +57,6 @@ class FaceModel:
       uv_coords (T,2) float32, UDIM-style tiles: u in [k, k+1) on tile k (ICT: face and eyes 0,
       back of the head 1, gums and tongue 2, teeth 3, lacrimal fluid 4-5, eyelashes 6), v in [0,1];
       triangle_uvs (F,3) int32 ids into uv_coords;
-      triangle_regions (F,) int16 material/geometry group id, region_names for those ids;
       landmark_vertices (68,) int64 iBUG-order vertex ids;
       jawline_right / jawline_left (8,), *_extended (17,) vertex ids (ICT README lists);
       vertex_masks {name: (N,) bool} (face, narrow_face, head_neck, eyes, mouth_interior, teeth, ...);

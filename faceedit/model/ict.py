@@ -301,14 +301,13 @@ class _RandomAccess:
                     self.sizes[info.filename] = info.compress_size
 
     def _collect_dir(self) -> None:
-        # the usual layouts first, so pointing at a big folder does not walk all of it
-        for cand in (NEUTRAL, f"FaceXModel/{NEUTRAL}"):
-            if (self.path / cand).is_file():
-                self._add_dir(PurePosixPath(cand).parent)
+        # shallowest first, at most 3 folders down (ICT-FaceKit-master/FaceXModel/ is 2),
+        # so pointing at a big folder does not walk all of it
+        for depth in range(4):
+            hits = sorted(self.path.glob("*/" * depth + NEUTRAL))
+            if hits:
+                self._add_dir(PurePosixPath(hits[0].relative_to(self.path).as_posix()).parent)
                 return
-        for p in sorted(self.path.rglob(NEUTRAL), key=lambda q: len(q.parts)):
-            self._add_dir(PurePosixPath(p.relative_to(self.path).as_posix()).parent)
-            return
 
     def _add_dir(self, rel: PurePosixPath) -> None:
         for p in (self.path / rel).iterdir():
@@ -582,7 +581,8 @@ def _read_random_access(path: Path, progress: Progress | None) -> FaceModel:
             asm.add(name, data, parts)
             if progress:
                 progress(done, total, name)
-        return asm.build(index, str(path.resolve()))
+        origin = (path / folder) if path.is_dir() else path  # a folder: the one holding the files
+        return asm.build(index, str(origin.resolve()))
     finally:
         src.close()
 
