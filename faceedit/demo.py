@@ -1,6 +1,6 @@
 """The demo photo: scikit-image's ``astronaut`` (Eileen Collins, NASA portrait,
 public domain), for trying FaceEdit without a photo of one's own
-(``faceedit landmarks demo``, ``faceedit demo``).
+(``faceedit landmarks demo``).
 
 It is written once as a PNG into the user cache, ``$XDG_CACHE_HOME/faceedit``
 (default ``~/.cache/faceedit``), atomically, so a path can be handed to anything

@@ -366,3 +366,32 @@ def test_save_refuses_bad_input(tmp_path, name, array):
 def test_save_into_a_missing_folder(tmp_path):
     with pytest.raises(ImageError, match="does not exist"):
         save_image(tmp_path / "no" / "such" / "out.png", np.zeros((50, 50, 3), np.uint8))
+
+
+def _insert_png_chunk(data: bytes, kind: bytes, body: bytes) -> bytes:
+    """``data`` (a PNG) with a chunk added right after IHDR."""
+    end_of_ihdr = 8 + 4 + 4 + 13 + 4
+    chunk = struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+    return data[:end_of_ihdr] + chunk + data[end_of_ihdr:]
+
+
+def test_16bit_png_with_exif_orientation(tmp_path):
+    """The OpenCV 16-bit path must apply the EXIF orientation once (OpenCV itself ignores it)."""
+    upright = pil_rgb(fixture_jpg("takeo"))
+    src = tmp_path / "plain16.png"
+    assert cv2.imwrite(str(src), _to16(STORED[6](upright))[:, :, ::-1])
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    path = tmp_path / "rotated16.png"
+    path.write_bytes(_insert_png_chunk(src.read_bytes(), b"eXIf", exif.tobytes()))
+    img = load_image(path)
+    assert img.bit_depth == 16 and img.exif_orientation == 6 and img.orientation_applied
+    np.testing.assert_array_equal(img.rgb, upright)
+
+
+def test_16bit_pgm(tmp_path):
+    grey = np.asarray(Image.open(shared_path("data", "yale", "subject04.sad.png")))
+    path = tmp_path / "g16.pgm"
+    assert cv2.imwrite(str(path), _to16(grey))
+    img = load_image(path)
+    np.testing.assert_array_equal(img.rgb[:, :, 1], grey)

@@ -219,6 +219,8 @@ def _bit_depth(path: Path, im: Image.Image) -> int:
         return 16
     if im.mode == "1":
         return 1
+    if im.mode == "I" and im.format == "PPM":
+        return 16
     if im.mode in ("I", "F"):
         return 32
     return 8
@@ -239,6 +241,10 @@ def _decode_pillow(path: Path, im: Image.Image, fmt: str) -> tuple[np.ndarray, b
     except (OSError, SyntaxError, ValueError, EOFError, zlib.error, MemoryError) as exc:
         raise ImageError(f"{path} is a damaged or truncated {fmt} file ({exc})") from None
     mode = im.mode
+    if mode.startswith("I;16") or (mode == "I" and fmt == "PPM"):
+        # 16-bit grey not read through OpenCV (JPEG 2000, PGM: Pillow gives PGM as "I" scaled to 0-65535)
+        grey = np.asarray(im).astype(np.float64) * (255.0 / 65535.0)
+        return np.repeat(_to_uint8(grey)[:, :, None], 3, axis=2), False
     if mode in ("I", "F") or mode.startswith("I;"):
         raise ImageError(
             f"{path} holds {mode!r} samples ({'floating point' if mode == 'F' else 'wide integer'}), "

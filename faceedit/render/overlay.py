@@ -167,7 +167,7 @@ def landmark_overlay(rgb: np.ndarray, landmarks: np.ndarray, box=None, other_box
         draw_box(canvas, box, BOX_COLOR, thickness, label)
     if lines:
         for name, idx in IBUG_GROUPS.items():
-            draw_polyline(canvas, pts[list(idx)], GROUP_COLORS[name], max(1, thickness // 2 or 1),
+            draw_polyline(canvas, pts[list(idx)], GROUP_COLORS[name], max(1, thickness // 2),
                           closed=name in IBUG_CLOSED_GROUPS)
     draw_points(canvas, pts, point_colors(68), radius)
     if numbers:
