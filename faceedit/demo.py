@@ -9,23 +9,17 @@ that wants a file.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from faceedit.errors import ImageError
+from faceedit.paths import cache_dir
 
 DEMO_FILENAME = "demo-astronaut.png"
 DEMO_CREDIT = "Eileen Collins, NASA astronaut portrait (public domain, NASA), via scikit-image"
 #: what `faceedit landmarks IMAGE` (and other commands) accept for the demo photo
 DEMO_NAME = "demo"
-
-
-def cache_dir() -> Path:
-    """The user's FaceEdit cache folder: ``$XDG_CACHE_HOME/faceedit`` (default ``~/.cache/faceedit``)."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "faceedit"
 
 
 def demo_image_path() -> Path:

@@ -20,6 +20,12 @@ def config_dir() -> Path:
     return Path(base) / "faceedit"
 
 
+def cache_dir() -> Path:
+    """The user's FaceEdit cache folder: ``$XDG_CACHE_HOME/faceedit`` (default ``~/.cache/faceedit``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "faceedit"
+
+
 def compiled_model_path() -> Path:
     """Path of the compiled face model: ``$FACEEDIT_MODEL`` if set, else ``data_dir()/ict-facekit.npz``."""
     env = os.environ.get(MODEL_ENV)

@@ -18,18 +18,12 @@ from faceedit.errors import ModelError
 from faceedit.model.face_model import FaceModel
 from faceedit.model.ict import Progress, read_ict
 from faceedit.model.store import save_model
-from faceedit.paths import compiled_model_path
+from faceedit.paths import cache_dir, compiled_model_path
 
 UPSTREAM_REPO = "https://github.com/ICT-VGL/ICT-FaceKit"
 UPSTREAM_URL = UPSTREAM_REPO + "/archive/refs/heads/master.zip"
 ARCHIVE_NAME = "ICT-FaceKit-master.zip"
 _CHUNK = 1 << 20
-
-
-def cache_dir() -> Path:
-    """FaceEdit's download cache: ``$XDG_CACHE_HOME/faceedit`` (default ``~/.cache/faceedit``)."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "faceedit"
 
 
 def _manual_hint() -> str:
