@@ -8,17 +8,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("FACEEDIT_SHARED", ROOT.parent / "shared"))
-MODEL_ARCHIVE = SHARED / "models" / "ict-facekit.tar.xz"
-
-
-def shared_path(*parts: str) -> Path:
-    """A path under ../shared that must exist (the test fails, not skips, when it does not)."""
-    p = SHARED.joinpath(*parts)
-    if not p.exists():
-        pytest.fail(f"test data missing: {p} (the tests need ../shared beside the checkout)")
-    return p
+from datapaths import MODEL_ARCHIVE, ROOT, SHARED, shared_path  # noqa: F401  (re-exported)
 
 
 @pytest.fixture(scope="session")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import shared_path
+from datapaths import shared_path
 from faceedit.evaluation import metrics
 from faceedit.evaluation.dataset import DatasetError, load_dataset
 

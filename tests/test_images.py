@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image, ImageOps
 
-from conftest import shared_path
+from datapaths import shared_path
 from faceedit.errors import ImageError
 from faceedit.io.images import MAX_PIXELS, MIN_SIDE, load_image, save_image
 

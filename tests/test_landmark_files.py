@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import shared_path
+from datapaths import shared_path
 from faceedit.errors import LandmarkFileError
 from faceedit.io.landmark_files import (
     JSON_FORMAT, JSON_VERSION, format_pts, parse_pts, read_landmarks, write_landmarks,

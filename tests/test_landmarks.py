@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import ROOT, shared_path
+from datapaths import ROOT, shared_path
 from faceedit.cli import main
 from faceedit.errors import ImageError, NoFaceError
 from faceedit.io import load_image, read_landmarks

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import shared_path
+from datapaths import shared_path
 from faceedit.cli import main as cli_main
 from faceedit.errors import ModelError, ModelNotInstalledError
 from faceedit.model import load_model, save_model

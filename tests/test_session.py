@@ -1,0 +1,285 @@
+"""The editor document (faceedit.session): edits, observers, fit cache and project files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from datapaths import shared_path
+from faceedit import session as S
+from faceedit.session import ProjectFileError, Session, load_project, save_project
+
+
+@pytest.fixture(scope="module")
+def photo():
+    path = shared_path("data", "fixtures", "einstein.jpg")
+    return path, np.asarray(Image.open(path).convert("RGB")).copy()
+
+
+@pytest.fixture(scope="module")
+def landmarks():
+    from faceedit.io.landmark_files import read_landmarks
+
+    return read_landmarks(shared_path("data", "fixtures", "einstein.pts"))
+
+
+@pytest.fixture(scope="module")
+def fit(model, landmarks):
+    from faceedit.fit import fit_face
+
+    return fit_face(model, landmarks, "adaptive")
+
+
+def new_session(model, photo, landmarks, fit=None):
+    s = Session(model.expression_names)
+    s.set_image(photo[1], photo[0])
+    s.set_detected(landmarks)
+    if fit is not None:
+        s.set_fit(fit)
+    return s
+
+
+def test_event_calls_each_observer_once_and_disconnects():
+    ev = S.Event()
+    got = []
+
+    def a(*x):
+        got.append(("a", x))
+
+    ev.connect(a)
+    ev.connect(a)
+    ev.connect(lambda *x: got.append(("b", x)))
+    ev.emit(1, 2)
+    assert got == [("a", (1, 2)), ("b", (1, 2))]
+    ev.disconnect(a)
+    ev.disconnect(a)  # twice is harmless
+    ev.emit(3)
+    assert got[-1] == ("b", (3,)) and len(got) == 3
+
+
+def test_edits_emit_their_kind_and_keep_shapes(model, photo, landmarks):
+    s = Session(model.expression_names)
+    events = []
+    s.changed.connect(lambda kind, detail: events.append((kind, detail)))
+    s.set_image(photo[1], photo[0])
+    assert events[-1] == (S.IMAGE, None) and s.landmarks is None
+    rev = s.input_revision
+    s.set_detected(landmarks)
+    assert s.landmarks.shape == (68, 2) and s.landmarks is not s.detected
+    assert s.input_revision > rev
+    s.move_landmark(8, (10.0, 20.0))
+    assert events[-1] == (S.LANDMARKS, (8,))
+    np.testing.assert_array_equal(s.landmarks[8], [10.0, 20.0])
+    np.testing.assert_allclose(s.detected, landmarks)  # the detection is the reset target
+    # a new detection moves only the unlocked landmarks
+    locked = np.zeros(68, bool)
+    locked[8] = True
+    s.set_locked(locked)
+    assert events[-1] == (S.LOCKS, None)
+    s.set_detected(landmarks + 1.0)
+    np.testing.assert_array_equal(s.landmarks[8], [10.0, 20.0])
+    np.testing.assert_allclose(s.landmarks[9], landmarks[9] + 1.0)
+    with pytest.raises(ValueError, match="68, 2"):
+        s.set_landmarks(np.zeros((67, 2)))
+    with pytest.raises(ValueError, match="non-finite"):
+        s.set_landmarks(np.full((68, 2), np.nan))
+    with pytest.raises(ValueError, match="unknown fit method"):
+        s.set_method("magic")
+    with pytest.raises(KeyError):
+        s.set_weight("notAShape", 0.5)
+    with pytest.raises(ValueError, match="uint8"):
+        s.set_image(np.zeros((4, 4), np.uint8))
+
+
+def test_expression_is_the_fit_with_the_user_overrides(model, photo, landmarks, fit):
+    s = new_session(model, photo, landmarks, fit)
+    np.testing.assert_allclose(s.expression(), fit.expression)
+    k = s.expression_names.index("jawOpen")
+    s.set_weight("jawOpen", 1.7)  # clipped to [0, 1]
+    assert s.overrides == {"jawOpen": 1.0}
+    e = s.expression()
+    assert e[k] == 1.0
+    np.testing.assert_allclose(np.delete(e, k), np.delete(fit.expression, k))
+    assert s.weight("jawOpen") == 1.0
+    s.set_weight("jawOpen", None)  # back to the fit
+    assert s.weight("jawOpen") == pytest.approx(fit.expression[k])
+    s.set_overrides({"mouthSmile_L": 0.25, "eyeBlink_R": -1})
+    assert s.overrides == {"mouthSmile_L": 0.25, "eyeBlink_R": 0.0}
+
+
+def test_fit_cache_remembers_fits_per_input(model, photo, landmarks, fit):
+    s = new_session(model, photo, landmarks, fit)
+    assert s.cached_fit() is fit
+    s.move_landmark(3, s.landmarks[3] + 5)
+    assert s.cached_fit() is None
+    s.move_landmark(3, landmarks[3])
+    assert s.cached_fit() is fit  # same inputs again
+    s.set_method("fixed")
+    assert s.cached_fit() is None
+    s.set_image(photo[1], photo[0])
+    assert s.cached_fit(landmarks, "adaptive") is None  # a new photo forgets
+
+
+def test_project_round_trip_with_embedded_photo(model, photo, landmarks, fit, tmp_path):
+    s = new_session(model, photo, landmarks, fit)
+    s.move_landmark(40, s.landmarks[40] + (1.5, -2.0))
+    s.set_locked(np.isin(np.arange(68), [0, 8, 16]))
+    s.set_weight("browInnerUp_L", 0.3)
+    path = save_project(s, tmp_path / "one")  # the suffix is added
+    assert path.name == "one.faceedit"
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        assert set(z.namelist()) == {"project.json", "photo.png"}
+    assert manifest["format"] == "faceedit-project" and manifest["version"] == S.PROJECT_VERSION
+    assert manifest["locked"] == [0, 8, 16]
+    assert manifest["image"]["sha256"] and manifest["image"]["embedded"] == "photo.png"
+    # the embedded copy is enough: the project opens after the photo is gone
+    moved = tmp_path / "elsewhere" / "one.faceedit"
+    moved.parent.mkdir()
+    shutil.move(path, moved)
+    s2, info = load_project(moved, model.expression_names, image_loader=lambda p: pytest.fail("read the photo file"))
+    assert info.image_embedded and info.warnings == []
+    np.testing.assert_array_equal(s2.image, s.image)
+    np.testing.assert_allclose(s2.landmarks, s.landmarks)
+    np.testing.assert_allclose(s2.detected, s.detected)
+    np.testing.assert_array_equal(s2.locked, s.locked)
+    assert s2.overrides == s.overrides and s2.method == s.method
+    np.testing.assert_allclose(s2.fit.identity, fit.identity)
+    np.testing.assert_allclose(s2.fit.pose.rotation, fit.pose.rotation)
+    assert len(s2.fit.rounds) == len(fit.rounds)
+    np.testing.assert_allclose(s2.expression(), s.expression())
+
+
+def test_project_referring_to_the_photo(model, photo, landmarks, tmp_path):
+    folder = tmp_path / "work"
+    folder.mkdir()
+    img = folder / "face.jpg"
+    shutil.copy(photo[0], img)
+    s = Session(model.expression_names)
+    s.set_image(photo[1], img)
+    s.set_detected(landmarks)
+    path = save_project(s, folder / "face.faceedit", embed_image=False)
+    with zipfile.ZipFile(path) as z:
+        assert z.namelist() == ["project.json"]
+    # moving the folder keeps the relative reference working
+    shutil.move(folder, tmp_path / "moved")
+    s2, info = load_project(tmp_path / "moved" / "face.faceedit", model.expression_names)
+    np.testing.assert_array_equal(s2.image, photo[1])
+    assert not info.image_embedded and s2.fit is None
+    # a changed photo is a warning, a missing one a clear error
+    Image.fromarray(photo[1][::-1].copy()).save(tmp_path / "moved" / "face.jpg", format="JPEG")
+    _, info = load_project(tmp_path / "moved" / "face.faceedit", model.expression_names)
+    assert any("changed since the project was saved" in w for w in info.warnings)
+    (tmp_path / "moved" / "face.jpg").unlink()
+    with pytest.raises(ProjectFileError, match="not embedded and was not found.*Put the photo back"):
+        load_project(tmp_path / "moved" / "face.faceedit", model.expression_names)
+
+
+def _write_manifest(path, manifest, extra=None):
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("project.json", json.dumps(manifest) if not isinstance(manifest, str) else manifest)
+        for k, v in (extra or {}).items():
+            z.writestr(k, v)
+
+
+def test_damaged_foreign_and_future_files_give_messages_not_crashes(model, tmp_path, photo, landmarks):
+    names = model.expression_names
+    cases = {}
+    cases["missing"] = tmp_path / "nope.faceedit"
+    (tmp_path / "text.faceedit").write_text("hello")
+    cases["text"] = tmp_path / "text.faceedit"
+    _write_manifest(tmp_path / "future.faceedit", {"format": "faceedit-project", "version": 7})
+    cases["future"] = tmp_path / "future.faceedit"
+    _write_manifest(tmp_path / "other.faceedit", {"format": "something-else", "version": 1})
+    cases["other"] = tmp_path / "other.faceedit"
+    with zipfile.ZipFile(tmp_path / "nomanifest.faceedit", "w") as z:
+        z.writestr("readme.txt", "x")
+    cases["nomanifest"] = tmp_path / "nomanifest.faceedit"
+    _write_manifest(tmp_path / "json.faceedit", "{not json")
+    cases["json"] = tmp_path / "json.faceedit"
+    _write_manifest(tmp_path / "shape.faceedit", {"format": "faceedit-project", "version": 1, "landmarks": [[0, 1]] * 5})
+    cases["shape"] = tmp_path / "shape.faceedit"
+    _write_manifest(tmp_path / "png.faceedit", {"format": "faceedit-project", "version": 1,
+                                                 "image": {"embedded": "photo.png"}}, {"photo.png": b"garbage"})
+    cases["png"] = tmp_path / "png.faceedit"
+    # a valid project cut in half
+    s = new_session(model, photo, landmarks)
+    good = save_project(s, tmp_path / "good.faceedit")
+    data = good.read_bytes()
+    (tmp_path / "cut.faceedit").write_bytes(data[: len(data) // 2])
+    cases["cut"] = tmp_path / "cut.faceedit"
+    expect = {"missing": "does not exist", "text": "not a FaceEdit project", "future": "newer FaceEdit",
+              "other": "not a FaceEdit project", "nomanifest": "no project.json", "json": "damaged",
+              "shape": "damaged", "png": "cannot be decoded", "cut": "not a FaceEdit project or is damaged"}
+    for key, path in cases.items():
+        with pytest.raises(ProjectFileError) as info:
+            load_project(path, names)
+        assert expect[key] in str(info.value), (key, str(info.value))
+        assert str(path.name) in str(info.value)
+
+
+def test_older_versions_are_migrated_or_refused(model, photo, landmarks, tmp_path, monkeypatch):
+    s = new_session(model, photo, landmarks)
+    path = save_project(s, tmp_path / "v1.faceedit")
+    monkeypatch.setattr(S, "PROJECT_VERSION", 2)  # pretend FaceEdit moved on to version 2
+    monkeypatch.setattr(S, "_MIGRATIONS", {})
+    with pytest.raises(ProjectFileError, match="old project format version 1.*cannot read"):
+        load_project(path, model.expression_names)
+
+    def v1_to_v2(m):
+        m = dict(m, version=2)
+        m["method"] = "fixed"  # a visible effect of the migration
+        return m
+
+    monkeypatch.setattr(S, "_MIGRATIONS", {1: v1_to_v2})
+    s2, info = load_project(path, model.expression_names)
+    assert info.version == 2 and s2.method == "fixed"
+
+
+def test_unreadable_fit_and_unknown_weights_are_warnings(model, photo, landmarks, fit, tmp_path):
+    s = new_session(model, photo, landmarks, fit)
+    path = save_project(s, tmp_path / "w.faceedit")
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    manifest["fit"] = {"method": "adaptive"}  # a fit with most of it missing
+    manifest["weights"] = {"jawOpen": 0.5, "wiggleEars": 1.0}
+    _write_manifest(path, manifest, {"photo.png": png})
+    s2, info = load_project(path, model.expression_names)
+    assert s2.fit is None and s2.overrides == {"jawOpen": 0.5}
+    assert any("fit could not be read" in w for w in info.warnings)
+    assert any("wiggleEars" in w for w in info.warnings)
+
+
+def test_save_is_atomic(model, photo, landmarks, tmp_path, monkeypatch):
+    s = new_session(model, photo, landmarks)
+    path = save_project(s, tmp_path / "a.faceedit")
+    before = path.read_bytes()
+    s.move_landmark(0, (1.0, 1.0))
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(S, "_encode_png", boom)
+    with pytest.raises(OSError, match="disk full"):
+        save_project(s, path)
+    assert path.read_bytes() == before  # the old project is intact
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.faceedit"]  # no temporary left
+
+
+def test_assign_takes_over_another_session(model, photo, landmarks, fit):
+    a = new_session(model, photo, landmarks, fit)
+    a.set_weight("jawOpen", 0.2)
+    b = Session(model.expression_names)
+    kinds = []
+    b.changed.connect(lambda k, d: kinds.append(k))
+    b.assign(a)
+    assert kinds[0] == S.IMAGE and set(kinds) == {S.IMAGE, S.LANDMARKS, S.LOCKS, S.METHOD, S.FIT, S.EXPRESSION}
+    assert b.fit is fit and b.cached_fit() is fit and b.overrides == {"jawOpen": 0.2}
+    b.move_landmark(0, (0.0, 0.0))
+    assert a.landmarks[0, 0] != 0.0 or landmarks[0, 0] == 0.0  # copies, not shared arrays
