@@ -30,9 +30,7 @@ then a rename, so a crash never leaves half an image under the final name.
 
 from __future__ import annotations
 
-import functools
 import os
-import tempfile
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -42,6 +40,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from faceedit.errors import ImageError
+from faceedit.io.atomic import atomic_write
 
 #: smallest accepted width and height in px (the detector needs a face >= ~20 px)
 MIN_SIDE = 40
@@ -334,25 +333,9 @@ def save_image(path: str | os.PathLike, rgb: np.ndarray, quality: int = 95) -> P
     if not folder.is_dir():
         raise ImageError(f"cannot save {path}: the folder {folder} does not exist")
     options = {"quality": int(quality)} if fmt in ("JPEG", "WEBP") else {}
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with atomic_write(path, "wb") as f:
             Image.fromarray(np.ascontiguousarray(arr)).save(f, format=fmt, **options)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         raise ImageError(f"cannot save {path}: {exc}") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
-
-
-@functools.cache
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask

@@ -38,12 +38,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from faceedit.errors import LandmarkFileError
+from faceedit.io.atomic import atomic_write
 
 N_POINTS = 68
 JSON_FORMAT = "faceedit-landmarks"
@@ -298,19 +298,8 @@ def _write_atomic(path: Path, text: str) -> None:
     folder = path.parent
     if not folder.is_dir():
         raise LandmarkFileError(f"cannot write {path}: the folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+        with atomic_write(path, "w") as f:
             f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        mask = os.umask(0o022)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         raise LandmarkFileError(f"cannot write {path}: {exc}") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -42,6 +42,7 @@ from typing import Sequence
 import numpy as np
 
 from faceedit.errors import ModelError
+from faceedit.io.atomic import atomic_write
 from faceedit.model.face_model import LinearBasis
 
 FORMAT = "faceedit-multilinear"
@@ -385,16 +386,8 @@ class MultilinearModel:
             arrays["mean"] = self.mean
         if self.landmark_vertices is not None:
             arrays["landmark_vertices"] = self.landmark_vertices
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(path, "wb") as f:
+            np.savez(f, **arrays)
         return path
 
     @classmethod

@@ -10,8 +10,6 @@ and ``meta``, the UTF-8 bytes of a JSON object ``{"format": "faceedit-model",
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -20,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from faceedit.errors import ModelError, ModelNotInstalledError
+from faceedit.io.atomic import atomic_write
 from faceedit.model.face_model import FaceModel
 from faceedit.paths import MODEL_ENV, compiled_model_path
 
@@ -52,17 +51,8 @@ def save_model(model: FaceModel, path: str | Path) -> Path:
     arrays = {k: getattr(model, k) for k in _ARRAYS}
     arrays.update({"mask_" + k: v for k, v in model.vertex_masks.items()})
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it 0600; the model is not secret
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "wb") as f:
+        np.savez(f, **arrays)
     return path
 
 
