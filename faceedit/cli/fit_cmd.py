@@ -82,7 +82,7 @@ def detect(rgb: np.ndarray) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from faceedit.fit import fit_face
+    from faceedit.fit import fit_face, prepare
     from faceedit.fit.export import draw_overlay, write_json, write_mesh
     from faceedit.model import load_model
 
@@ -93,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         rgb = load_rgb(args.image)
         landmarks = detect(rgb)
+    prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose
     print(f"{args.image}: method {result.method}, yaw {p.yaw:.1f}, pitch {p.pitch:.1f}, roll {p.roll:.1f} deg, "
@@ -105,14 +106,24 @@ def run(args: argparse.Namespace) -> int:
     if args.mesh:
         write_mesh(args.mesh, model, result)
     if args.overlay:
-        from PIL import Image
-
         if rgb is None:
             rgb = load_rgb(args.image)
-        out = draw_overlay(rgb, model, result)
-        try:
-            args.overlay.parent.mkdir(parents=True, exist_ok=True)
-            Image.fromarray(out).save(args.overlay)
-        except (OSError, ValueError) as exc:
-            raise FaceEditError(f"cannot write the overlay {args.overlay}: {exc}") from None
+        save_rgb(args.overlay, draw_overlay(rgb, model, result))
     return 0
+
+
+def save_rgb(path: Path, rgb: np.ndarray) -> None:
+    try:
+        from faceedit.io.images import save_image
+    except ImportError:
+        save_image = None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if save_image is not None:
+        save_image(path, rgb)
+        return
+    from PIL import Image
+
+    try:
+        Image.fromarray(rgb).save(path)
+    except (OSError, ValueError) as exc:
+        raise FaceEditError(f"cannot write the overlay {path}: {exc}") from None

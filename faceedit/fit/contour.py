@@ -37,6 +37,12 @@ CANDIDATE_MAX_Y = 4.5
 # mouth corners are at |x| = 2.5, the lower lip at y = -4.4, the chin landmark at y = -7.6)
 CENTER_X = 3.0
 CENTER_MIN_Y = -5.5
+# ... and not more than JAW_MARGIN cm below the ICT jaw line seen from the front (the submental
+# and under-jaw surface below that faces the camera in frontal views, but 300-W puts the jaw on
+# the mandible's edge). Measured on the 330 HELEN test faces + 4 fixtures (annotated contour vs
+# adaptive fit, mean over iBUG 0-16 / outer-eye distance): no cut 0.0198, 0 cm 0.0204,
+# 0.5 cm 0.0189, 0.75 cm 0.0163, 1.0 cm 0.0163, 1.25 cm 0.0168.
+JAW_MARGIN = 1.0
 
 
 # -- candidate set --------------------------------------------------------------------------
@@ -63,14 +69,27 @@ def jaw_line_height(model, x: np.ndarray) -> np.ndarray:
     return np.interp(np.asarray(x, np.float64), pts[order, 0], pts[order, 1])
 
 
+def jaw_line_half_width(model, y: np.ndarray) -> np.ndarray:
+    """Half width |x| (n,) cm of the model's jaw line seen from the front at height y (n,) cm:
+    the mean of both sides' piecewise-linear |x|(y) through iBUG 0-8 and 8-16 (clamped)."""
+    pts = model.neutral[np.asarray(model.landmark_vertices[:17])].astype(np.float64)
+    out = np.zeros(np.shape(y))
+    for side in (pts[:9], pts[8:]):
+        order = np.argsort(side[:, 1], kind="stable")
+        out += np.interp(np.asarray(y, np.float64), side[order, 1], np.abs(side[order, 0]))
+    return out / 2.0
+
+
 def contour_region(model, region: str = "narrow_face", max_y: float = CANDIDATE_MAX_Y,
                    center_x: float = CENTER_X, center_min_y: float = CENTER_MIN_Y,
-                   jaw_margin: float | None = None) -> np.ndarray:
+                   jaw_margin: float | None = JAW_MARGIN, lateral_margin: float | None = None) -> np.ndarray:
     """Model vertex ids (sorted) of the face area that carries the contour: ``region`` vertices
     with neutral height y < ``max_y`` cm, except the central column ``|x| < center_x`` above
     ``y = center_min_y`` (nose and lips), and, when ``jaw_margin`` is given, except what lies
     more than ``jaw_margin`` cm below the jaw line seen from the front (:func:`jaw_line_height`:
-    the under-jaw and submental surface, the cheek behind the jaw).
+    the under-jaw and submental surface), and, when ``lateral_margin`` is given, except what lies
+    more than that many cm outside the jaw line sideways (:func:`jaw_line_half_width`: the cheek
+    behind the jaw toward the ear).
 
     The hull of all mesh vertices is the head/ear/neck outline, not the face contour that 300-W
     annotates; ``narrow_face`` spans the cheeks in front of the ears and the jaw down to just under
@@ -82,6 +101,8 @@ def contour_region(model, region: str = "narrow_face", max_y: float = CANDIDATE_
         mask &= ~((np.abs(model.neutral[:, 0]) < center_x) & (model.neutral[:, 1] > center_min_y))
         if jaw_margin is not None:
             mask &= model.neutral[:, 1] >= jaw_line_height(model, model.neutral[:, 0]) - jaw_margin
+        if lateral_margin is not None:
+            mask &= np.abs(model.neutral[:, 0]) <= jaw_line_half_width(model, model.neutral[:, 1]) + lateral_margin
     except KeyError:
         raise FitError(f"the model has no vertex region {region!r}") from None
     ids = np.flatnonzero(mask)
@@ -137,14 +158,17 @@ def silhouette_vertices(model, region_ids: np.ndarray, n_samples: int = 12, ring
 
 def contour_candidates(model, region: str = "narrow_face", max_y: float = CANDIDATE_MAX_Y,
                        center_x: float = CENTER_X, center_min_y: float = CENTER_MIN_Y,
-                       jaw_margin: float | None = None, rings: int = 2) -> CandidateSet:
+                       jaw_margin: float | None = JAW_MARGIN, lateral_margin: float | None = None,
+                       rings: int = 2) -> CandidateSet:
     """The contour candidates of Algorithm 1: :func:`silhouette_vertices` of :func:`contour_region`,
     with the triangles their normals need. Cached on the model."""
-    key = ("fit.contour_candidates", region, float(max_y), float(center_x), float(center_min_y), jaw_margin, int(rings))
+    key = ("fit.contour_candidates", region, float(max_y), float(center_x), float(center_min_y), jaw_margin,
+           lateral_margin, int(rings))
     cache = getattr(model, "_cache", None)
     if cache is not None and key in cache:
         return cache[key]
-    ids = silhouette_vertices(model, contour_region(model, region, max_y, center_x, center_min_y, jaw_margin), rings=rings)
+    ids = silhouette_vertices(model, contour_region(model, region, max_y, center_x, center_min_y, jaw_margin, lateral_margin),
+                               rings=rings)
     stencil = candidate_stencil(model.triangles, ids, model.n_vertices)
     if cache is not None:
         cache[key] = stencil
@@ -176,9 +200,8 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     v = np.asarray(vertices, np.float64)
     t = np.asarray(triangles, np.int64)
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])  # (F,3), |fn| = 2 area
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, t[:, k], fn)
+    idx = t.T.ravel()  # corner k of every face, k = 0, 1, 2
+    n = np.stack([np.bincount(idx, weights=np.tile(fn[:, j], 3), minlength=v.shape[0]) for j in range(3)], axis=1)
     norm = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
@@ -211,8 +234,10 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 def contour_normals(polyline: np.ndarray, center: np.ndarray | None = None) -> np.ndarray:
     """Outward unit normals (n,2) of the contour polyline (n,2) px at its points.
 
-    The tangent at a point is the central difference of its neighbours (one-sided at the two
-    ends). The iBUG contour runs from the subject's right temple (0) over the chin (8) to the
+    The tangent at point k is ``(p[k+1] - p[k-1]) + (p[k+2] - p[k-2])`` (indices clipped to the
+    ends), the central differences over one and two neighbours: on a side turned away the
+    annotated points crowd together and the wider chord keeps annotation noise from turning the
+    normal. The iBUG contour runs from the subject's right temple (0) over the chin (8) to the
     left temple (16), counter-clockwise on screen, so the outward normal of a tangent (tx, ty) in
     image axes (y down) is (-ty, tx) at any pose. Where the tangent vanishes (repeated points) the
     direction away from ``center`` (2,) (e.g. the centroid of the inner landmarks) is used;
@@ -221,10 +246,11 @@ def contour_normals(polyline: np.ndarray, center: np.ndarray | None = None) -> n
     pts = np.asarray(polyline, np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
         raise FitError("a contour needs at least 2 points")
-    tang = np.empty_like(pts)
-    tang[1:-1] = pts[2:] - pts[:-2]
-    tang[0] = pts[1] - pts[0]
-    tang[-1] = pts[-1] - pts[-2]
+    n = pts.shape[0]
+    k = np.arange(n)
+    tang = np.zeros_like(pts)
+    for step in (1, 2):
+        tang += pts[np.minimum(k + step, n - 1)] - pts[np.maximum(k - step, 0)]
     nrm = np.stack([-tang[:, 1], tang[:, 0]], axis=1)
     length = np.linalg.norm(nrm, axis=1)
     bad = length <= 1e-9 * max(1.0, float(np.abs(pts).max()))
@@ -262,13 +288,16 @@ def nearest_on_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return q[np.arange(p.shape[0]), np.argmin(d, axis=1)]
 
 
-def contact_points(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+def contact_points(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray,
+                   max_distance: float | None = None) -> np.ndarray:
     """Where the normal line of each landmark meets a convex polygon -> (n,2) px.
 
     ``points`` (n,2) landmarks, ``normals`` (n,2) unit outward normals, ``polygon`` (H,2) the hull.
     The line ``p + tau * n`` is intersected with every hull edge. A landmark inside the hull takes
     the outward hit (tau > 0); one outside takes the hit nearest to it (smallest |tau|, i.e. where
-    the inward line enters the hull); a line that misses the hull takes the nearest boundary point.
+    the inward line enters the hull); a line that misses the hull, or meets it farther than
+    ``max_distance`` px from the landmark (a normal turned across the face), takes the nearest
+    boundary point.
     """
     p = np.asarray(points, np.float64)
     n = np.asarray(normals, np.float64)
@@ -288,6 +317,8 @@ def contact_points(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray)
     best = np.argmin(key, axis=1)
     rows = np.arange(p.shape[0])
     found = np.isfinite(key[rows, best])
+    if max_distance is not None:
+        found &= np.abs(np.where(found, tau[rows, best], 0.0)) <= max_distance
     out = p + tau[rows, best][:, None] * n
     if not np.all(found):
         out[~found] = nearest_on_polygon(p[~found], a)

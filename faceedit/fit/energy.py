@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from faceedit.errors import FitError
-from faceedit.fit.camera import P, Pose, rot_x, rot_y, rot_z
+from faceedit.fit.camera import P, Pose, angles_from_rotation, nearest_rotation, rot_x, rot_y, rot_z
 from faceedit.model.face_model import LinearBasis
 
 N_POSE = 6
@@ -140,6 +140,12 @@ class LandmarkEnergy:
         self.shape_matrix = np.ascontiguousarray(rows.matrix.reshape(3 * n, -1))
         self.n_params = N_POSE + self.k_id + self.k_exp
         self._inv_d2 = 1.0 / self.size**2
+        # constants of value_and_grad
+        self._PR0 = P @ self.reference.rotation  # (2,3)
+        self._s0 = self.reference.scale
+        self._base = self.reference.translation - self.targets  # (n,2)
+        self._weighted = not np.all(self.weights == 1.0)
+        self._w2 = self.weights[:, None].copy()
 
     # -- parameter <-> pose ------------------------------------------------
     def pose(self, theta: np.ndarray) -> Pose:
@@ -156,12 +162,8 @@ class LandmarkEnergy:
         """theta for weights and a pose (default: the reference pose)."""
         theta = np.zeros(self.n_params)
         if pose is not None:
-            from faceedit.fit.camera import nearest_rotation
-
             Rl = nearest_rotation(self.reference.rotation.T @ pose.rotation)
             # local angles of Rl = Rx(a) Ry(b) Rz(c) (same decomposition as the AFLW angles)
-            from faceedit.fit.camera import angles_from_rotation
-
             yaw, pitch, roll = np.radians(angles_from_rotation(Rl))
             theta[0:3] = (pitch, yaw, roll)
             theta[3] = np.log(pose.scale / self.reference.scale)
@@ -186,47 +188,43 @@ class LandmarkEnergy:
 
     def value_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """E(theta) and its exact gradient (n_params,)."""
-        theta = np.asarray(theta, np.float64)
         a, b, c = float(theta[0]), float(theta[1]), float(theta[2])
         ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
-        Rx = np.array(((1.0, 0.0, 0.0), (0.0, ca, sa), (0.0, -sa, ca)))
-        dRx = np.array(((0.0, 0.0, 0.0), (0.0, -sa, ca), (0.0, -ca, -sa)))
-        Ry = np.array(((cb, 0.0, -sb), (0.0, 1.0, 0.0), (sb, 0.0, cb)))
-        dRy = np.array(((-sb, 0.0, -cb), (0.0, 0.0, 0.0), (cb, 0.0, -sb)))
-        Rz = np.array(((cc, sc, 0.0), (-sc, cc, 0.0), (0.0, 0.0, 1.0)))
-        dRz = np.array(((-sc, cc, 0.0), (-cc, -sc, 0.0), (0.0, 0.0, 0.0)))
-        R0 = self.reference.rotation
-        A = R0 @ Rx
-        B = Ry @ Rz
-        R = A @ B
-        s = self.reference.scale * math.exp(theta[3])
-        t = self.reference.translation + self.size * theta[4:6]
-        M = R[:2] * s
-        M[1] *= -1.0  # s * P @ R
+        # Rx, dRx, Ry, dRy, Rz, dRz in one array
+        Q = np.array((
+            ((1.0, 0.0, 0.0), (0.0, ca, sa), (0.0, -sa, ca)),
+            ((0.0, 0.0, 0.0), (0.0, -sa, ca), (0.0, -ca, -sa)),
+            ((cb, 0.0, -sb), (0.0, 1.0, 0.0), (sb, 0.0, cb)),
+            ((-sb, 0.0, -cb), (0.0, 0.0, 0.0), (cb, 0.0, -sb)),
+            ((cc, sc, 0.0), (-sc, cc, 0.0), (0.0, 0.0, 1.0)),
+            ((-sc, cc, 0.0), (-cc, -sc, 0.0), (0.0, 0.0, 0.0)),
+        ))
+        s = self._s0 * math.exp(theta[3])
+        A = self._PR0 @ Q[0]  # P R0 Rx (2,3)
+        B = Q[2] @ Q[4]  # Ry Rz
+        M = (A @ B) * s  # s P R (2,3)
         shape = theta[N_POSE:]
         V = (self.neutral + self.shape_matrix @ shape).reshape(-1, 3)
         r = V @ M.T
-        r += t - self.targets  # (n,2) residuals
-        cr = r * self.weights[:, None]
+        r += self._base + self.size * theta[4:6]  # (n,2) residuals: + t - targets
+        cr = r * self._w2 if self._weighted else r
         inv = self._inv_d2
         w_id = shape[: self.k_id]
-        w_exp = shape[self.k_id :]
-        e = inv * float(np.vdot(cr, r)) + self.priors.identity * float(w_id @ w_id) + self.priors.expression * float(w_exp.sum())
+        e = inv * float(np.vdot(cr, r)) + self.priors.identity * float(w_id @ w_id) + self.priors.expression * float(shape[self.k_id:].sum())
 
         grad = np.empty(self.n_params)
-        gV = (cr @ M) * (2.0 * inv)  # (n,3) dE/dV
-        grad[N_POSE:] = gV.reshape(-1) @ self.shape_matrix
-        grad[N_POSE : N_POSE + self.k_id] += (2.0 * self.priors.identity) * w_id
-        grad[N_POSE + self.k_id :] += self.priors.expression
-        dM = (cr.T @ V) * (2.0 * inv)  # (2,3) dE/dM
-        dR = np.zeros((3, 3))  # dE/dR = s * P.T @ dM
-        dR[0] = dM[0] * s
-        dR[1] = dM[1] * -s
-        grad[0] = np.vdot(dR, R0 @ dRx @ B)
-        grad[1] = np.vdot(dR, A @ dRy @ Rz)
-        grad[2] = np.vdot(dR, A @ Ry @ dRz)
+        cr2 = cr * (2.0 * inv)
+        grad[N_POSE:] = (cr2 @ M).reshape(-1) @ self.shape_matrix
+        grad[N_POSE: N_POSE + self.k_id] += (2.0 * self.priors.identity) * w_id
+        grad[N_POSE + self.k_id:] += self.priors.expression
+        dM = cr2.T @ V  # (2,3) dE/dM
+        K = dM * s  # dE/d(P R), the rows of dE/dR that P keeps
+        grad[0] = np.vdot(K, (self._PR0 @ Q[1]) @ B)
+        AQ2 = A @ Q[2]
+        grad[1] = np.vdot(K, (A @ Q[3]) @ Q[4])
+        grad[2] = np.vdot(K, AQ2 @ Q[5])
         grad[3] = np.vdot(dM, M)
-        grad[4:6] = cr.sum(0) * (2.0 * inv * self.size)
+        grad[4:6] = cr2.sum(0) * self.size
         return e, grad
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
@@ -246,7 +244,7 @@ class LandmarkEnergy:
         J[:, :, 4] = (self.size, 0.0)
         J[:, :, 5] = (0.0, self.size)
         S = self.shape_matrix.reshape(n, 3, -1)
-        J[:, :, N_POSE:] = np.einsum("ij,njk->nik", M, S)
+        J[:, :, N_POSE:] = np.matmul(M, S)  # (2,3) @ (n,3,K) -> (n,2,K)
         return J.reshape(2 * n, self.n_params)
 
     def gauss_newton_hessian(self, theta: np.ndarray) -> np.ndarray:

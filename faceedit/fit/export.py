@@ -61,21 +61,41 @@ def overlay_layers(model, result: FitResult) -> dict[str, np.ndarray]:
 
 def draw_overlay(rgb: np.ndarray, model, result: FitResult) -> np.ndarray:
     """The photo (H,W,3) uint8 with the input landmarks (green), the fitted landmarks (red), the
-    hull (cyan, closed) and the contact points (yellow) joined to their targets -> (H,W,3) uint8."""
+    hull (cyan, closed) and the contact points (yellow rings) joined to their targets
+    -> a new (H,W,3) uint8 array (``faceedit.render.overlay`` draws; PIL if it is missing)."""
+    lay = overlay_layers(model, result)
+    canvas = np.array(rgb, dtype=np.uint8, copy=True)
+    if canvas.ndim == 2:
+        canvas = np.repeat(canvas[..., None], 3, axis=2)
+    r = max(1.5, 0.004 * max(canvas.shape[:2]))
+    width = max(1, int(round(r / 2)))
+    try:
+        from faceedit.render import overlay as ov
+    except ImportError:
+        return _draw_overlay_pil(canvas, lay, r, width)
+    if lay["hull"].shape[0] >= 2:
+        ov.draw_polyline(canvas, lay["hull"], (0, 220, 255), width, closed=True)
+    n = lay["contacts"].shape[0]
+    if n:
+        ov.draw_segments(canvas, lay["targets"][:n], lay["contacts"], (255, 220, 0), width)
+        ov.draw_points(canvas, lay["contacts"], (255, 220, 0), r, filled=False, thickness=width)
+    ov.draw_points(canvas, lay["targets"], (0, 230, 0), r)
+    ov.draw_points(canvas, lay["fitted"], (255, 40, 40), 0.8 * r)
+    return canvas
+
+
+def _draw_overlay_pil(canvas: np.ndarray, lay: dict, r: float, width: int) -> np.ndarray:
     from PIL import Image, ImageDraw
 
-    lay = overlay_layers(model, result)
-    img = Image.fromarray(np.ascontiguousarray(rgb, np.uint8)).convert("RGB")
+    img = Image.fromarray(canvas)
     draw = ImageDraw.Draw(img)
-    r = max(1.5, 0.004 * max(img.size))
-    width = max(1, int(round(r / 2)))
     if lay["hull"].shape[0] >= 2:
         pts = [tuple(p) for p in lay["hull"].tolist()]
         draw.line(pts + [pts[0]], fill=(0, 220, 255), width=width)
-    for a, b in zip(lay["targets"][:17][: lay["contacts"].shape[0]], lay["contacts"]):
+    for a, b in zip(lay["targets"][: lay["contacts"].shape[0]], lay["contacts"]):
         draw.line([tuple(a), tuple(b)], fill=(255, 220, 0), width=width)
     for p in lay["contacts"]:
-        draw.rectangle([p[0] - r, p[1] - r, p[0] + r, p[1] + r], outline=(255, 220, 0), width=width)
+        draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], outline=(255, 220, 0), width=width)
     for p in lay["targets"]:
         draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], fill=(0, 230, 0))
     for p in lay["fitted"]:

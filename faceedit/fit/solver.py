@@ -7,19 +7,22 @@ Methods:
 - ``adaptive``: Algorithm 1 of Hong et al. 2020 (hull, normals, contact points, visibility,
   nearest visible vertex; see :mod:`faceedit.fit.contour`), refit, repeat.
 
-Rounds repeat until the energy stops decreasing (relative decrease < ``FitOptions.energy_tol``),
-the correspondences stop changing, or ``FitOptions.max_rounds``; the best round is returned.
-``rounds[0]`` is always the initial fit with the starting correspondences.
+``rounds[0]`` is the initial fit with the ICT landmark vertices (or a warm start's
+correspondences). Rounds 1.. update the contour correspondences with the method and refit; they
+repeat until the energy stops decreasing (relative decrease < ``FitOptions.energy_tol``), the
+correspondences stop changing, or ``FitOptions.max_rounds``. The best of rounds 1.. is returned
+(so a result always carries its method's correspondences; a warm start of the same method may
+also keep its own).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import Bounds, minimize
 
 from faceedit.errors import Cancelled, FitError
 from faceedit.fit import contour as C
@@ -38,16 +41,23 @@ class FitOptions:
     """Parameters of :func:`fit_face` (all have working defaults; the energy is normalized by the
     face size, so they do not depend on the image resolution).
 
-    identity_prior: lambda_id, weight of the ridge ||w_id||^2 (identity in std units).
+    identity_prior: lambda_id, weight of the ridge ||w_id||^2 (identity in std units). 2e-3
+        recovers pose and scale on synthetic faces; 5e-4 (the MAP value for the ~2%-of-face-size
+        annotation noise) fits HELEN landmarks closer (contour error 0.0135 vs 0.0158) but lets
+        identity trade with scale (synthetic scale errors up to 70%).
     expression_prior: lambda_exp, weight of the L1 term sum(w_exp) (w_exp in [0, 1]).
     contour_weight: weight c_k of the 17 contour landmarks in the data term (inner ones: 1).
     max_rounds: maximum contour update rounds after the initial fit (adaptive/candidates).
     energy_tol: a round must lower the energy by this fraction to continue.
-    max_iter: L-BFGS-B iterations of the first (cold) fit.
-    refit_iter: L-BFGS-B iterations of each refit (contour round or warm start).
-    gtol: L-BFGS-B projected gradient tolerance; ftol: relative energy change tolerance.
+    max_iter: L-BFGS-B iteration cap of the first solve (cold or warm start).
+    refit_iter: L-BFGS-B iteration cap of each contour round's refit.
+    gtol: L-BFGS-B projected gradient tolerance (in the preconditioned variables, where the
+        Hessian is ~ the identity); ftol: L-BFGS-B energy change tolerance (relative, but absolute
+        below E = 1, where fits are); refit_ftol: the same for the refits of contour rounds.
+    max_contact_distance: a contact point farther than this many face sizes from its landmark
+        (a normal turned across the face) is replaced by the nearest hull point.
     candidate_region, candidate_max_y, candidate_center_x, candidate_center_min_y, candidate_jaw_margin,
-        candidate_rings:
+        candidate_lateral_margin, candidate_rings:
         the contour candidate vertices (see :func:`faceedit.fit.contour.contour_region` and
         :func:`faceedit.fit.contour.silhouette_vertices`).
     """
@@ -56,16 +66,19 @@ class FitOptions:
     expression_prior: float = 1e-3
     contour_weight: float = 1.0
     max_rounds: int = 6
-    energy_tol: float = 1e-3
-    max_iter: int = 300
-    refit_iter: int = 60
-    gtol: float = 1e-6
-    ftol: float = 1e-9
+    energy_tol: float = 1e-2
+    max_iter: int = 100
+    refit_iter: int = 25
+    gtol: float = 1e-4
+    ftol: float = 1e-6
+    refit_ftol: float = 1e-5
     candidate_region: str = "narrow_face"
     candidate_max_y: float = C.CANDIDATE_MAX_Y
     candidate_center_x: float = C.CENTER_X
     candidate_center_min_y: float = C.CENTER_MIN_Y
-    candidate_jaw_margin: float | None = None
+    candidate_jaw_margin: float | None = C.JAW_MARGIN
+    candidate_lateral_margin: float | None = None
+    max_contact_distance: float = 0.5
     candidate_rings: int = 2
 
     def __post_init__(self):
@@ -143,12 +156,14 @@ class FitBasis:
 def fit_basis(model, options: FitOptions) -> FitBasis:
     """The :class:`FitBasis` of a model (cached on it per candidate region)."""
     key = ("fit.basis", options.candidate_region, float(options.candidate_max_y), float(options.candidate_center_x),
-           float(options.candidate_center_min_y), options.candidate_jaw_margin, int(options.candidate_rings))
+           float(options.candidate_center_min_y), options.candidate_jaw_margin, options.candidate_lateral_margin,
+           int(options.candidate_rings))
     cache = getattr(model, "_cache", None)
     if cache is not None and key in cache:
         return cache[key]
     cand = C.contour_candidates(model, options.candidate_region, options.candidate_max_y, options.candidate_center_x,
-                                options.candidate_center_min_y, options.candidate_jaw_margin, options.candidate_rings)
+                                options.candidate_center_min_y, options.candidate_jaw_margin,
+                                options.candidate_lateral_margin, options.candidate_rings)
     ids = np.unique(np.concatenate([
         model.landmark_vertices, model.jawline_right_extended, model.jawline_left_extended, cand.ids
     ]).astype(np.int64))
@@ -177,8 +192,6 @@ class Preconditioner:
     """
 
     def __init__(self, H: np.ndarray, theta0: np.ndarray, n_u: int):
-        from scipy.linalg import cho_factor, cho_solve, solve_triangular
-
         self.theta0 = np.asarray(theta0, np.float64).copy()
         self.n_u = n_u
         Huu = H[:n_u, :n_u].copy()
@@ -186,18 +199,25 @@ class Preconditioner:
         Hee = H[n_u:, n_u:]
         Huu[np.diag_indices(n_u)] += 1e-10 * max(float(np.trace(Huu)) / n_u, 1e-300)
         try:
-            cf = cho_factor(Huu, lower=True)
+            Lc = np.linalg.cholesky(Huu)
         except np.linalg.LinAlgError:
             raise FitError("the landmarks do not determine the pose and shape (singular system)") from None
-        Lc = np.tril(cf[0])
-        self.T_u = solve_triangular(Lc, np.eye(n_u), lower=True).T  # L^-T
-        X = cho_solve(cf, Hue)  # H_uu^-1 H_ue
+        L_inv = np.linalg.inv(Lc)
+        self.T_u = np.ascontiguousarray(L_inv.T)  # L^-T
+        X = self.T_u @ (L_inv @ Hue)  # H_uu^-1 H_ue
         S = np.diag(Hee) - np.einsum("ij,ij->j", Hue, X)
         floor = 1e-8 * max(float(S.max()), 1e-12)
         self.D_e = 1.0 / np.sqrt(np.maximum(S, floor))
         self.G = -X * self.D_e
-        self.T_u_t = np.ascontiguousarray(self.T_u.T)
+        self.T_u_t = np.ascontiguousarray(L_inv)
         self.G_t = np.ascontiguousarray(self.G.T)
+
+    def recentered(self, theta0: np.ndarray) -> "Preconditioner":
+        """The same change of variables around a new start ``theta0`` (for the next round)."""
+        out = object.__new__(Preconditioner)
+        out.__dict__.update(self.__dict__)
+        out.theta0 = np.asarray(theta0, np.float64).copy()
+        return out
 
     def theta(self, z: np.ndarray) -> np.ndarray:
         """z (n,) -> theta (n,)."""
@@ -215,25 +235,24 @@ class Preconditioner:
         out[n_u:] = self.G_t @ g[:n_u] + self.D_e * g[n_u:]
         return out
 
-    def z_bounds(self, lower: np.ndarray, upper: np.ndarray) -> list[tuple[float | None, float | None]]:
-        """L-BFGS-B bounds on z for expression bounds ``lower <= theta_e <= upper`` (n_e,)."""
-        e0 = self.theta0[self.n_u:]
-        lo = (lower - e0) / self.D_e
-        hi = (upper - e0) / self.D_e
-        return [(None, None)] * self.n_u + list(zip(lo.tolist(), hi.tolist()))
-
 
 def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_iter: int,
-          should_cancel: Callable[[], bool] | None = None) -> tuple[np.ndarray, float]:
-    """Minimize ``energy`` from ``theta0`` with L-BFGS-B and analytic gradients -> (theta, E).
+          should_cancel: Callable[[], bool] | None = None,
+          preconditioner: Preconditioner | None = None, ftol: float | None = None) -> tuple[np.ndarray, float, Preconditioner]:
+    """Minimize ``energy`` from ``theta0`` with L-BFGS-B and analytic gradients -> (theta, E, P).
 
-    Runs in the preconditioned variables of :class:`Preconditioner` (built at theta0), which
-    cuts the iterations needed by two orders of magnitude on this badly scaled problem.
+    Runs in the preconditioned variables of :class:`Preconditioner`, which cuts the iterations
+    needed by two orders of magnitude on this badly scaled problem. It is built at theta0 unless
+    one is given (a previous round's, recentered: any invertible change of variables is exact,
+    a slightly stale one only costs iterations); the one used is returned for the next round.
     """
     n_u = N_POSE + energy.k_id
     x0 = np.asarray(theta0, np.float64).copy()
     x0[n_u:] = np.clip(x0[n_u:], 0.0, 1.0)
-    pre = Preconditioner(energy.gauss_newton_hessian(x0), x0, n_u)
+    if preconditioner is None:
+        pre = Preconditioner(energy.gauss_newton_hessian(x0), x0, n_u)
+    else:
+        pre = preconditioner.recentered(x0)
     calls = [0]
 
     def f(z):
@@ -243,15 +262,18 @@ def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_i
         e, g = energy.value_and_grad(pre.theta(z))
         return e, pre.gradient(g)
 
-    bounds = pre.z_bounds(np.zeros(energy.k_exp), np.ones(energy.k_exp))
-    res = minimize(f, np.zeros_like(x0), jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": int(max_iter), "gtol": options.gtol, "ftol": options.ftol, "maxcor": 10})
+    e0 = x0[n_u:]
+    lo = np.concatenate([np.full(n_u, -np.inf), -e0 / pre.D_e])
+    hi = np.concatenate([np.full(n_u, np.inf), (1.0 - e0) / pre.D_e])
+    res = minimize(f, np.zeros_like(x0), jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
+                   options={"maxiter": int(max_iter), "gtol": options.gtol, "ftol": options.ftol if ftol is None else ftol,
+                            "maxcor": 10})
     theta = pre.theta(np.asarray(res.x, np.float64))
     theta[n_u:] = np.clip(theta[n_u:], 0.0, 1.0)  # round-off of the affine map
     e, _ = energy.value_and_grad(theta)
     if not (np.all(np.isfinite(theta)) and np.isfinite(e)):
         raise FitError("the fit diverged (non-finite parameters); check the landmarks")
-    return theta, float(e)
+    return theta, float(e), pre
 
 
 # -- state of the rounds loop --------------------------------------------------------------------
@@ -272,14 +294,16 @@ def _weights(options: FitOptions) -> np.ndarray:
 
 
 def refit(fb: FitBasis, targets: np.ndarray, state: _State, landmark_vertices: np.ndarray,
-          size: float, options: FitOptions, max_iter: int, should_cancel=None) -> _State:
-    """Fit pose and weights with the given correspondences, starting from ``state``."""
+          size: float, options: FitOptions, max_iter: int, should_cancel=None,
+          preconditioner: Preconditioner | None = None, ftol: float | None = None) -> tuple[_State, Preconditioner]:
+    """Fit pose and weights with the given correspondences, starting from ``state``
+    (-> the new state and the preconditioner used, for the next round)."""
     priors = Priors(options.identity_prior, options.expression_prior)
     energy = LandmarkEnergy(fb.take(landmark_vertices), targets, state.pose, size, priors, _weights(options))
     theta0 = energy.pack(state.identity, state.expression)
-    theta, e = solve(energy, theta0, options, max_iter, should_cancel)
+    theta, e, pre = solve(energy, theta0, options, max_iter, should_cancel, preconditioner, ftol)
     ident, expr = energy.split(theta)
-    return _State(energy.pose(theta), ident, expr, np.asarray(landmark_vertices, np.int64).copy(), e)
+    return _State(energy.pose(theta), ident, expr, np.asarray(landmark_vertices, np.int64).copy(), e), pre
 
 
 # -- contour updates -----------------------------------------------------------------------------------
@@ -304,7 +328,7 @@ class ContourUpdate:
     landmark_vertices: np.ndarray
 
 
-def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State) -> ContourUpdate:
+def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State, options: FitOptions) -> ContourUpdate:
     """Algorithm 1, one step: new correspondences for iBUG 0-16 from the hull of the projected
     candidates, the normals of the target contour, their contact points and visibility."""
     projected, normals3 = candidate_geometry(fb, state)
@@ -312,7 +336,7 @@ def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State) -> Contour
     hull = projected[hull_idx]
     center = targets[INNER].mean(0)
     nrm = C.contour_normals(targets[CONTOUR], center)
-    contacts = C.contact_points(targets[CONTOUR], nrm, hull)
+    contacts = C.contact_points(targets[CONTOUR], nrm, hull, max_distance=options.max_contact_distance * face_size(targets))
     visible = C.visible_mask(normals3, state.pose.rotation)
     chosen_local = C.nearest_visible(contacts, projected, visible)
     chosen = fb.candidates.ids[chosen_local]
@@ -387,39 +411,48 @@ def fit_face(
             if init.method == method and init.landmark_vertices.shape == (N_LANDMARKS,) and np.all(fb.row[init.landmark_vertices] >= 0):
                 lv0 = init.landmark_vertices.astype(np.int64).copy()
             start = _State(init.pose, init.identity.copy(), init.expression.copy(), lv0, np.inf)
-            iters = options.refit_iter
         else:
             mean_lm = model.neutral[lv0[INNER]].astype(np.float64)
             pose0 = initial_pose(mean_lm, targets[INNER])
             start = _State(pose0, np.zeros(model.n_identity), np.zeros(model.n_expression), lv0, np.inf)
-            iters = options.max_iter
-        state = refit(fb, targets, start, lv0, size, options, iters, should_cancel)
+        iters = options.max_iter  # a cap: the first solve stops when converged
+        state, pre = refit(fb, targets, start, lv0, size, options, iters, should_cancel)
         rounds = [_initial_round(state)]
         if progress is not None:
             progress(0, state.energy)
         best = state
         if method != "fixed":
+            # rounds >= 1 carry the method's own contour correspondences; the result is the best of
+            # them (round 0 only initializes, unless a warm start already used this method)
+            best = state if init is not None and init.method == method else None
+            current = state
             for k in range(1, options.max_rounds + 1):
                 check_cancel()
                 if method == "adaptive":
-                    upd = adaptive_update(fb, targets, best)
+                    upd = adaptive_update(fb, targets, current, options)
                 else:
-                    upd = candidates_update(model, fb, targets, best)
-                if np.array_equal(upd.landmark_vertices, best.landmark_vertices):
-                    rounds.append(_round(upd, best.energy))
+                    upd = candidates_update(model, fb, targets, current)
+                if best is not None and np.array_equal(upd.landmark_vertices, current.landmark_vertices):
+                    rounds.append(_round(upd, current.energy))
                     if progress is not None:
-                        progress(k, best.energy)
+                        progress(k, current.energy)
                     break
-                new = refit(fb, targets, best, upd.landmark_vertices, size, options, options.refit_iter, should_cancel)
+                new, _ = refit(fb, targets, current, upd.landmark_vertices, size, options, options.refit_iter,
+                               should_cancel, pre, options.refit_ftol)
                 rounds.append(_round(upd, new.energy))
                 if progress is not None:
                     progress(k, new.energy)
-                improved = new.energy < best.energy
-                enough = new.energy < best.energy * (1.0 - options.energy_tol)
-                if improved:
-                    best = new
+                if best is None:
+                    best, enough = new, True
+                else:
+                    enough = new.energy < best.energy * (1.0 - options.energy_tol)
+                    if new.energy < best.energy:
+                        best = new
+                current = best
                 if not enough:
                     break
+            if best is None:  # max_rounds == 0
+                best = state
         final = best
         lm2 = project(fb.take(final.landmark_vertices).vertices(final.identity, final.expression), final.pose)
     residuals = np.linalg.norm(lm2 - targets, axis=1)

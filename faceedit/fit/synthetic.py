@@ -2,18 +2,23 @@
 placed the way 300-W annotators place them (the contour on the visible outline of the face).
 
 The inner landmarks (iBUG 17-67) are the projected ICT landmark vertices. Each contour landmark
-(iBUG 0-16) starts at the projection ``q_k`` of its ICT landmark vertex and is moved, along the
-outward normal of the clean projected landmark contour, to where that line leaves the *visible
-face*: a raster image of the front-facing triangles of the face area (``narrow_face`` above the
-ICT jaw line, without the nose/lips column). On the side turned away from the camera that is the
-occluding contour of the cheek, where 300-W annotates (unlike the 3D convention of AFLW2000-3D);
-on the side facing the camera and at the chin the landmark vertex is already on the edge of the
-face area and hardly moves.
+(iBUG 0-16) starts at the projection ``q_k`` of its ICT landmark vertex and is moved, along its
+outward direction in the face's own frame (the normal of the ICT jaw line seen from the front,
+projected into the image: sideways for the cheeks, down for the chin, as in HPEN's landmark
+marching along horizontal lines), to the outermost point where that line leaves the *visible
+face*: a raster image of the front-facing triangles of the face area. The face area is the
+fitter's definition (:func:`faceedit.fit.contour.contour_region`: ``narrow_face`` below the brows,
+down to 1 cm under the ICT jaw line, without the nose/lips column; the 1 cm was measured on
+HELEN) -- what counts as "the face" is a convention both must share. On the side turned away from
+the camera the outline is the occluding contour of the cheek, where 300-W annotates (unlike the
+3D convention of AFLW2000-3D); on the side facing the camera and at the chin it is the edge of
+the face area.
 
 This is a different mechanism from the fitter's Algorithm 1: a rasterized, non-convex silhouette
 of the whole true mesh instead of the convex hull of projected candidate vertices, normals of the
 clean contour instead of the noisy targets, continuous outline points instead of mesh vertices,
-no vertex visibility test. So testing the fitter against it does not test it against itself.
+no vertex visibility test, directions fixed in the face frame instead of normals of the noisy
+target polyline. So testing the fitter against it does not test it against itself.
 """
 
 from __future__ import annotations
@@ -54,8 +59,8 @@ def random_shape(model, rng: np.random.Generator, identity_std: float = 1.0, n_e
 
 def face_area_triangles(model) -> np.ndarray:
     """Triangles (F',3) of the face area whose outline 300-W annotates: all three vertices in
-    ``narrow_face``, on or above the ICT jaw line seen from the front, outside the nose/lips column."""
-    ids = C.contour_region(model, "narrow_face", max_y=np.inf, jaw_margin=0.0)
+    :func:`faceedit.fit.contour.contour_region` (default parameters)."""
+    ids = C.contour_region(model)
     keep = np.zeros(model.n_vertices, bool)
     keep[ids] = True
     tri = np.asarray(model.triangles, np.int64)
@@ -80,10 +85,17 @@ def visible_face_mask(vertices: np.ndarray, triangles: np.ndarray, pose: Pose,
 
 
 def outline_along(mask: np.ndarray, points: np.ndarray, normals: np.ndarray, step: float = 0.25,
-                  reach: float = 400.0) -> np.ndarray:
-    """For each point (n,2) px the point where the line ``p + tau * n`` leaves the mask outward:
-    the first outside sample for tau > 0 when p is inside, the nearest inside sample (either
-    direction) when p is outside. Points whose line never meets the mask stay where they are."""
+                  reach: float = 400.0, last: bool = True) -> np.ndarray:
+    """For each point (n,2) px the point where the line ``p + tau * n`` leaves the mask outward.
+
+    Walking outward (0 <= tau < reach) from p: with ``last`` the last exit from the mask, i.e.
+    the outermost outline point on that line (a hidden landmark vertex projects onto the visible
+    face, maybe into a hole of the face area such as the excluded nose column; the outline lies
+    beyond); without ``last`` the first exit, and the point stays where it is when the line is
+    still inside at ``reach``. A line that never meets the mask outward takes the nearest mask
+    sample inward (the landmark vertex lies outside the visible face, e.g. under the chin); a line
+    that meets no mask at all leaves the point where it is.
+    """
     h, w = mask.shape
     taus = np.arange(0.0, reach, step)
     out = np.array(points, np.float64, copy=True)
@@ -98,17 +110,41 @@ def outline_along(mask: np.ndarray, points: np.ndarray, normals: np.ndarray, ste
 
     for k, (p, n) in enumerate(zip(np.asarray(points, np.float64), np.asarray(normals, np.float64))):
         fwd = inside(p + taus[:, None] * n)
-        if fwd[0]:
-            first_out = np.flatnonzero(~fwd)
-            if first_out.size:
-                out[k] = p + (taus[first_out[0]] - 0.5 * step) * n
+        hits = np.flatnonzero(fwd)
+        if hits.size:
+            if last:
+                out[k] = p + (taus[hits[-1]] + 0.5 * step) * n
+            else:
+                exits = np.flatnonzero(~fwd[hits[0]:])
+                if exits.size:
+                    out[k] = p + (taus[hits[0] + exits[0]] - 0.5 * step) * n
             continue
-        back = inside(p - taus[:, None] * n)
-        cand = [(taus[i], -1.0) for i in np.flatnonzero(back)[:1]] + [(taus[i], 1.0) for i in np.flatnonzero(fwd)[:1]]
-        if cand:
-            tau, sgn = min(cand)
-            out[k] = p + sgn * tau * n
+        back = np.flatnonzero(inside(p - taus[:, None] * n))
+        if back.size:
+            out[k] = p - taus[back[0]] * n
     return out
+
+
+def hidden_free(model, vertices: np.ndarray, pose: Pose) -> np.ndarray:
+    """Which contour landmark vertices (17,) face the camera (vertex normal of the posed true mesh)."""
+    lv = np.asarray(model.landmark_vertices[:17], np.int64)
+    tri = np.asarray(model.triangles, np.int64)
+    near = tri[np.isin(tri, lv).any(axis=1)]
+    ids = np.unique(near)
+    local = np.searchsorted(ids, near)
+    n = C.vertex_normals(np.asarray(vertices, np.float64)[ids], local)
+    return C.visible_mask(n[np.searchsorted(ids, lv)], pose.rotation)
+
+
+def outward_directions(model, pose: Pose) -> np.ndarray:
+    """Image directions (17,2) in which the contour landmarks move to the outline: the outward
+    normals of the neutral ICT jaw line seen from the front, as 3D directions in the face's frontal
+    plane, rotated and projected with ``pose`` and normalized."""
+    jaw = model.neutral[np.asarray(model.landmark_vertices[:17])].astype(np.float64)
+    n2 = C.contour_normals(jaw[:, :2] * [1.0, -1.0])  # frontal view, image axes (y down)
+    n3 = np.stack([n2[:, 0], -n2[:, 1], np.zeros(17)], axis=1)
+    u = n3 @ pose.camera_matrix.T
+    return u / np.linalg.norm(u, axis=1, keepdims=True)
 
 
 def synthesize(model, rng: np.random.Generator, yaw: float, pitch: float = 0.0, roll: float = 0.0,
@@ -125,9 +161,12 @@ def synthesize(model, rng: np.random.Generator, yaw: float, pitch: float = 0.0, 
     pose = Pose(scale, pose0.rotation, t)
     semantic = project(verts[lv], pose)
     mask = visible_face_mask(verts, face_area_triangles(model), pose, (1000, 1000))
-    normals = C.contour_normals(semantic[:17])
     clean = semantic.copy()
-    clean[:17] = outline_along(mask, semantic[:17], normals)
+    hidden = ~hidden_free(model, verts, pose)
+    u = outward_directions(model, pose)
+    far = outline_along(mask, semantic[:17], u, reach=8.0 * scale, last=True)
+    near = outline_along(mask, semantic[:17], u, reach=8.0 * scale, last=False)
+    clean[:17] = np.where(hidden[:, None], far, near)
     noisy = clean + rng.standard_normal(clean.shape) * noise_px
     moved = np.linalg.norm(clean[:17] - semantic[:17], axis=1)
     return SyntheticFace(noisy, clean, identity, expression, pose, semantic, moved)

@@ -1,0 +1,58 @@
+"""``faceedit fit`` end to end on a fixture: JSON, mesh and overlay files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from faceedit.cli import main
+
+from datapaths import shared_path
+
+
+def test_fit_command_writes_json_mesh_and_overlay(model_path, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    img = shared_path("data", "fixtures", "breakingbad.jpg")
+    pts = shared_path("data", "fixtures", "breakingbad.pts")
+    out_json, out_mesh, out_png = tmp_path / "fit.json", tmp_path / "face.ply", tmp_path / "overlay.png"
+    rc = main(["fit", str(img), "--landmarks", str(pts), "--json", str(out_json), "--mesh", str(out_mesh),
+               "--overlay", str(out_png)])
+    assert rc == 0
+    assert "yaw" in capsys.readouterr().out
+    d = json.loads(out_json.read_text())
+    assert set(d["pose"]) >= {"yaw", "pitch", "roll", "scale", "tx", "ty"}
+    assert np.asarray(d["rotation"]).shape == (3, 3)
+    assert len(d["identity"]) == 100 and len(d["expression"]) == 53 and isinstance(d["expression"], dict)
+    assert len(d["landmark_vertices"]) == 68 and np.asarray(d["landmarks_2d"]).shape == (68, 2)
+    assert d["fit_ms"] > 0 and len(d["rounds"]) >= 2 and d["method"] == "adaptive"
+    assert d["pose"]["yaw"] > 25  # breakingbad looks to the image left
+    import trimesh
+
+    mesh = trimesh.load(out_mesh, process=False)
+    assert mesh.vertices.shape[0] == 26719
+    from PIL import Image
+
+    with Image.open(out_png) as im, Image.open(img) as src:
+        assert im.size == src.size
+        over = np.asarray(im.convert("RGB")).astype(int)
+        assert np.abs(over - np.asarray(src.convert("RGB")).astype(int)).sum() > 0  # something was drawn
+
+
+def test_fit_command_reports_a_bad_landmark_file(model_path, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    bad = tmp_path / "bad.pts"
+    bad.write_text("version: 1\nn_points: 3\n{\n1 2\n3 4\n5 6\n}\n")
+    rc = main(["fit", str(shared_path("data", "fixtures", "takeo.jpg")), "--landmarks", str(bad)])
+    assert rc == 1
+    assert "error" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("method", ["fixed", "candidates"])
+def test_fit_command_methods(model_path, tmp_path, monkeypatch, method):
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    out = tmp_path / "fit.json"
+    rc = main(["fit", str(shared_path("data", "fixtures", "takeo.jpg")), "--landmarks",
+               str(shared_path("data", "fixtures", "takeo.pts")), "--method", method, "--json", str(out)])
+    assert rc == 0 and json.loads(out.read_text())["method"] == method
