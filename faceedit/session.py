@@ -31,9 +31,10 @@ import os
 import tempfile
 import zipfile
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -274,7 +275,7 @@ class Session:
         self.overrides = {k: float(np.clip(v, 0.0, 1.0)) for k, v in overrides.items()}
         self.changed.emit(EXPRESSION, None)
 
-    def assign(self, other: "Session") -> None:
+    def assign(self, other: Session) -> None:
         """Take over another session's whole state (e.g. a loaded project); observers hear
         IMAGE first, then LANDMARKS, LOCKS, METHOD, FIT and EXPRESSION."""
         if other.expression_names != self.expression_names:
@@ -542,7 +543,7 @@ def _project_image(path: Path, z: zipfile.ZipFile, info: dict, loader, warnings:
             return _decode_png(z.read(member)), True
         except KeyError:
             raise _damaged(path, f"the embedded photo {member} is missing") from None
-        except Exception as exc:  # noqa: BLE001 - any decoder failure means a damaged member
+        except Exception as exc:
             raise _damaged(path, f"the embedded photo cannot be decoded: {exc}") from exc
     candidates = []
     if info.get("relative_path"):

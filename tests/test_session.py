@@ -8,9 +8,9 @@ import zipfile
 
 import numpy as np
 import pytest
+from datapaths import shared_path
 from PIL import Image
 
-from datapaths import shared_path
 from faceedit import session as S
 from faceedit.session import ProjectFileError, Session, load_project, save_project
 

@@ -20,6 +20,8 @@ def register(subparsers) -> None:
     parser.add_argument("--method", choices=("adaptive", "fixed", "candidates"), help="fit method to start with")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
     parser.add_argument("--no-demo", action="store_true", help="start with an empty window when no path is given")
+    parser.add_argument("--screenshot", type=Path, metavar="PNG",
+                        help="once the photo is fitted, save a picture of the window to PNG and quit")
     parser.set_defaults(func=run)
 
 
@@ -27,4 +29,4 @@ def run(args: argparse.Namespace) -> int:
     from faceedit.gui.app import run_editor
 
     return run_editor(args.path, landmarks=args.landmarks, method=args.method, model_path=args.model,
-                      demo=not args.no_demo)
+                      demo=not args.no_demo, screenshot=args.screenshot)

@@ -49,8 +49,10 @@ def demo_path() -> Path | None:
 
 
 def run_editor(path: str | Path | None = None, landmarks: str | Path | None = None, method: str | None = None,
-               model_path: str | Path | None = None, demo: bool = True) -> int:
-    """Run the editor until its window closes -> exit status."""
+               model_path: str | Path | None = None, demo: bool = True,
+               screenshot: str | Path | None = None) -> int:
+    """Run the editor until its window closes -> exit status.  ``screenshot``: save a picture of
+    the window to this PNG once the photo is fitted, then quit (status 1 if that failed)."""
     app = make_app()
     window = create_window(model_path)
     window.show()
@@ -72,4 +74,35 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
                     window.recent.add(target)
             else:
                 window.open_path(target)
+    if screenshot is not None:
+        return _screenshot_and_quit(app, window, Path(screenshot))
     return app.exec()
+
+
+def _screenshot_and_quit(app, window, path: Path, timeout_s: float = 120.0) -> int:
+    """Wait for the fit (or a failure), save the window picture, close."""
+    from PySide6.QtCore import QTimer
+
+    status = {"code": 1}
+    start = time.monotonic()
+    failures: list = []
+    window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
+                                                          print(f"faceedit: {title}: {text}", file=sys.stderr) or True)
+
+    def poll():
+        ctrl = window.controller
+        done = ctrl is None or ctrl.settled or any(k == "error" for k, _, _ in failures)
+        if done or time.monotonic() - start > timeout_s:
+            if ctrl is not None and ctrl.settled:
+                app.processEvents()
+                window.save_window_image(path)
+                print(f"saved {path}")
+                status["code"] = 0
+            window.close()
+            app.quit()
+            return
+        QTimer.singleShot(50, poll)
+
+    QTimer.singleShot(50, poll)
+    app.exec()
+    return status["code"]

@@ -66,10 +66,10 @@ class SetWeightCommand(QUndoCommand):
         self.new = new
         self.closed = False
 
-    def id(self) -> int:  # noqa: A003 - Qt API
+    def id(self) -> int:
         return WEIGHT_COMMAND_ID
 
-    def mergeWith(self, other) -> bool:  # noqa: N802 - Qt API
+    def mergeWith(self, other) -> bool:
         if self.closed or not isinstance(other, SetWeightCommand) or other.name != self.name:
             return False
         self.new = other.new

@@ -17,6 +17,7 @@ import threading
 import time
 from collections import OrderedDict
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
@@ -26,7 +27,13 @@ from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
 from faceedit.session import (
-    EXPRESSION, FIT, IMAGE, METHOD, Session, load_project, save_project,
+    EXPRESSION,
+    FIT,
+    IMAGE,
+    METHOD,
+    Session,
+    load_project,
+    save_project,
 )
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
@@ -40,13 +47,24 @@ def skin_triangles(model) -> np.ndarray:
 
 
 def interior_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue)."""
+    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue,
+    mouth socket).  The back of each eyeball (facing away from +z by more than ~107 degrees in
+    the neutral mesh, never seen through the eyelids even when the eyes turn) is left out: it
+    costs render time and is always hidden."""
     m = model.vertex_masks
-    parts = np.zeros(model.n_vertices, bool)
-    for name in ("eyeball_left", "eyeball_right", "teeth", "gums_tongue", "mouth_socket"):
+    tris = model.triangles
+    mouth = np.zeros(model.n_vertices, bool)
+    for name in ("teeth", "gums_tongue", "mouth_socket"):
         if name in m:
-            parts |= m[name]
-    return np.flatnonzero(parts[model.triangles].all(1))
+            mouth |= m[name]
+    keep = mouth[tris].all(1)
+    v = np.asarray(model.neutral, np.float64)
+    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
+    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
+    for name in ("eyeball_left", "eyeball_right"):
+        if name in m:
+            keep |= m[name][tris].all(1) & (facing > -0.3)
+    return np.flatnonzero(keep)
 
 
 class TextureResult:
@@ -72,7 +90,7 @@ class EditorController(QObject):
     idle = Signal()                        # nothing is running any more
 
     TEXTURE_TILE = 512
-    LIVE_OPTIONS = dict(max_rounds=1, refit_iter=12, max_iter=60)
+    LIVE_OPTIONS: ClassVar[dict] = {"max_rounds": 1, "refit_iter": 12, "max_iter": 60}  # FitOptions while dragging
 
     def __init__(self, model, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -97,6 +115,7 @@ class EditorController(QObject):
         self.last_fit_ms = 0.0
         self.project_warnings: list[str] = []
         self._cold_pending = False
+        self._user_cancel = False
         self.session.changed.connect(self._on_session_changed)
 
     # -- state ----------------------------------------------------------------------------
@@ -113,6 +132,9 @@ class EditorController(QObject):
 
     def _notify_busy(self) -> None:
         busy = self.busy
+        if not busy and self._user_cancel:
+            self._user_cancel = False
+            self.progress.emit("Cancelled.", 0.0)
         self.busyChanged.emit(busy)
         if not busy:
             self.idle.emit()
@@ -136,7 +158,7 @@ class EditorController(QObject):
         from faceedit.io.images import load_image
 
         path = Path(path)
-        self.cancel()
+        self.cancel(by_user=False)
         try:
             loaded = load_image(path)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -171,10 +193,10 @@ class EditorController(QObject):
 
         def done(lm):
             self._open_task = None
-            if self.session.image is rgb:
-                if self.session.input_revision == image_revision or self.session.landmarks is None:
-                    self.session.set_detected(lm)
-                    self.inputs_changed()
+            same_photo = self.session.image is rgb
+            if same_photo and (self.session.input_revision == image_revision or self.session.landmarks is None):
+                self.session.set_detected(lm)
+                self.inputs_changed()
             self._notify_busy()
 
         def failed(exc):
@@ -190,7 +212,7 @@ class EditorController(QObject):
     def open_project(self, path: str | Path) -> bool:
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
         path = Path(path)
-        self.cancel()
+        self.cancel(by_user=False)
         try:
             loaded, info = load_project(path, self.model.expression_names)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -283,8 +305,8 @@ class EditorController(QObject):
                 cur.set_fit(fit, cache=not live)
                 if not live:
                     self._ensure_texture()
-            elif self._dragging or live:
-                cur.set_fit(fit, cache=False)  # close to the current inputs: show it meanwhile
+            elif self._dragging:
+                cur.set_fit(fit, cache=False)  # a drag is on: close to its inputs, show it meanwhile
             self._next_fit()
             self._notify_busy()
 
@@ -310,9 +332,11 @@ class EditorController(QObject):
                 return
             self._start_fit(self._pending_live and self._dragging, cold=cold)
 
-    def cancel(self) -> None:
-        """Cancel detection, fit and texture work (their results are dropped)."""
+    def cancel(self, by_user: bool = True) -> None:
+        """Cancel detection, fit and texture work (their results are dropped); ``by_user``: say
+        "Cancelled." in the status when the work has stopped."""
         self._pending = False
+        self._user_cancel = by_user and self.busy
         for t in (self._open_task, self._fit_task, self._texture_task):
             if t is not None:
                 t.cancel()
@@ -512,16 +536,24 @@ class EditorController(QObject):
         return self.model.vertices(fit.identity, self.session.expression())
 
     def wait_settled(self, timeout_s: float = 60.0) -> bool:
-        """Process events until :attr:`settled` (scripts and benchmarks; the GUI never blocks)."""
+        """Process events until :attr:`settled` (scripts and benchmarks; the GUI never blocks).
+        False on timeout, or as soon as nothing runs any more without a settled fit (a failure)."""
         from PySide6.QtCore import QCoreApplication
 
         end = time.monotonic() + timeout_s
+        idle_since = None
         while time.monotonic() < end:
             QCoreApplication.processEvents()
             if self.settled:
                 return True
+            if self.busy or self._pending:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > 0.5:
+                return False
             time.sleep(0.002)
         return False
 
 
-__all__ = ["EditorController", "IMAGE_SUFFIXES", "skin_triangles", "interior_triangles", "METHOD", "EXPRESSION"]
+__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "skin_triangles"]

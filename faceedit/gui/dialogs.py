@@ -4,12 +4,18 @@ set, answers instead of a modal QMessageBox."""
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from PySide6.QtWidgets import QMessageBox, QWidget
 
 from faceedit.errors import (
-    Cancelled, FaceEditError, FitError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError,
+    Cancelled,
+    FaceEditError,
+    FitError,
+    ImageError,
+    LandmarkFileError,
+    ModelError,
+    ModelNotInstalledError,
     NoFaceError,
 )
 

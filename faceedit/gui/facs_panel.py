@@ -14,8 +14,18 @@ import numpy as np
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QFont
 from PySide6.QtWidgets import (
-    QComboBox, QFormLayout, QGridLayout, QGroupBox, QHBoxLayout, QLabel, QLineEdit, QPushButton, QScrollArea,
-    QSlider, QVBoxLayout, QWidget,
+    QComboBox,
+    QFormLayout,
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QScrollArea,
+    QSlider,
+    QVBoxLayout,
+    QWidget,
 )
 
 from faceedit.session import METHODS
@@ -184,7 +194,7 @@ class FacsPanel(QWidget):
 
     def apply_filter(self, text: str) -> None:
         """Show only sliders whose name, label, AU or region contains ``text``."""
-        for region, box in self.groups.items():
+        for box in self.groups.values():
             any_shown = False
             for row in box.findChildren(WeightSlider):
                 ok = row.matches(text)

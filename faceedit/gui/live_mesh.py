@@ -29,8 +29,20 @@ class LiveMesh:
         if np.array_equal(identity, self.identity):
             return
         self.identity = identity.copy()
-        self._base = self.model.vertices(identity, None)
+        self._base = self.model.neutral + _combine(identity, self.model.identity_basis)
         self._full()
+
+    def set_weights(self, identity: np.ndarray, expression: np.ndarray) -> None:
+        """New identity and expression at once (one full evaluation)."""
+        identity = np.asarray(identity, np.float64).ravel()
+        expression = np.asarray(expression, np.float64).ravel()
+        if not np.array_equal(identity, self.identity):
+            self.identity = identity.copy()
+            self._base = self.model.neutral + _combine(identity, self.model.identity_basis)
+            self.expression = expression.copy()
+            self._full()
+        else:
+            self.set_expression(expression)
 
     def set_expression(self, expression: np.ndarray) -> np.ndarray:
         """New expression weights (K_exp,) -> the ids of the shapes that changed."""
@@ -50,9 +62,13 @@ class LiveMesh:
         return changed
 
     def _full(self) -> None:
-        v = self._base.copy()
-        nz = np.flatnonzero(self.expression)
-        if nz.size:
-            v += np.tensordot(self.expression[nz].astype(np.float32), self.model.expression_basis[nz], axes=1)
-        self.vertices = v
+        self.vertices = self._base + _combine(self.expression, self.model.expression_basis)
         self._steps = 0
+
+
+def _combine(weights: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """sum_k weights[k] * basis[k] -> (N,3) float32, one BLAS matrix-vector product (no copy of
+    the basis, unlike selecting its non-zero rows)."""
+    k = basis.shape[0]
+    flat = basis.reshape(k, -1)
+    return (np.asarray(weights, np.float32) @ flat).reshape(basis.shape[1:])

@@ -13,11 +13,21 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSize, Qt, QTimer
+from PySide6.QtCore import QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence
 from PySide6.QtWidgets import (
-    QDockWidget, QFileDialog, QFormLayout, QLabel, QMainWindow, QProgressBar, QPushButton, QSplitter,
-    QStackedWidget, QToolButton, QVBoxLayout, QWidget,
+    QDockWidget,
+    QFileDialog,
+    QFormLayout,
+    QLabel,
+    QMainWindow,
+    QProgressBar,
+    QPushButton,
+    QSplitter,
+    QStackedWidget,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
 )
 
 from faceedit import __version__
@@ -25,7 +35,16 @@ from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
 from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
 from faceedit.gui.recent import RecentFiles
-from faceedit.session import EXPRESSION, FIT, IMAGE, LANDMARKS, LOCKS, METHOD, METHODS, PROJECT_SUFFIX
+from faceedit.session import (
+    EXPRESSION,
+    FIT,
+    IMAGE,
+    LANDMARKS,
+    LOCKS,
+    METHOD,
+    METHODS,
+    PROJECT_SUFFIX,
+)
 
 IMAGE_FILTER = "Photos (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.webp *.pgm *.ppm)"
 PROJECT_FILTER = f"FaceEdit projects (*{PROJECT_SUFFIX})"
@@ -36,7 +55,7 @@ MESH_FILTERS = {"Wavefront OBJ with texture (*.obj)": ".obj", "PLY with vertex c
 
 
 # -- built-in panels ----------------------------------------------------------------------------
-def _make_facs_panel(window: "MainWindow") -> QWidget:
+def _make_facs_panel(window: MainWindow) -> QWidget:
     from faceedit.gui.facs_panel import FacsPanel
 
     panel = FacsPanel(window.model.expression_names)
@@ -52,7 +71,7 @@ def _make_facs_panel(window: "MainWindow") -> QWidget:
 class FitInfoPanel(QWidget):
     """A summary of the current fit (method, energy, residuals, pose, timing)."""
 
-    def __init__(self, window: "MainWindow") -> None:
+    def __init__(self, window: MainWindow) -> None:
         super().__init__()
         self.setObjectName("fit-info")
         form = QFormLayout(self)
@@ -94,7 +113,7 @@ register_panel(PanelSpec("fit", "Fit", FitInfoPanel, Qt.RightDockWidgetArea, Tru
 class NoModelPage(QWidget):
     """Shown when no face model is installed: what is missing and a button to import one."""
 
-    def __init__(self, window: "MainWindow", message: str) -> None:
+    def __init__(self, window: MainWindow, message: str) -> None:
         super().__init__()
         self.setObjectName("no-model-page")
         lay = QVBoxLayout(self)
@@ -122,7 +141,14 @@ class NoModelPage(QWidget):
 
 
 class MainWindow(QMainWindow):
-    """``model``: a FaceModel, or None with ``model_error`` saying why there is none."""
+    """``model``: a FaceModel, or None with ``model_error`` saying why there is none.
+
+    ``overlaysUpdated`` fires when the photo overlays show a new fit (repainted),
+    ``meshUpdated`` when the 3D view has drawn a new shape or expression.
+    """
+
+    overlaysUpdated = Signal()
+    meshUpdated = Signal()
 
     def __init__(self, model=None, model_error: BaseException | None = None,
                  recent: RecentFiles | None = None) -> None:
@@ -238,7 +264,7 @@ class MainWindow(QMainWindow):
         add(self.view_menu, "landmarks3d", "3D: &Landmark Vertices", lambda on: self.mesh_view.set_landmarks_visible(on),
             checkable=True)
         add(self.view_menu, "interior3d", "3D: &Eyes and Mouth Interior", lambda on: self.mesh_view.set_interior_visible(on),
-            checkable=True)
+            checkable=True, checked=True)
         add(self.view_menu, "cam_front", "3D Camera: &Frontal", lambda: self.mesh_view.reset_camera_frontal(), "F")
         add(self.view_menu, "cam_pose", "3D Camera: &Photo Pose", self.camera_to_pose, "P")
         self.view_menu.addSeparator()
@@ -381,18 +407,24 @@ class MainWindow(QMainWindow):
             self.photo_view.set_fit(None, None)
             self.photo_view.set_wireframe_points(None)
             return
-        self.live_mesh.set_identity(fit.identity)
-        self.live_mesh.set_expression(s.expression())
-        self.mesh_view.set_landmark_vertices(fit.landmark_vertices)
-        self.mesh_view.set_vertices(self.live_mesh.vertices)
+        self.live_mesh.set_weights(fit.identity, s.expression())
+        # the photo overlays first (what the user is looking at after a drop), drawn now ...
         self.photo_view.set_fit(fit, self._project_fitted)
         self._update_wireframe()
+        self.photo_view.view.viewport().repaint()
+        self.overlaysUpdated.emit()
+        # ... then the 3D view
+        self.mesh_view.set_landmark_vertices(fit.landmark_vertices)
+        if not getattr(self, "_camera_set", False):
+            self._camera_set = True
+            self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
+            self.mesh_view.reset_camera_frontal()
+        else:
+            self.mesh_view.set_vertices(self.live_mesh.vertices)
+        self.meshUpdated.emit()
         if self.facs_panel is not None:
             self.facs_panel.set_enabled(True)
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
-        if not getattr(self, "_camera_set", False):
-            self._camera_set = True
-            self.mesh_view.reset_camera_frontal()
 
     def _show_expression(self) -> None:
         s = self.controller.session
@@ -400,6 +432,7 @@ class MainWindow(QMainWindow):
             return
         self.live_mesh.set_expression(s.expression())
         self.mesh_view.set_vertices(self.live_mesh.vertices)
+        self.meshUpdated.emit()
         if self.facs_panel is not None:
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
         if self.photo_view.overlay_visible("wireframe"):
@@ -752,18 +785,48 @@ class MainWindow(QMainWindow):
                           f"FaceEdit {__version__}\n\nFits the ICT-FaceKit face model to one photo (adaptive contour "
                           "fitting, Hong et al., Sensors 2020) and edits its expression with FACS sliders.")
 
+    def window_image(self) -> np.ndarray:
+        """A picture of the whole window -> (H, W, 3) uint8; the 3D view is pasted from its own
+        render (an OpenGL view is not always part of a widget grab)."""
+        from PySide6.QtCore import QPoint
+        from PySide6.QtGui import QImage
+
+        img = self.grab().toImage().convertToFormat(QImage.Format_RGB888)
+        w, h = img.width(), img.height()
+        arr = np.array(img.constBits(), np.uint8).reshape(h, img.bytesPerLine())[:, : 3 * w].reshape(h, w, 3).copy()
+        if self.mesh_view is not None and self.mesh_view.isVisible():
+            shot = self.mesh_view.screenshot()
+            dpr = self.devicePixelRatioF()
+            top_left = self.mesh_view.mapTo(self, QPoint(0, 0))
+            x0, y0 = int(top_left.x() * dpr), int(top_left.y() * dpr)
+            sh, sw = min(shot.shape[0], h - y0), min(shot.shape[1], w - x0)
+            arr[y0:y0 + sh, x0:x0 + sw] = shot[:sh, :sw]
+        return arr
+
+    def save_window_image(self, path: str | Path) -> Path:
+        """Save :meth:`window_image` as a PNG (atomically)."""
+        import io as _io
+
+        from PIL import Image
+
+        from faceedit.io.meshes import atomic_write_bytes
+
+        buf = _io.BytesIO()
+        Image.fromarray(self.window_image()).save(buf, format="PNG")
+        return atomic_write_bytes(Path(path), buf.getvalue())
+
     # -- drag and drop, closing ----------------------------------------------------------------
-    def dragEnterEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def dragEnterEvent(self, event) -> None:
         if event.mimeData().hasUrls() and any(u.isLocalFile() for u in event.mimeData().urls()):
             event.acceptProposedAction()
 
-    def dropEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def dropEvent(self, event) -> None:
         files = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
         if files:
             event.acceptProposedAction()
             QTimer.singleShot(0, lambda: self.open_path(files[0]))
 
-    def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def closeEvent(self, event) -> None:
         if not self._confirm_discard():
             event.ignore()
             return
@@ -797,5 +860,5 @@ class MainWindow(QMainWindow):
         if self.mesh_view is not None:
             self.mesh_view.close_plotter()
 
-    def sizeHint(self) -> QSize:  # noqa: N802 - Qt API
+    def sizeHint(self) -> QSize:
         return QSize(1500, 900)

@@ -16,9 +16,10 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from faceedit.render.texture import unweld_uv, vertex_normals
+from faceedit.render.texture import unweld_uv
 
 BACKGROUND = (0.18, 0.19, 0.22)
+INTERIOR_KEEP = 0.4  # share of the mouth interior triangles drawn (teeth, gums, socket)
 SKIN_COLOR = (0.85, 0.72, 0.64)
 
 
@@ -40,7 +41,10 @@ class MeshView(QWidget):
         self.plotter.set_background(BACKGROUND)
         layout.addWidget(self.plotter.interactor)
         self.plotter.enable_parallel_projection()
-        self.plotter.enable_lightkit()
+        # two lights that follow the camera, Gouraud shading: a software GL renders this fast
+        self.plotter.remove_all_lights()
+        self.plotter.add_light(pv.Light(light_type="headlight", intensity=0.62))
+        self.plotter.add_light(pv.Light(position=(-1.0, 1.0, 1.0), light_type="camera light", intensity=0.42))
         tris = model.triangles
         # skin, split along the UV seams
         self._skin_tris = tris[skin_triangles]
@@ -55,8 +59,15 @@ class MeshView(QWidget):
         self.skin.active_texture_coordinates = uv
         self.skin.point_data["Normals"] = np.zeros((len(vid), 3), np.float32)
         self.skin.point_data.active_normals_name = "Normals"
-        # interior, welded (per-vertex colours)
-        self._int_tris = tris[interior_triangles]
+        # interior, welded (per-vertex colours), decimated: it is mostly hidden behind the skin
+        # and a software OpenGL pays per triangle
+        inner = tris[interior_triangles]
+        eyes = np.zeros(model.n_vertices, bool)
+        for name in ("eyeball_left", "eyeball_right"):
+            eyes |= model.vertex_masks.get(name, np.zeros(model.n_vertices, bool))
+        is_eye = eyes[inner].all(1)
+        self._int_tris = np.concatenate([  # the eyes stay detailed: their colours show the iris
+            inner[is_eye], decimate_keeping_vertices(inner[~is_eye], neutral, INTERIOR_KEEP)])
         used, inv = np.unique(self._int_tris, return_inverse=True)
         self._int_vid = used
         faces = np.hstack([np.full((len(self._int_tris), 1), 3, np.int64), inv.reshape(-1, 3)]).ravel()
@@ -69,15 +80,16 @@ class MeshView(QWidget):
         self.landmarks = pv.PolyData(neutral[self._lm_ids].copy())
         self._face_ids = np.flatnonzero(model.vertex_masks["face"])
         self._all_tris = np.concatenate([self._skin_tris, self._int_tris])
+        self._normals = _NormalSolver(self._all_tris, model.n_vertices)
         self._texture = None
         self._textured = True
         self.skin_actor = self.plotter.add_mesh(self.skin, color=SKIN_COLOR, smooth_shading=False,
                                                 name="skin", reset_camera=False)
-        self.skin_actor.prop.interpolation = "phong"
+        self.skin_actor.prop.interpolation = "gouraud"
         self.interior_actor = self.plotter.add_mesh(self.interior, scalars="RGB", rgb=True, smooth_shading=False,
                                                     name="interior", reset_camera=False)
-        self.interior_actor.prop.interpolation = "phong"
-        self.interior_actor.visibility = False
+        self.interior_actor.prop.interpolation = "gouraud"
+        self.interior_actor.visibility = True
         self.landmark_actor = self.plotter.add_mesh(self.landmarks, color=(1.0, 0.25, 0.2), point_size=7,
                                                     render_points_as_spheres=True, name="landmarks",
                                                     reset_camera=False)
@@ -90,7 +102,7 @@ class MeshView(QWidget):
     def set_vertices(self, vertices: np.ndarray, render: bool = True) -> None:
         """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed)."""
         v = np.asarray(vertices, np.float32)
-        normals = vertex_normals(v, self._all_tris)
+        normals = self._normals(v)
         self.skin.points[:] = v[self._skin_vid]
         self.skin.point_data["Normals"][:] = normals[self._skin_vid]
         self.skin.Modified()
@@ -154,7 +166,7 @@ class MeshView(QWidget):
 
     def set_smooth(self, on: bool) -> None:
         for a in (self.skin_actor, self.interior_actor):
-            a.prop.interpolation = "phong" if on else "flat"
+            a.prop.interpolation = "gouraud" if on else "flat"
         self.render()
 
     def set_wireframe(self, on: bool) -> None:
@@ -215,3 +227,53 @@ class MeshView(QWidget):
             self.plotter.close()
         except Exception:  # noqa: BLE001 - shutting down
             pass
+
+
+class _NormalSolver:
+    """Area-weighted unit vertex normals of a fixed triangle set, as one sparse product
+    (vertex x triangle incidence) per update: ``solver(vertices (N,3)) -> (N,3) float32``."""
+
+    def __init__(self, triangles: np.ndarray, n_vertices: int) -> None:
+        from scipy import sparse
+
+        t = np.asarray(triangles, np.int64)
+        rows = t.ravel()
+        cols = np.repeat(np.arange(len(t)), 3)
+        self.tris = t
+        self.incidence = sparse.csr_matrix((np.ones(rows.size, np.float32), (rows, cols)),
+                                           shape=(n_vertices, len(t)))
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        t = self.tris
+        a = v[t[:, 0]]
+        fn = np.cross(v[t[:, 1]] - a, v[t[:, 2]] - a)
+        n = np.asarray(self.incidence @ fn, np.float32)
+        length = np.sqrt((n * n).sum(1))
+        empty = length < 1e-12
+        n[empty] = (0.0, 0.0, 1.0)
+        length[empty] = 1.0
+        n /= length[:, None]
+        return n
+
+
+def decimate_keeping_vertices(triangles: np.ndarray, vertices: np.ndarray, keep: float) -> np.ndarray:
+    """Fewer triangles (about ``keep`` of ``triangles`` (F,3)) over a subset of the same vertex ids
+    (vtkDecimatePro collapses edges onto existing points, so every kept point is an original
+    vertex and the result still deforms with the model).  Returns (F',3) model vertex ids."""
+    import pyvista as pv
+    from scipy.spatial import cKDTree
+
+    tris = np.asarray(triangles, np.int64)
+    if keep >= 1.0 or len(tris) < 1000:
+        return tris
+    used, inv = np.unique(tris, return_inverse=True)
+    pts = np.asarray(vertices, np.float64)[used]
+    poly = pv.PolyData(pts, np.hstack([np.full((len(tris), 1), 3), inv.reshape(-1, 3)]).ravel())
+    dec = poly.decimate_pro(1.0 - keep, preserve_topology=True)
+    if dec.n_cells == 0:
+        return tris
+    dist, idx = cKDTree(pts).query(np.asarray(dec.points))
+    if dist.max() > 1e-6:  # not a subset after all: draw everything
+        return tris
+    faces = np.asarray(dec.faces).reshape(-1, 4)[:, 1:]
+    return used[idx[faces]]

@@ -8,8 +8,8 @@ View > Panels.  Registering after windows exist adds nothing to them (register a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from PySide6.QtCore import Qt
 

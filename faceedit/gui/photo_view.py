@@ -12,19 +12,44 @@ decides whether a handle may move), the main window forwards them to the control
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import (
-    QAction, QBrush, QColor, QImage, QPainter, QPainterPath, QPen, QPixmap, QPolygonF,
+    QAction,
+    QBrush,
+    QColor,
+    QImage,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QPixmap,
+    QPolygonF,
 )
 from PySide6.QtWidgets import (
-    QGraphicsEllipseItem, QGraphicsItem, QGraphicsPathItem, QGraphicsPixmapItem, QGraphicsPolygonItem,
-    QGraphicsScene, QGraphicsView, QHBoxLayout, QLabel, QMenu, QSpinBox, QToolBar, QToolButton, QVBoxLayout, QWidget,
+    QGraphicsEllipseItem,
+    QGraphicsItem,
+    QGraphicsPathItem,
+    QGraphicsPixmapItem,
+    QGraphicsPolygonItem,
+    QGraphicsScene,
+    QGraphicsView,
+    QHBoxLayout,
+    QLabel,
+    QMenu,
+    QSpinBox,
+    QToolBar,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
 )
 
-from faceedit.gui.overlays import WireframeEdges, normal_segments, raster_segments, residual_segments
+from faceedit.gui.overlays import (
+    WireframeEdges,
+    raster_segments,
+    residual_segments,
+)
 
 COLORS = {
     "landmark": QColor(255, 214, 40),
@@ -129,7 +154,7 @@ class LandmarkHandle(QGraphicsEllipseItem):
 
     RADIUS = 4.0
 
-    def __init__(self, owner: "PhotoView", index: int) -> None:
+    def __init__(self, owner: PhotoView, index: int) -> None:
         r = self.RADIUS
         super().__init__(-r, -r, 2 * r, 2 * r)
         self.owner = owner
@@ -164,7 +189,7 @@ class LandmarkHandle(QGraphicsEllipseItem):
             self.setToolTip(f"Landmark {self.index}" + (" (contour)" if self.contour else "") + (" — locked" if locked else ""))
             self._style()
 
-    def paint(self, painter: QPainter, option, widget=None) -> None:  # noqa: D401 - Qt API
+    def paint(self, painter: QPainter, option, widget=None) -> None:
         painter.setRenderHint(QPainter.Antialiasing, True)
         painter.setPen(self.pen())
         painter.setBrush(self.brush())
@@ -177,21 +202,21 @@ class LandmarkHandle(QGraphicsEllipseItem):
             painter.setBrush(Qt.NoBrush)
             painter.drawEllipse(self.rect().adjusted(-3, -3, 3, 3))
 
-    def mousePressEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def mousePressEvent(self, event) -> None:
         if event.button() == Qt.LeftButton and not self.locked:
             self._dragging = self.owner._drag_allowed(self.index)
             self._moved = False
             self.setFlag(QGraphicsItem.ItemIsMovable, self._dragging)
         super().mousePressEvent(event)
 
-    def itemChange(self, change, value):  # noqa: N802 - Qt API
+    def itemChange(self, change, value):
         if change == QGraphicsItem.ItemPositionHasChanged and self._dragging:
             self._moved = True
             p = self.pos()
             self.owner._handle_moved(self.index, p.x(), p.y())
         return super().itemChange(change, value)
 
-    def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def mouseReleaseEvent(self, event) -> None:
         super().mouseReleaseEvent(event)
         if self._dragging:
             self._dragging = False
@@ -199,7 +224,7 @@ class LandmarkHandle(QGraphicsEllipseItem):
             p = self.pos()
             self.owner._handle_dropped(self.index, p.x(), p.y(), self._moved)
 
-    def contextMenuEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def contextMenuEvent(self, event) -> None:
         self.owner._landmark_menu(self.index, event.screenPos())
 
 
@@ -216,7 +241,7 @@ class PhotoGraphicsView(QGraphicsView):
         self.setBackgroundBrush(QBrush(QColor(40, 42, 48)))
         self.setFocusPolicy(Qt.StrongFocus)
 
-    def wheelEvent(self, event) -> None:  # noqa: N802 - Qt API
+    def wheelEvent(self, event) -> None:
         steps = event.angleDelta().y() / 120.0
         if steps:
             self.zoom(1.2 ** steps)

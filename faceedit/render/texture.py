@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-
 def camera_points(vertices: np.ndarray, pose) -> tuple[np.ndarray, np.ndarray]:
     """Model points (N,3) cm -> (image points (N,2) px, depth (N,) px, larger is nearer)."""
     v = np.asarray(vertices, dtype=np.float64)
@@ -104,13 +103,12 @@ def rasterize(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, int],
         dx = xx - p[t, 0, 0]
         dy = yy - p[t, 0, 1]
         inv = 1.0 / det[t]
-        b1 = np.clip((dx * e2[t, 1] - dy * e2[t, 0]) * inv, 0.0, 1.0)
-        b2 = np.clip((e1[t, 0] * dy - e1[t, 1] * dx) * inv, 0.0, 1.0)
-        over = b1 + b2
-        scale = np.where(over > 1.0, 1.0 / np.maximum(over, 1e-12), 1.0)
-        b1 *= scale
-        b2 *= scale
+        b1 = (dx * e2[t, 1] - dy * e2[t, 0]) * inv
+        b2 = (e1[t, 0] * dy - e1[t, 1] * dx) * inv
         b0 = 1.0 - b1 - b2
+        out = (b0 < 0) | (b1 < 0) | (b2 < 0)
+        if out.any():  # pixels OpenCV drew along an edge: use the nearest point of the triangle
+            b0[out], b1[out], b2[out] = _nearest_on_triangle(p[t[out]], np.stack([xx[out], yy[out]], 1))
         bary_out[yy, xx, 0] = b0
         bary_out[yy, xx, 1] = b1
         bary_out[yy, xx, 2] = b2
@@ -118,6 +116,25 @@ def rasterize(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, int],
             tz = np.asarray(depth, dtype=np.float64)[tris[t]]
             zbuf[yy, xx] = b0 * tz[:, 0] + b1 * tz[:, 1] + b2 * tz[:, 2]
     return tri_out, bary_out, zbuf
+
+
+def _nearest_on_triangle(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Barycentric weights (b0, b1, b2) of the point of each triangle (M,3,2) on its boundary
+    nearest to the points q (M,2) (for points just outside)."""
+    best_d = np.full(len(q), np.inf)
+    bary = np.zeros((len(q), 3))
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        a, b = tri[:, i], tri[:, j]
+        ab = b - a
+        denom = np.maximum((ab * ab).sum(1), 1e-18)
+        s = np.clip(((q - a) * ab).sum(1) / denom, 0.0, 1.0)
+        d = np.linalg.norm(a + ab * s[:, None] - q, axis=1)
+        better = d < best_d
+        best_d[better] = d[better]
+        bary[better] = 0.0
+        bary[better, i] = 1.0 - s[better]
+        bary[better, j] = s[better]
+    return bary[:, 0], bary[:, 1], bary[:, 2]
 
 
 def depth_buffer(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -208,7 +225,7 @@ class TextureLayout:
 
     @classmethod
     def build(cls, triangles: np.ndarray, uv_coords: np.ndarray, triangle_uvs: np.ndarray,
-              first_tile: int = 0, tile_count: int = 2, tile_size: int = 512) -> "TextureLayout":
+              first_tile: int = 0, tile_count: int = 2, tile_size: int = 512) -> TextureLayout:
         """Rasterize the UV layout of ``triangles`` (F,3) whose corners use ``triangle_uvs`` (F,3)
         ids into ``uv_coords`` (T,2); triangles outside the tile run are left out."""
         tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
@@ -335,5 +352,5 @@ def unweld_uv(triangles: np.ndarray, triangle_uvs: np.ndarray) -> tuple[np.ndarr
     t = np.asarray(triangles, np.int64).ravel()
     u = np.asarray(triangle_uvs, np.int64).ravel()
     key = t * (int(u.max(initial=0)) + 1) + u
-    uniq, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     return t[first], u[first], inverse.reshape(-1, 3).astype(np.int64)

@@ -3,16 +3,21 @@
 `offscreen` draws Qt widgets but leaves the VTK view empty, so these tests need an X server:
 run them as ``xvfb-run -a -s "-screen 0 1600x1000x24" pytest tests/gui``.  Without DISPLAY
 every test here fails with that advice (it does not skip).
+
+To keep the run short, the tests of one module share a window with the fixture photo fitted
+(``fitted_window``); between tests its undo stack is unwound, so each test starts from the
+detected landmarks and their fit.
 """
 
 from __future__ import annotations
 
 import os
 
-import numpy as np
 import pytest
 
-os.environ["QT_QPA_PLATFORM"] = "xcb"
+os.environ["QT_QPA_PLATFORM"] = "xcb"  # before anything imports Qt
+
+from gui_helpers import close_window, new_window, reset_window, shared_file
 
 FIXTURES = ("data", "fixtures")
 
@@ -30,79 +35,56 @@ def _display():
                     "`xvfb-run -a -s \"-screen 0 1600x1000x24\" pytest tests/gui` (QT_QPA_PLATFORM=xcb)")
 
 
-@pytest.fixture(autouse=True)
-def _isolated_config(tmp_path, monkeypatch):
+@pytest.fixture(scope="session")
+def _config_home(tmp_path_factory):
     """Recent files and other settings go to a temporary XDG config folder."""
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    path = tmp_path_factory.mktemp("config")
+    old = os.environ.get("XDG_CONFIG_HOME")
+    os.environ["XDG_CONFIG_HOME"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("XDG_CONFIG_HOME", None)
+    else:
+        os.environ["XDG_CONFIG_HOME"] = old
 
 
-class DialogRecorder:
-    """Answers the window's dialogs (instead of modal boxes) and records them."""
-
-    def __init__(self, answer: bool = True) -> None:
-        self.answer = answer
-        self.seen: list[tuple[str, str, str]] = []
-
-    def __call__(self, kind, title, text) -> bool:
-        self.seen.append((kind, title, text))
-        return self.answer
-
-    def kinds(self, kind: str) -> list[tuple[str, str, str]]:
-        return [d for d in self.seen if d[0] == kind]
+@pytest.fixture(scope="session")
+def fixture_photo(shared):
+    return shared_file(shared, *FIXTURES, "lfpw_image_0010.jpg")
 
 
 @pytest.fixture
-def make_window(qtbot, model, model_path, monkeypatch):
-    """Factory of main windows around the test model (dialogs recorded, closed at the end)."""
-    from faceedit.gui.app import make_app
-    from faceedit.gui.main_window import MainWindow
-
-    make_app()
+def make_window(qtbot, model, _config_home):
+    """Factory of fresh main windows around the test model (dialogs recorded, closed at the end)."""
     made = []
 
     def make(**kw):
-        win = MainWindow(model=kw.pop("model", model), **kw)
-        win.dialogs.responder = DialogRecorder()
-        qtbot.addWidget(win)
-        win.resize(1400, 850)
-        win.show()
+        win = new_window(kw.pop("model", model), **kw)
         qtbot.waitExposed(win)
         made.append(win)
         return win
 
     yield make
     for win in made:
-        win.dialogs.responder = DialogRecorder()
-        if win.controller is not None:
-            win.controller.cancel()
-            win.controller.runner.wait(20000)
+        close_window(win)
 
 
-def wait_settled(qtbot, win, timeout=60000):
-    qtbot.waitUntil(lambda: win.controller.settled, timeout=timeout)
+@pytest.fixture(scope="module")
+def _module_window(model, fixture_photo, _config_home):
+    from faceedit.gui.app import make_app
 
-
-def shared_file(shared, *parts):
-    """A file under ../shared that must exist (fail, not skip)."""
-    p = shared.joinpath(*parts)
-    if not p.exists():
-        pytest.fail(f"test data missing: {p} (the tests need ../shared beside the checkout)")
-    return p
-
-
-@pytest.fixture
-def fixture_photo(shared):
-    return shared_file(shared, *FIXTURES, "lfpw_image_0010.jpg")
-
-
-@pytest.fixture
-def fitted_window(make_window, fixture_photo, qtbot):
-    """A window with the fixture photo opened (detected and fitted) and settled."""
-    win = make_window()
+    make_app()
+    win = new_window(model)
     assert win.open_path(fixture_photo)
-    wait_settled(qtbot, win)
-    return win
+    assert win.controller.wait_settled(90), "the fixture photo did not fit"
+    win.controller.undo_stack.setClean()
+    yield win
+    close_window(win)
 
 
-def mesh_screenshot(win) -> np.ndarray:
-    return win.mesh_view.screenshot()
+@pytest.fixture
+def fitted_window(_module_window, qtbot):
+    """The module's window with the fixture photo detected, fitted and settled, no edits."""
+    win = _module_window
+    yield win
+    reset_window(win, qtbot)

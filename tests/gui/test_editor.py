@@ -4,45 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QEvent, QPointF, Qt
-from PySide6.QtGui import QMouseEvent
-from PySide6.QtWidgets import QApplication
+from gui_helpers import drag_landmark, wait_settled
 
 from faceedit.gui.mesh_view import BACKGROUND
 
 pytestmark = pytest.mark.gui
-
-
-def wait_settled(qtbot, win, timeout=60000):
-    qtbot.waitUntil(lambda: win.controller.settled, timeout=timeout)
-
-
-def _mouse(widget, kind, pos: QPointF, buttons):
-    button = Qt.LeftButton if kind != QEvent.MouseMove else Qt.NoButton
-    ev = QMouseEvent(kind, pos, widget.mapToGlobal(pos.toPoint()).toPointF(), button, buttons, Qt.NoModifier)
-    QApplication.sendEvent(widget, ev)
-
-
-def drag_landmark(qtbot, win, index: int, delta_px: tuple[float, float], steps: int = 6, pause_ms: int = 60,
-                  during=None):
-    """Drag handle ``index`` by ``delta_px`` image px with real mouse events on the photo view.
-    ``during()`` is called before the release."""
-    view = win.photo_view.view
-    handle = win.photo_view.handles[index]
-    start_scene = handle.pos()
-    vp = view.viewport()
-    start = QPointF(view.mapFromScene(start_scene))
-    end_scene = start_scene + QPointF(*delta_px)
-    end = QPointF(view.mapFromScene(end_scene))
-    _mouse(vp, QEvent.MouseButtonPress, start, Qt.LeftButton)
-    for k in range(1, steps + 1):
-        p = start + (end - start) * (k / steps)
-        _mouse(vp, QEvent.MouseMove, p, Qt.LeftButton)
-        qtbot.wait(pause_ms)
-    if during is not None:
-        during()
-    _mouse(vp, QEvent.MouseButtonRelease, end, Qt.NoButton)
-    return end_scene
 
 
 def background_difference(img: np.ndarray) -> np.ndarray:
@@ -213,6 +179,7 @@ def test_method_switch_refits_and_undoes(fitted_window, qtbot):
 
 
 def test_project_save_and_reopen_restores_the_state(fitted_window, make_window, qtbot, tmp_path):
+    """Edits saved to a .faceedit file come back in a fresh window."""
     win = fitted_window
     ctrl = win.controller
     s = ctrl.session
@@ -262,7 +229,8 @@ def test_exports_mesh_landmarks_and_overlay(fitted_window, tmp_path):
     assert names == ["face.mtl", "face.obj", "face_skin.png"]
     scene = trimesh.load(tmp_path / "face.obj")
     geom = list(scene.geometry.values()) if hasattr(scene, "geometry") else [scene]
-    assert sum(len(g.faces) for g in geom) == len(win.controller._skin)
+    # the skin and (shown by default) the eyes and mouth interior
+    assert sum(len(g.faces) for g in geom) == len(win.controller._skin) + len(win.controller._interior)
     tex = np.asarray(Image.open(tmp_path / "face_skin.png"))
     np.testing.assert_array_equal(tex, win.controller.texture.texture.image)
     assert win.export_mesh_to(tmp_path / "face.glb") and (tmp_path / "face.glb").stat().st_size > 100_000
@@ -295,8 +263,11 @@ def test_camera_resets_and_display_toggles(fitted_window):
     d = np.array(cam.position) - np.array(cam.focal_point)
     np.testing.assert_allclose(d / np.linalg.norm(d), [0, 0, 1], atol=1e-9)
     base = mv.screenshot()
+    win.actions_by_name["interior3d"].setChecked(False)
+    assert not mv.interior_actor.visibility
+    no_interior = mv.screenshot()
+    assert np.abs(no_interior.astype(int) - base.astype(int)).sum(2).max() > 60  # eyes and teeth went
     win.actions_by_name["interior3d"].setChecked(True)
-    assert mv.interior_actor.visibility
     win.actions_by_name["landmarks3d"].setChecked(True)
     with_lm = mv.screenshot()
     assert np.abs(with_lm.astype(int) - base.astype(int)).sum(2).max() > 60
@@ -305,3 +276,19 @@ def test_camera_resets_and_display_toggles(fitted_window):
     assert mv.skin_actor.prop.show_edges
     win.photo_view.set_overlay_visible("wireframe", True)
     assert not win.photo_view.wire_item.pixmap().isNull()
+
+
+def test_undo_while_a_refit_runs_keeps_the_restored_fit(fitted_window, qtbot):
+    win = fitted_window
+    ctrl = win.controller
+    s = ctrl.session
+    fit0 = s.fit
+    ctrl.move_landmarks([48], [s.landmarks[48] + (3.0, 2.0)])
+    assert ctrl.busy  # the refit runs in the background; the window stays usable
+    win.actions_by_name["undo"].trigger()
+    assert s.fit is fit0  # at once, from the fit cache
+    qtbot.waitUntil(lambda: not ctrl.busy, timeout=30000)
+    assert s.fit is fit0 and ctrl.settled  # the stale refit did not overwrite it
+    win.actions_by_name["redo"].trigger()
+    wait_settled(qtbot, win)
+    np.testing.assert_allclose(s.fit.target_landmarks, s.landmarks)
