@@ -28,7 +28,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 import zipfile
 from collections import OrderedDict
 from collections.abc import Callable
@@ -40,6 +39,7 @@ import numpy as np
 
 from faceedit import __version__
 from faceedit.errors import FaceEditError
+from faceedit.io.atomic import atomic_write
 
 N_LANDMARKS = 68
 METHODS = ("adaptive", "fixed", "candidates")
@@ -380,20 +380,11 @@ def save_project(session: Session, path: str | Path, embed_image: bool | None = 
         embed = True  # nothing to refer to
     manifest = project_manifest(session, path, embed)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as z:
-                z.writestr(MANIFEST_NAME, json.dumps(manifest, indent=1))
-                if embed and session.image is not None:
-                    z.writestr(zipfile.ZipInfo(EMBEDDED_IMAGE_NAME), _encode_png(session.image),
-                               compress_type=zipfile.ZIP_STORED)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "wb") as f, zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr(MANIFEST_NAME, json.dumps(manifest, indent=1))
+        if embed and session.image is not None:
+            z.writestr(zipfile.ZipInfo(EMBEDDED_IMAGE_NAME), _encode_png(session.image),
+                       compress_type=zipfile.ZIP_STORED)
     return path
 
 

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 from PIL import Image
 
+import faceedit.io.atomic as atomic
 from faceedit.io import meshes as M
 from faceedit.io.meshes import ExportMesh, MeshExportError, MeshPart, save_mesh
 
@@ -100,7 +101,7 @@ def test_bad_input_and_failed_writes(face_mesh, tmp_path, monkeypatch):
     def fail(*a, **k):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(M.os, "replace", fail)
+    monkeypatch.setattr(atomic.os, "replace", fail)
     with pytest.raises(MeshExportError, match="No space left"):
         save_mesh(target, face_mesh)
     assert target.read_bytes() == before

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
+from faceedit.io.atomic import atomic_write
 from faceedit.paths import config_dir
 
 
@@ -30,10 +29,8 @@ class RecentFiles:
     def _write(self) -> None:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=".recent.", suffix=".tmp", dir=self.path.parent)
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
+            with atomic_write(self.path, "w") as f:
                 json.dump({"version": 1, "recent": self._items}, f, indent=1)
-            os.replace(tmp, self.path)
         except OSError:
             pass  # a read-only config folder only costs the list
 

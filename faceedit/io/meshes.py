@@ -11,14 +11,13 @@ A mesh to export is an :class:`ExportMesh`: shared vertices and one or more :cla
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from faceedit.errors import FaceEditError
+from faceedit.io.atomic import atomic_write
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
 
@@ -78,20 +77,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise MeshExportError(f"cannot write to {path.parent}: {exc.strerror or exc}. Choose another folder.") from exc
-    try:
-        with os.fdopen(fd, "wb") as f:
+        with atomic_write(path, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise MeshExportError(f"cannot write {path}: {exc.strerror or exc}. Choose another folder.") from exc
-        raise
+    except OSError as exc:
+        raise MeshExportError(f"cannot write {path}: {exc.strerror or exc}. Choose another folder.") from exc
     return path
 
 
