@@ -136,8 +136,12 @@ class FaceModel:
             nz = np.flatnonzero(w)
             if nz.size == 0:
                 continue
-            sub = basis[np.ix_(nz, idx)] if indices is not None else basis[nz]
-            out += np.tensordot(w[nz], sub, axes=1)
+            if indices is not None:
+                out += np.tensordot(w[nz], basis[np.ix_(nz, idx)], axes=1)
+            elif nz.size * 2 > w.size:  # dense weights: one pass over the basis, no copy of it
+                out += np.tensordot(w, basis, axes=1)
+            else:
+                out += np.tensordot(w[nz], basis[nz], axes=1)
         return out
 
     def restrict(self, indices: np.ndarray) -> LinearBasis:
