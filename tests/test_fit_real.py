@@ -68,7 +68,8 @@ def test_helen_large_yaw_adaptive_beats_fixed(model):
 def test_aflw_pose_convention_and_yaw_error(model):
     """The fitted yaw/pitch/roll follow AFLW2000-3D's pose.json convention. AFLW's contour follows
     the 3D convention (hidden jaw points), so it is fitted with the fixed ICT vertices.
-    Measured yaw errors (deg): -0.3, 6.8, -7.8, 0.2, -2.5, -5.7, -5.4, 9.3 (|yaw| over-estimated
+    Measured yaw errors (deg, contour_weight 4): -0.5, 6.2, -6.9, 0.0, -2.3, -4.8, -5.3, 8.5 (weight 1:
+    -0.3, 6.8, -7.8, 0.2, -2.5, -5.7, -5.4, 9.3; |yaw| over-estimated
     by ~15-20% at large yaw; weak perspective and the ICT face depth)."""
     root = shared_path("data", "aflw2000-subset")
     poses = json.loads((root / "pose.json").read_text())
