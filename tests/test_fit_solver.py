@@ -147,11 +147,15 @@ def test_progress_and_cancel(model, faces):
     assert all(np.isfinite(e) for _, e in seen)
     with pytest.raises(Cancelled):
         fit_face(model, f.landmarks, "adaptive", should_cancel=lambda: True)
+    # a cancel at the fit's last poll still stops it (the poll count comes from a full fit)
+    polls = []
+    fit_face(model, f.landmarks, "adaptive", should_cancel=lambda: polls.append(1) and False)
+    assert len(polls) > 3
     calls = []
 
     def late():
         calls.append(1)
-        return len(calls) > 3
+        return len(calls) >= len(polls)
 
     with pytest.raises(Cancelled):
         fit_face(model, f.landmarks, "adaptive", should_cancel=late)
@@ -223,3 +227,18 @@ def test_pose_from_angles_matches_the_fit_convention(model):
     f = synthesize(model, rng, 30.0, 0.0, 0.0, noise_px=0.0)
     r = fit_face(model, f.landmarks, "adaptive")
     assert isinstance(r.pose, Pose) and r.pose.yaw == pytest.approx(30.0, abs=3.0)
+
+
+def test_gaze_shapes_are_not_fitted_by_default(model):
+    """68 landmarks carry no pupil: the eye-gaze shapes stay 0 unless the options free them."""
+    from datapaths import shared_path
+    from faceedit.fit.solver import GAZE_SHAPES
+    from faceedit.io.landmark_files import read_landmarks
+
+    lm = read_landmarks(shared_path("data", "fixtures", "lfpw_image_0010.pts"))
+    r = fit_face(model, lm, "adaptive")
+    w = r.expression_weights()
+    assert len(GAZE_SHAPES) == 8 and all(w[n] == 0.0 for n in GAZE_SHAPES)
+    assert sum(v > 0 for v in w.values()) > 0  # the other shapes are still fitted
+    free = fit_face(model, lm, "adaptive", options=FitOptions(unfitted_expressions=()))
+    assert max(free.expression_weights()[n] for n in GAZE_SHAPES) > 0.0

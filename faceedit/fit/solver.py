@@ -36,6 +36,18 @@ INNER = np.arange(17, 68)
 CONTOUR = np.arange(0, 17)
 
 
+# Eye-gaze shapes: 68 landmarks have no pupil points, so the fit cannot observe gaze; left free,
+# the eyeLook* shapes were used to bend the eyelid landmarks (eyeLookUp_L at 0.8-1.0 on frontal
+# photos) and showed up as staring eyes in the editor.
+GAZE_SHAPES = tuple(f"eyeLook{d}_{s}" for d in ("Down", "In", "Out", "Up") for s in ("L", "R"))
+
+
+def expression_upper_bounds(names, options: "FitOptions") -> np.ndarray:
+    """Upper bound of each expression weight (K_exp,): 1, or 0 for ``options.unfitted_expressions``."""
+    excluded = set(options.unfitted_expressions)
+    return np.array([0.0 if n in excluded else 1.0 for n in names])
+
+
 @dataclass(frozen=True)
 class FitOptions:
     """Parameters of :func:`fit_face` (all have working defaults; the energy is normalized by the
@@ -45,7 +57,12 @@ class FitOptions:
         recovers pose and scale on synthetic faces; 5e-4 (the MAP value for the ~2%-of-face-size
         annotation noise) fits HELEN landmarks closer (contour error 0.0135 vs 0.0158) but lets
         identity trade with scale (synthetic scale errors up to 70%).
-    expression_prior: lambda_exp, weight of the L1 term sum(w_exp) (w_exp in [0, 1]).
+    expression_prior: lambda_exp, weight of the L1 term sum(w_exp) (w_exp in [0, 1]). 1.5e-2 keeps
+        the expression sparser: at 1e-3 the four fixture photos got 8-22 shapes above 0.15, many at
+        the bound 1 and contradictory (jawLeft and jawRight both > 0.6 on a neutral face); at 1.5e-2
+        3-11, at 3e-2 1-7. 3e-2 already costs the synthetic test's yaw recovery its 3 degree bound
+        (3.04), so 1.5e-2. The contour error barely moves (HELEN, detected landmarks, tune_fit.py,
+        overall: 1e-3 0.0423, 1e-2 0.0425, 1.5e-2 0.0426, 3e-2 0.0427, 1e-1 0.0428).
     contour_weight: weight c_k of the 17 contour landmarks in the data term (inner ones: 1). 4.0 was
         chosen with benchmarks/tune_fit.py on HELEN test with dlib-detected landmarks (the eval
         protocol), tuned on the even-indexed images, checked on the odd ones: contour error per
@@ -90,6 +107,8 @@ class FitOptions:
     gtol: L-BFGS-B projected gradient tolerance (in the preconditioned variables, where the
         Hessian is ~ the identity); ftol: L-BFGS-B energy change tolerance (relative, but absolute
         below E = 1, where fits are); refit_ftol: the same for the refits of contour rounds.
+    unfitted_expressions: expression shapes held at 0 by the fit (default: the eye-gaze shapes,
+        which 68 landmarks cannot observe); the editor's sliders still set them.
     max_contact_distance: a contact point farther than this many face sizes from its landmark
         (a normal turned across the face) is replaced by the nearest hull point.
     candidate_region, candidate_max_y, candidate_center_x, candidate_center_min_y, candidate_jaw_margin,
@@ -99,7 +118,7 @@ class FitOptions:
     """
 
     identity_prior: float = 2e-3
-    expression_prior: float = 1e-3
+    expression_prior: float = 1.5e-2  # measured, see above
     contour_weight: float = 4.0  # measured, see above
     initial_contour_weight: float = 1.0
     contour_weight_yaw: tuple[float, float] = (30.0, 40.0)
@@ -118,6 +137,7 @@ class FitOptions:
     candidate_lateral_margin: float | None = None
     max_contact_distance: float = 0.5
     candidate_rings: int = 2
+    unfitted_expressions: tuple[str, ...] = GAZE_SHAPES
 
     def __post_init__(self):
         for f in fields(self):
@@ -279,7 +299,8 @@ class Preconditioner:
 
 def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_iter: int,
           should_cancel: Callable[[], bool] | None = None,
-          preconditioner: Preconditioner | None = None, ftol: float | None = None) -> tuple[np.ndarray, float, Preconditioner]:
+          preconditioner: Preconditioner | None = None, ftol: float | None = None,
+          upper: np.ndarray | None = None) -> tuple[np.ndarray, float, Preconditioner]:
     """Minimize ``energy`` from ``theta0`` with L-BFGS-B and analytic gradients -> (theta, E, P).
 
     Runs in the preconditioned variables of :class:`Preconditioner`, which cuts the iterations
@@ -288,8 +309,9 @@ def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_i
     a slightly stale one only costs iterations); the one used is returned for the next round.
     """
     n_u = N_POSE + energy.k_id
+    ub = np.ones(theta0.shape[0] - n_u) if upper is None else np.asarray(upper, np.float64)
     x0 = np.asarray(theta0, np.float64).copy()
-    x0[n_u:] = np.clip(x0[n_u:], 0.0, 1.0)
+    x0[n_u:] = np.clip(x0[n_u:], 0.0, ub)
     if preconditioner is None:
         pre = Preconditioner(energy.gauss_newton_hessian(x0), x0, n_u)
     else:
@@ -305,12 +327,12 @@ def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_i
 
     e0 = x0[n_u:]
     lo = np.concatenate([np.full(n_u, -np.inf), -e0 / pre.D_e])
-    hi = np.concatenate([np.full(n_u, np.inf), (1.0 - e0) / pre.D_e])
+    hi = np.concatenate([np.full(n_u, np.inf), (ub - e0) / pre.D_e])
     res = minimize(f, np.zeros_like(x0), jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
                    options={"maxiter": int(max_iter), "gtol": options.gtol, "ftol": options.ftol if ftol is None else ftol,
                             "maxcor": 10})
     theta = pre.theta(np.asarray(res.x, np.float64))
-    theta[n_u:] = np.clip(theta[n_u:], 0.0, 1.0)  # round-off of the affine map
+    theta[n_u:] = np.clip(theta[n_u:], 0.0, ub)  # round-off of the affine map
     e, _ = energy.value_and_grad(theta)
     if not (np.all(np.isfinite(theta)) and np.isfinite(e)):
         raise FitError("the fit diverged (non-finite parameters); check the landmarks")
@@ -354,7 +376,7 @@ def _weights(options: FitOptions, contour_weight: float | None = None) -> np.nda
 def refit(fb: FitBasis, targets: np.ndarray, state: _State, landmark_vertices: np.ndarray,
           size: float, options: FitOptions, max_iter: int, should_cancel=None,
           preconditioner: Preconditioner | None = None, ftol: float | None = None,
-          contour_weight: float | None = None) -> tuple[_State, Preconditioner]:
+          contour_weight: float | None = None, upper: np.ndarray | None = None) -> tuple[_State, Preconditioner]:
     """Fit pose and weights with the given correspondences, starting from ``state``
     (-> the new state and the preconditioner used, for the next round). ``contour_weight``
     overrides ``options.contour_weight`` for this solve; the state's energy is always the one
@@ -363,7 +385,7 @@ def refit(fb: FitBasis, targets: np.ndarray, state: _State, landmark_vertices: n
     energy = LandmarkEnergy(fb.take(landmark_vertices), targets, state.pose, size, priors,
                             _weights(options, contour_weight))
     theta0 = energy.pack(state.identity, state.expression)
-    theta, e, pre = solve(energy, theta0, options, max_iter, should_cancel, preconditioner, ftol)
+    theta, e, pre = solve(energy, theta0, options, max_iter, should_cancel, preconditioner, ftol, upper)
     ident, expr = energy.split(theta)
     if contour_weight is not None and contour_weight != options.contour_weight:
         e, _ = LandmarkEnergy(fb.take(landmark_vertices), targets, state.pose, size, priors,
@@ -494,7 +516,8 @@ def fit_face(
                 options = replace(options, contour_weight=effective_contour_weight(options, init.pose.yaw))
             else:
                 w0 = options.initial_contour_weight
-        state, pre = refit(fb, targets, start, lv0, size, options, iters, should_cancel, contour_weight=w0)
+        upper = expression_upper_bounds(model.expression_names, options)
+        state, pre = refit(fb, targets, start, lv0, size, options, iters, should_cancel, contour_weight=w0, upper=upper)
         if w0 is not None:
             options = replace(options, contour_weight=effective_contour_weight(options, state.pose.yaw))
             state = replace(state, energy=_state_energy(fb, targets, state, size, options))
@@ -520,7 +543,7 @@ def fit_face(
                         progress(k, current.energy)
                     break
                 new, pre_k = refit(fb, targets, current, upd.landmark_vertices, size, options, options.refit_iter,
-                                   should_cancel, pre, options.refit_ftol)
+                                   should_cancel, pre, options.refit_ftol, upper=upper)
                 if pre is None:
                     pre = pre_k
                 rounds.append(_round(upd, new.energy))
