@@ -8,7 +8,6 @@ import trimesh
 from PIL import Image
 
 import faceedit.io.atomic as atomic
-from faceedit.io import meshes as M
 from faceedit.io.meshes import ExportMesh, MeshExportError, MeshPart, save_mesh
 
 
