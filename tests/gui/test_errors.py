@@ -173,3 +173,28 @@ def test_window_without_model_offers_to_import_one(qtbot, tmp_path, _config_home
     assert "FaceXModel" in text or "ICT" in text
     assert win.controller is None  # still waiting for a model
     win.close()
+
+
+def test_window_without_model_imports_the_real_model(qtbot, tmp_path, monkeypatch, _config_home):
+    """The no-model page's import installs the ICT archive from ../shared and the window starts."""
+    from datapaths import MODEL_ARCHIVE, shared_path
+
+    from faceedit.gui.main_window import MainWindow
+
+    shared_path("models", "ict-facekit.tar.xz")
+    target = tmp_path / "installed" / "ict-facekit.npz"
+    monkeypatch.setenv("FACEEDIT_MODEL", str(target))  # never touch the suite's own model
+    win = MainWindow(model=None, model_error=ModelNotInstalledError(f"no face model installed at {target}"))
+    rec = DialogRecorder()
+    win.dialogs.responder = rec
+    qtbot.addWidget(win)
+    win.show()
+    assert win.stack.currentWidget() is win.no_model_page
+    win.import_model(MODEL_ARCHIVE)
+    qtbot.waitUntil(lambda: win._install_task is None, timeout=120000)
+    assert not [s for s in rec.seen if s[0] == "error"], rec.seen
+    assert target.exists()
+    assert win.controller is not None and win.controller.model.n_vertices == 26719
+    assert win.stack.currentWidget() is not win.no_model_page
+    assert win.actions_by_name["open"].isEnabled()
+    win.close()
