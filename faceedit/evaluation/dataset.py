@@ -76,12 +76,17 @@ def _names(items, limit: int = 5) -> str:
     return ", ".join(items[:limit]) + more
 
 
-def read_poses(path: Path) -> dict[str, GroundTruthPose]:
-    """Read ``pose.json`` -> {name: GroundTruthPose}.  Raises DatasetError when malformed."""
+def _read_json(path: Path):
+    """The parsed JSON of ``path``, or DatasetError."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatasetError(f"{path} is not a readable JSON file: {exc}") from exc
+
+
+def read_poses(path: Path) -> dict[str, GroundTruthPose]:
+    """Read ``pose.json`` -> {name: GroundTruthPose}.  Raises DatasetError when malformed."""
+    data = _read_json(path)
     if not isinstance(data, list):
         raise DatasetError(f"{path} must hold a list of {{name, yaw_deg, pitch_deg, roll_deg}} entries")
     poses: dict[str, GroundTruthPose] = {}
@@ -101,10 +106,7 @@ def read_poses(path: Path) -> dict[str, GroundTruthPose]:
 
 def read_convention(path: Path) -> str | None:
     """The ``contour_convention`` of ``dataset.json`` (None when the file does not set one)."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path} is not a readable JSON file: {exc}") from exc
+    data = _read_json(path)
     if not isinstance(data, dict):
         raise DatasetError(f"{path} must hold a JSON object such as {{\"contour_convention\": \"3d\"}}")
     conv = data.get("contour_convention")
