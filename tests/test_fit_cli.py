@@ -56,3 +56,13 @@ def test_fit_command_methods(model_path, tmp_path, monkeypatch, method):
     rc = main(["fit", str(shared_path("data", "fixtures", "takeo.jpg")), "--landmarks",
                str(shared_path("data", "fixtures", "takeo.pts")), "--method", method, "--json", str(out)])
     assert rc == 0 and json.loads(out.read_text())["method"] == method
+
+
+def test_fit_command_rejects_a_mesh_format_before_fitting(model_path, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    img = shared_path("data", "fixtures", "takeo.jpg")
+    rc = main(["fit", str(img), "--landmarks", str(img.with_suffix(".pts")), "--mesh", str(tmp_path / "face.stl")])
+    out = capsys.readouterr()
+    assert rc == 1 and "use one of .obj" in out.err
+    assert "yaw" not in out.out  # nothing was fitted
+    assert list(tmp_path.iterdir()) == []

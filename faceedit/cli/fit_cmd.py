@@ -84,8 +84,13 @@ def detect(rgb: np.ndarray) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     from faceedit.fit import fit_face, prepare
     from faceedit.fit.export import draw_overlay, write_json, write_mesh
+    from faceedit.io.meshes import MESH_SUFFIXES, MeshExportError
     from faceedit.model import load_model
 
+    if args.mesh is not None and args.mesh.suffix.lower() not in MESH_SUFFIXES:
+        # say so before the work, not after it
+        raise MeshExportError(f"cannot export a mesh as {args.mesh.suffix or 'a file without suffix'}: "
+                              f"use one of {', '.join(MESH_SUFFIXES)}")
     model = load_model(args.model) if args.model else load_model()
     rgb = None
     if args.landmarks is not None:
