@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-METHODS = ("adaptive", "fixed", "candidates")
+from faceedit.fit.result import METHODS
 
 
 def register(subparsers) -> None:

@@ -14,8 +14,9 @@ from faceedit.evaluation.dataset import Dataset, DatasetError, Sample, load_data
 from faceedit.evaluation.eos_runner import EosFitter, EosUnavailableError, eos_available
 from faceedit.evaluation.report import summarise, tables_markdown, write_report
 from faceedit.evaluation.runner import DETECTOR, EOS, evaluate, evaluate_sample
+from faceedit.fit.result import METHODS
 
-DEFAULT_METHODS = ("adaptive", "fixed", "candidates")
+DEFAULT_METHODS = METHODS
 
 __all__ = [
     "DEFAULT_METHODS", "DETECTOR", "EOS", "Dataset", "DatasetError", "EosFitter", "EosUnavailableError",

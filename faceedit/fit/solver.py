@@ -404,21 +404,10 @@ def candidate_geometry(fb: FitBasis, state: _State) -> tuple[np.ndarray, np.ndar
     return project(verts[:n_cand], state.pose), normals
 
 
-@dataclass(frozen=True)
-class ContourUpdate:
-    """The outcome of one Algorithm 1 step: everything a ContourRound records but the energy."""
-
-    hull: np.ndarray
-    normals: np.ndarray
-    contact_points: np.ndarray
-    chosen_vertices: np.ndarray
-    visible_vertices: np.ndarray
-    landmark_vertices: np.ndarray
-
-
-def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State, options: FitOptions) -> ContourUpdate:
+def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State, options: FitOptions) -> ContourRound:
     """Algorithm 1, one step: new correspondences for iBUG 0-16 from the hull of the projected
-    candidates, the normals of the target contour, their contact points and visibility."""
+    candidates, the normals of the target contour, their contact points and visibility.
+    The round's ``energy`` is ``state``'s until the refit with the new correspondences replaces it."""
     projected, normals3 = candidate_geometry(fb, state)
     hull_idx = C.convex_hull(projected)
     hull = projected[hull_idx]
@@ -430,10 +419,10 @@ def adaptive_update(fb: FitBasis, targets: np.ndarray, state: _State, options: F
     chosen = fb.candidates.ids[chosen_local]
     lv = state.landmark_vertices.copy()
     lv[CONTOUR] = chosen
-    return ContourUpdate(hull, nrm, contacts, chosen, fb.candidates.ids[visible], lv)
+    return ContourRound(hull, nrm, contacts, chosen, fb.candidates.ids[visible], lv, state.energy)
 
 
-def candidates_update(model, fb: FitBasis, targets: np.ndarray, state: _State) -> ContourUpdate:
+def candidates_update(model, fb: FitBasis, targets: np.ndarray, state: _State) -> ContourRound:
     """eos-style step: iBUG 0-7 / 9-16 take the nearest projected jawline candidate of their side."""
     right = np.asarray(model.jawline_right_extended, np.int64)
     left = np.asarray(model.jawline_left_extended, np.int64)
@@ -443,12 +432,7 @@ def candidates_update(model, fb: FitBasis, targets: np.ndarray, state: _State) -
     lv[C.RIGHT_CONTOUR] = right[ir]
     lv[C.LEFT_CONTOUR] = left[il]
     empty = np.zeros((0, 2))
-    return ContourUpdate(empty, empty, empty, lv[CONTOUR].copy(), np.zeros(0, np.int64), lv)
-
-
-def _round(update: ContourUpdate, energy: float) -> ContourRound:
-    return ContourRound(update.hull, update.normals, update.contact_points, update.chosen_vertices,
-                        update.visible_vertices, update.landmark_vertices, energy)
+    return ContourRound(empty, empty, empty, lv[CONTOUR].copy(), np.zeros(0, np.int64), lv, state.energy)
 
 
 def _initial_round(state: _State) -> ContourRound:
@@ -538,7 +522,7 @@ def fit_face(
                 else:
                     upd = candidates_update(model, fb, targets, current)
                 if best is not None and np.array_equal(upd.landmark_vertices, current.landmark_vertices):
-                    rounds.append(_round(upd, current.energy))
+                    rounds.append(upd)
                     if progress is not None:
                         progress(k, current.energy)
                     break
@@ -546,7 +530,7 @@ def fit_face(
                                    should_cancel, pre, options.refit_ftol, upper=upper)
                 if pre is None:
                     pre = pre_k
-                rounds.append(_round(upd, new.energy))
+                rounds.append(replace(upd, energy=new.energy))
                 if progress is not None:
                     progress(k, new.energy)
                 if best is None:
