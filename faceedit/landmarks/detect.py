@@ -26,6 +26,10 @@ How faces are searched (``detect_faces``):
    native size, 0.0265 on the 200 px resampled crop; on large faces full resolution
    and a downscaled copy give the same 0.0257, so large crops are never shrunk).
 
+5. Unless ``variants=1``, the landmarks of the chosen face are the mean of several predictions
+   (the photo, its mirror image, shifted and scaled boxes: :mod:`faceedit.landmarks.refine`;
+   ``variants=None`` means ``refine.DEFAULT_VARIANTS``).
+
 The dlib models are loaded once per process (``load_models``); the detector is
 not thread-safe, so its calls are serialized with a lock.
 """
@@ -34,11 +38,12 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from faceedit.errors import ImageError, ModelError, NoFaceError
+from faceedit.landmarks import refine
 
 #: longest side (px) of the copy the detector searches; larger photos are downscaled
 DETECT_MAX_SIDE = 1024
@@ -63,13 +68,15 @@ class Face:
     """One face: ``box`` ``(x0, y0, x1, y1)`` px (edges), detector ``score`` (higher is
     more face-like; NaN when the box was given, not detected), ``landmarks`` ``(68, 2)
     float64`` px (pixel centres), the ``upsample`` level it was found at (None when
-    given), and ``source``: ``"detector"`` or ``"box"`` (predictor run in a given box)."""
+    given), ``source``: ``"detector"`` or ``"box"`` (predictor run in a given box), and
+    ``variants``: how many predictions the landmarks average (1 = a single one)."""
 
     box: Box
     score: float
     landmarks: np.ndarray
     upsample: int | None = 0
     source: str = "detector"
+    variants: int = 1
 
     @property
     def width(self) -> float:
@@ -102,7 +109,7 @@ class Detection(Face):
     @property
     def face(self) -> Face:
         """The chosen face as a plain :class:`Face`."""
-        return Face(self.box, self.score, self.landmarks, self.upsample, self.source)
+        return Face(self.box, self.score, self.landmarks, self.upsample, self.source, self.variants)
 
 
 # --------------------------------------------------------------------------- models
@@ -146,18 +153,21 @@ def _load_models():
 # --------------------------------------------------------------------------- public API
 
 
-def detect_faces(rgb: np.ndarray, upsample: int | None = None) -> list[Face]:
+def detect_faces(rgb: np.ndarray, upsample: int | None = None, variants: int | None = None) -> list[Face]:
     """All faces in ``rgb`` ``(H, W, 3) uint8``, best score first, each with 68 landmarks.
 
     ``upsample=None`` runs the automatic ladder (0, then 1, then 2 for small images,
     stopping at the first level that finds a face); an int runs that level only.
+    ``variants``: predictions averaged per face (:mod:`faceedit.landmarks.refine`; None = the default).
     Returns an empty list when no face is found (``detect_landmarks`` raises instead).
     """
+    variants = refine.check_variants(variants)
     faces, _, _, _ = _search(rgb, upsample, None)
-    return list(faces)
+    return [refine_face(rgb, f, variants) for f in faces]
 
 
-def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | None = None) -> Detection:
+def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | None = None,
+                     variants: int | None = None) -> Detection:
     """The best face in ``rgb`` ``(H, W, 3) uint8`` -> :class:`Detection` (a Face).
 
     Without ``box``: the face with the highest detector score.  With ``box``
@@ -165,33 +175,52 @@ def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | No
     detected face that overlaps it most (IoU >= ``MATCH_IOU``; the upsample ladder goes
     on while none does), else the predictor is run inside ``box`` itself
     (``source == "box"``).  Several faces are not an error: all are in ``.faces``.
+    ``variants``: predictions averaged for the chosen face (:mod:`faceedit.landmarks.refine`;
+    None = ``refine.DEFAULT_VARIANTS``, 1 = a single prediction); the other faces in ``.faces``
+    keep a single prediction.
 
     Raises NoFaceError (saying the image size and the levels tried) when no face is
     found and no box is given; ImageError for an array that is not an RGB image.
     """
     rgb = _check_rgb(rgb)
     h, w = rgb.shape[:2]
+    variants = refine.check_variants(variants)
     if box is not None:
         box = _check_box(box)
     faces, tried, detect_size, chosen = _search(rgb, upsample, box)
-    common = dict(faces=tuple(faces), image_size=(w, h), detect_size=detect_size, upsample_tried=tried)
+    common = dict(image_size=(w, h), detect_size=detect_size, upsample_tried=tried)
     if chosen is not None:
-        f = faces[chosen]
-        return Detection(f.box, f.score, f.landmarks, f.upsample, f.source, **common)
+        f = faces[chosen] = refine_face(rgb, faces[chosen], variants)
+        return Detection(f.box, f.score, f.landmarks, f.upsample, f.source, f.variants,
+                         faces=tuple(faces), **common)
     if box is not None:
-        points = predict_landmarks(rgb, box)
-        return Detection(box, math.nan, points, None, "box", **common)
+        points = predict_landmarks(rgb, box, variants)
+        return Detection(box, math.nan, points, None, "box", variants, faces=tuple(faces), **common)
     raise NoFaceError(_no_face_message(w, h, detect_size, tried))
 
 
-def predict_landmarks(rgb: np.ndarray, box: Box) -> np.ndarray:
+def predict_landmarks(rgb: np.ndarray, box: Box, variants: int | None = None) -> np.ndarray:
     """Run the 68-point shape predictor in ``box`` ``(x0, y0, x1, y1)`` px (edges, the
     detector's convention: a square from about the eyebrows to the chin) -> ``(68, 2)
-    float64`` px.  Raises NoFaceError when the box lies outside the image."""
+    float64`` px, the mean over ``variants`` inputs (:mod:`faceedit.landmarks.refine`; None = the
+    default, 1 = a single prediction).  Raises NoFaceError when the box lies outside the image."""
     rgb = _check_rgb(rgb)
     box = _check_box(box)
     _, predictor = load_models()
-    return _predict(predictor, rgb, box)
+    return refine.refine_landmarks(lambda im, b: _predict(predictor, im, b), rgb, box, variants)
+
+
+def refine_face(rgb: np.ndarray, face: Face, variants: int | None = None) -> Face:
+    """``face`` (found in ``rgb``, its landmarks a single prediction) with landmarks averaged over
+    ``variants`` predictions in its box; its own landmarks are reused as the first.  A face that
+    is already refined, or ``variants=1``, comes back unchanged."""
+    variants = refine.check_variants(variants)
+    if variants == 1 or face.variants != 1:
+        return face
+    _, predictor = load_models()
+    points = refine.refine_landmarks(lambda im, b: _predict(predictor, im, b), _check_rgb(rgb), face.box,
+                                     variants, first=face.landmarks)
+    return replace(face, landmarks=points, variants=variants)
 
 
 def face_box_from_landmarks(points: np.ndarray) -> Box:
