@@ -11,6 +11,8 @@ State (N_LM = 68 landmarks, K = number of expression shapes):
   file gave), the target of "reset to detected";
 - ``landmarks`` (68,2) float64 px: the current, possibly corrected, landmarks;
 - ``locked`` (68,) bool: locked landmarks cannot be dragged;
+- a landmark the user moved is one whose current position differs from ``detected``: a new
+  detection (``set_detected``, e.g. detecting again or refining) moves neither it nor a locked one;
 - ``method``: the fit method, one of :data:`METHODS`;
 - ``fit``: the current ``faceedit.fit.FitResult`` (or None);
 - ``overrides`` {expression name: weight}: sliders the user set; every other
@@ -205,14 +207,23 @@ class Session:
         self.input_revision += 1
         self.changed.emit(IMAGE, None)
 
+    def user_moved(self) -> np.ndarray:
+        """(68,) bool: the landmarks the user moved away from the detection (all False without one)."""
+        if self.landmarks is None or self.detected is None:
+            return np.zeros(N_LANDMARKS, dtype=bool)
+        return np.any(self.landmarks != self.detected, axis=1)
+
     def set_detected(self, landmarks: Any) -> None:
-        """Set the detected landmarks (68,2) px; unlocked current landmarks move to them."""
+        """Set the detected landmarks (68,2) px (a new or a refined detection).  The current
+        landmarks that still sit at the previous detection move to the new one; locked landmarks
+        and the ones the user moved (:meth:`user_moved`) stay where they are."""
         det = as_landmarks(landmarks, "detected landmarks")
-        self.detected = det
         if self.landmarks is None:
             self.landmarks = det.copy()
         else:
-            self.landmarks = np.where(self.locked[:, None], self.landmarks, det)
+            keep = self.locked | self.user_moved()
+            self.landmarks = np.where(keep[:, None], self.landmarks, det)
+        self.detected = det
         self.input_revision += 1
         self.changed.emit(LANDMARKS, None)
 

@@ -1,5 +1,5 @@
 """``faceedit eval DATASET_DIR [--methods ...] [--out REPORT_DIR] [--eos-model DIR]
-[--convention 300w|3d] [--limit N]``: benchmark the fit on an annotated dataset."""
+[--convention 300w|3d] [--limit N] [--variants N]``: benchmark the fit on an annotated dataset."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from faceedit.cli.options import add_variants_option
 from faceedit.fit.result import METHODS
 
 
@@ -17,8 +18,9 @@ def register(subparsers) -> None:
         description=(
             "Detect landmarks (dlib, on the box of the annotated points), fit each method to them and "
             "report the paper's normalised errors (Eq. 8-9) per |yaw| bin: report.md, report.json and "
-            "figure.png in the output folder. DATASET_DIR holds NAME.jpg/.png + NAME.pts pairs, "
-            "optionally pose.json and dataset.json."
+            "figure.png in the output folder. Every row is computed on dlib's single prediction and, "
+            "unless --variants 1, again on the refined landmarks (rows '... refined'). "
+            "DATASET_DIR holds NAME.jpg/.png + NAME.pts pairs, optionally pose.json and dataset.json."
         ),
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET_DIR", help="folder of NAME.jpg + NAME.pts")
@@ -37,6 +39,7 @@ def register(subparsers) -> None:
     parser.add_argument("--eos-iterations", type=int, default=5, metavar="K",
                         help="eos fit_shape_and_pose iterations (default 5)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_variants_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -47,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     outcome = run_evaluation(
         args.dataset, out, methods=tuple(args.methods), eos_model_dir=args.eos_model,
         convention=args.convention, limit=args.limit, model_path=args.model,
-        eos_iterations=args.eos_iterations, progress=not args.no_progress,
+        eos_iterations=args.eos_iterations, progress=not args.no_progress, variants=args.variants,
     )
     print(tables_markdown(outcome.summary))
     s = outcome.summary

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from faceedit.cli.options import add_variants_option
 from faceedit.errors import FaceEditError, LandmarkFileError
 
 
@@ -27,6 +28,7 @@ def register(subparsers) -> None:
     parser.add_argument("--mesh", type=Path, help="write the fitted mesh in model space (.obj, .ply or .glb)")
     parser.add_argument("--overlay", type=Path, help="write the photo with landmarks, fitted points, hull and contacts (.png)")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
+    add_variants_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -73,12 +75,12 @@ def load_rgb(path: Path) -> np.ndarray:
         raise ImageError(f"cannot read {path} as an image: {exc}") from None
 
 
-def detect(rgb: np.ndarray) -> np.ndarray:
+def detect(rgb: np.ndarray, variants: int | None = None) -> np.ndarray:
     try:
         from faceedit.landmarks.detect import detect_landmarks
     except ImportError:
         raise FaceEditError("landmark detection is not available in this build; pass --landmarks FILE.pts") from None
-    return np.asarray(detect_landmarks(rgb).landmarks, np.float64)
+    return np.asarray(detect_landmarks(rgb, variants=variants).landmarks, np.float64)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         landmarks = read_landmarks(args.landmarks)
     else:
         rgb = load_rgb(args.image)
-        landmarks = detect(rgb)
+        landmarks = detect(rgb, args.variants)
     prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose

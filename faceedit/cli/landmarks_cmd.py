@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from faceedit.cli.options import add_variants_option
+
 HELP = "find the face and its 68 landmarks in a photo"
 DESCRIPTION = """\
 Find the face in IMAGE with dlib (HOG face detector + 68-point shape predictor)
@@ -18,7 +20,9 @@ public domain); to open a file that is called `demo`, write ./demo.
 Without --out the points are printed as a .pts file on standard output (and the
 summary goes to standard error), so `faceedit landmarks photo.jpg > photo.pts`
 works.  When the photo shows several faces the one with the highest detector
-score is used (or, with --box, the one overlapping the box most).
+score is used (or, with --box, the one overlapping the box most).  Its landmarks are
+the mean of --variants predictions (the photo, its mirror image, shifted and scaled
+boxes), which is more accurate than dlib's single prediction.
 """
 
 
@@ -35,6 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--box", type=_parse_box, metavar="X0,Y0,X1,Y1",
                    help="use the face overlapping this box (px), or predict the landmarks inside it "
                         "when no detected face does")
+    add_variants_option(p)
     p.set_defaults(func=run)
 
 
@@ -51,7 +56,7 @@ def run(args) -> int:
 
     image_path = _image_path(args.image)
     image = load_image(image_path)
-    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample)
+    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample, variants=args.variants)
 
     info = sys.stdout if args.out else sys.stderr
     say = lambda text: print(text, file=info)  # noqa: E731
@@ -73,9 +78,11 @@ def run(args) -> int:
         say(f"face: no detector score (given box), {box}; detector tried upsample {levels}")
     else:
         say(f"face: score {det.score:.3f}, {box}, found at upsample {det.upsample}")
+    say("landmarks: a single prediction" if det.variants == 1 else f"landmarks: mean of {det.variants} predictions")
 
     if args.out:
-        source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor)"
+        source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor" + (
+            f", mean of {det.variants} predictions)" if det.variants > 1 else ")")
         written = write_landmarks(args.out, det.landmarks, image_path=image_path,
                                   image_size=image.size, source=source)
         say(f"landmarks written to {written}")

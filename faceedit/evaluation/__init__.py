@@ -15,6 +15,7 @@ from faceedit.evaluation.eos_runner import EosFitter, EosUnavailableError, eos_a
 from faceedit.evaluation.report import summarise, tables_markdown, write_report
 from faceedit.evaluation.runner import DETECTOR, EOS, evaluate, evaluate_sample
 from faceedit.fit.result import METHODS
+from faceedit.landmarks.refine import DEFAULT_VARIANTS
 
 DEFAULT_METHODS = METHODS
 
@@ -37,15 +38,21 @@ class EvaluationOutcome:
 def run_evaluation(dataset_dir: str | Path, out_dir: str | Path, methods=DEFAULT_METHODS,
                    eos_model_dir: str | Path | None = None, convention: str | None = None,
                    limit: int | None = None, model=None, model_path: str | Path | None = None,
-                   eos_iterations: int = 5, progress: bool = True) -> EvaluationOutcome:
+                   eos_iterations: int = 5, progress: bool = True,
+                   variants: int = DEFAULT_VARIANTS) -> EvaluationOutcome:
     """Evaluate ``methods`` (and eos when ``eos_model_dir`` is given) on a dataset folder.
+
+    Every row is computed on dlib's single prediction and, when ``variants`` > 1, again on the
+    refined landmarks (the mean of ``variants`` predictions, :mod:`faceedit.landmarks.refine`).
 
     ``model`` a loaded FaceModel, else it is loaded from ``model_path`` / the installed default
     (only when ``methods`` is not empty).  Raises DatasetError, EosUnavailableError,
     ModelNotInstalledError, FitError (unknown method) before any image is processed.
     """
     from faceedit.errors import FitError
+    from faceedit.landmarks.refine import check_variants
 
+    variants = check_variants(variants)
     methods = tuple(methods)
     known = set(DEFAULT_METHODS)
     bad = [m for m in methods if m not in known]
@@ -57,9 +64,9 @@ def run_evaluation(dataset_dir: str | Path, out_dir: str | Path, methods=DEFAULT
         from faceedit.model import load_model
 
         model = load_model(model_path)
-    records = evaluate(dataset, model, methods, eos_fitter, progress=progress)
+    records = evaluate(dataset, model, methods, eos_fitter, progress=progress, variants=variants)
     extra = {"methods": list(methods), "eos_model": str(eos_model_dir) if eos_model_dir else None,
              "eos_iterations": eos_iterations if eos_fitter else None}
-    summary = summarise(records, dataset, methods, eos_fitter is not None, extra)
+    summary = summarise(records, dataset, methods, eos_fitter is not None, extra, variants=variants)
     paths = write_report(out_dir, summary, records)
     return EvaluationOutcome(summary, records, paths)

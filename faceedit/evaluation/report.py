@@ -1,6 +1,8 @@
 """Summaries of an evaluation: report.json, report.md (Markdown tables) and figure.png.
 
-Rows are "detector" (the dlib landmarks themselves), each FaceEdit method, and "eos";
+Rows are "detector" (the dlib landmarks themselves), each FaceEdit method, and "eos", each
+followed by the same row on refined landmarks ("detector refined", ...) when the evaluation
+averaged several predictions (``variants`` > 1);
 columns are the |yaw| bins of :data:`~faceedit.evaluation.metrics.YAW_BINS`, the overall
 mean and the median fit time per image (ms; detection excluded; the detector row shows the
 detection time).  Every error is the mean over the images of Eq. 8-9 (a fraction of the
@@ -17,7 +19,7 @@ import numpy as np
 
 from faceedit.evaluation import metrics
 from faceedit.evaluation.dataset import Dataset
-from faceedit.evaluation.runner import DETECTOR, EOS
+from faceedit.evaluation.runner import DETECTOR, EOS, refined_row
 
 METRIC_TITLES = {
     "contour": "Contour error (iBUG 0-16 vs the fitted projected contour, Eq. 8-9)",
@@ -28,11 +30,24 @@ PRIMARY_METRIC = {"300w": "contour", "3d": "fixed68"}
 # rows that average fewer points than the metric's title says (eos defines no vertex for iBUG
 # 60 and 64, and no fixed vertex for the contour except the chin)
 POINT_NOTES = {(EOS, "all68"): "66 pts", (EOS, "fixed68"): "50 mapped pts, no contour"}
+POINT_NOTES.update({(refined_row(name), metric): note for (name, metric), note in list(POINT_NOTES.items())})
+DETECTOR_ROWS = (DETECTOR, refined_row(DETECTOR))
 
 
-def row_order(methods, has_eos: bool) -> list[str]:
-    """Table rows: detector, the FaceEdit methods in the given order, eos."""
-    return [DETECTOR, *methods, *([EOS] if has_eos else [])]
+def row_order(methods, has_eos: bool, refined: bool = False) -> list[str]:
+    """Table rows: detector, the FaceEdit methods in the given order, eos; with ``refined``
+    each followed by its row on refined landmarks."""
+    plain = [DETECTOR, *methods, *([EOS] if has_eos else [])]
+    return [r for name in plain for r in ((name, refined_row(name)) if refined else (name,))]
+
+
+def row_label(name: str, variants: int | None = None) -> str:
+    """The table label of a row: the detector rows say what they are."""
+    if name == DETECTOR:
+        return "detector (dlib)"
+    if name == refined_row(DETECTOR):
+        return f"detector refined (dlib, mean of {variants})" if variants else "detector refined (dlib)"
+    return name
 
 
 def _row(rec: dict, name: str) -> dict | None:
@@ -40,14 +55,16 @@ def _row(rec: dict, name: str) -> dict | None:
     return row if row and "error" not in row else None
 
 
-def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, extra: dict | None = None) -> dict:
+def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, extra: dict | None = None,
+              variants: int = 1) -> dict:
     """Aggregate per-image records (``runner.evaluate``) into per-row, per-bin means.
 
     Returns a JSON-safe dict: ``bins`` labels, ``bin_counts`` images per bin, ``rows`` ->
     {metric: {"bins": {label: {"mean", "n"}}, "overall": {"mean", "n"}}, "median_time_ms",
-    "n_failed", "failures", and with poses "median_abs_yaw_error_deg" (+ per bin)}.
+    "n_failed", "failures", and with poses "median_abs_yaw_error_deg" (+ per bin)}, and ``variants``
+    (the predictions averaged for the refined rows; 1: no refined rows).
     """
-    rows = row_order(methods, has_eos)
+    rows = row_order(methods, has_eos, variants > 1)
     evaluated = [r for r in records if "rows" in r]
     bin_counts = {lab: sum(1 for r in evaluated if r.get("yaw_bin") == lab) for lab in metrics.YAW_BIN_LABELS}
     out_rows = {}
@@ -67,7 +84,7 @@ def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, ext
                     for r in evaluated if name in r["rows"] and "error" in r["rows"][name]]
         entry["n_failed"] = len(failures)
         entry["failures"] = failures
-        if name != DETECTOR:
+        if name not in DETECTOR_ROWS:
             yaw_err = [(r.get("yaw_bin"), abs(_row(r, name)["yaw_error_deg"])) for r in evaluated
                        if _row(r, name) and "yaw_error_deg" in _row(r, name)]
             if yaw_err:
@@ -99,6 +116,7 @@ def summarise(records: list[dict], dataset: Dataset, methods, has_eos: bool, ext
         "detection_sources": detect_sources,
         "rows_order": rows,
         "rows": out_rows,
+        "variants": int(variants),
     }
     if extra:
         summary.update(extra)
@@ -129,11 +147,11 @@ def markdown_table(summary: dict, metric: str) -> str:
             y = row.get("median_abs_yaw_error_deg")
             cells.append(f"{y:.1f}" if y is not None and math.isfinite(y) else "-")
         t = row["median_time_ms"]
-        label = "detector (dlib)" if name == DETECTOR else name
+        label = row_label(name, summary.get("variants"))
         if (name, metric) in POINT_NOTES:
             label += f" [{POINT_NOTES[(name, metric)]}]"
         tcell = f"{t:.1f}" if math.isfinite(t) else "-"
-        if name == DETECTOR:
+        if name in DETECTOR_ROWS:
             tcell += " (detection)"
         if row["n_failed"]:
             label += f" ({row['n_failed']} failed)"
@@ -166,6 +184,9 @@ def report_markdown(summary: dict) -> str:
         "- landmarks: dlib on the box of the annotated points; every fit uses the detected points ("
         + ", ".join(f"{v} by {k}" for k, v in summary.get("detection_sources", {}).items())
         + "; 'box' = no detected face matched the box, the shape predictor ran in the box itself)",
+        *([f"- refined rows: the landmarks are the mean of {summary['variants']} shape-predictor runs in the "
+           "same box (photo, mirrored photo, shifted and scaled boxes; faceedit.landmarks.refine); their "
+           "detection time includes the single prediction's"] if summary.get("variants", 1) > 1 else []),
         "- yaw bins: " + ", ".join(f"{k}: {v} images" for k, v in summary["yaw_sources"].items())
         + " (the yaw of an image comes from pose.json if present, else the adaptive fit's yaw)",
         "- fit time: wall time of the fit call only (detection excluded)",

@@ -6,8 +6,11 @@ For each image of a :class:`~faceedit.evaluation.dataset.Dataset`:
 2. detect 68 landmarks with dlib on the box of the annotated points
    (``detect_landmarks(rgb, box=face_box_from_landmarks(annotation))``: the detected face that
    overlaps that box, else the shape predictor run in the box itself; so the annotated face is
-   the one used, not another face in the photo) -> the "detector" row;
-3. fit each FaceEdit method (``fit_face``) and, when given, eos to the *detected* points;
+   the one used, not another face in the photo), a single prediction -> the "detector" row;
+   with ``variants`` > 1 also the refined landmarks in the same box (the mean of ``variants``
+   predictions, :mod:`faceedit.landmarks.refine`) -> the "detector refined" row;
+3. fit each FaceEdit method (``fit_face``) and, when given, eos to the *detected* points, and
+   again to the refined points (rows "METHOD refined", "eos refined");
 4. score (Eq. 8-9, :mod:`faceedit.evaluation.metrics`), each error divided by the annotation's
    outer-eye-corner distance:
 
@@ -38,6 +41,13 @@ from faceedit.evaluation.dataset import Dataset, Sample
 
 DETECTOR = "detector"
 EOS = "eos"
+#: suffix of the rows computed on refined landmarks ("detector refined", "adaptive refined", ...)
+REFINED = " refined"
+
+
+def refined_row(name: str) -> str:
+    """The row name of ``name`` (detector, a method, eos) on refined landmarks."""
+    return name + REFINED
 # eos's yaw is positive when the subject looks to her left (we see her right cheek); the
 # AFLW2000-3D / FaceEdit yaw is positive when the face turns toward the image left (we see her
 # left cheek).  Checked on aflw2000-subset (tests/test_evaluation.py).
@@ -48,7 +58,9 @@ EOS_YAW_SIGN = -1.0
 class SampleInput:
     """What one image contributes before any fit: image size (px), annotation and detection (68,2) px,
     detection time (ms) and how the face was found ("detector", or "box" when no detected face
-    matched the annotation's box and the predictor ran in the box)."""
+    matched the annotation's box and the predictor ran in the box); ``refined`` (68,2) px the mean
+    of ``variants`` predictions in the same box and ``refine_ms`` the detection time with them
+    (None without refinement)."""
 
     width: int
     height: int
@@ -56,27 +68,37 @@ class SampleInput:
     detected: np.ndarray
     detect_ms: float
     detect_source: str
+    refined: np.ndarray | None = None
+    refine_ms: float | None = None
+    variants: int = 1
 
 
-def prepare_sample(sample: Sample) -> SampleInput:
-    """Read a sample's image and annotation and detect its landmarks on the annotation's box.
+def prepare_sample(sample: Sample, variants: int = 1) -> SampleInput:
+    """Read a sample's image and annotation and detect its landmarks on the annotation's box
+    (a single prediction, and with ``variants`` > 1 also the refined landmarks of that face).
 
     Raises ImageError / LandmarkFileError for unreadable files, NoFaceError when dlib finds no face.
     """
     from faceedit.io.images import load_image
     from faceedit.io.landmark_files import read_landmarks
-    from faceedit.landmarks.detect import detect_landmarks, face_box_from_landmarks
+    from faceedit.landmarks.detect import detect_landmarks, face_box_from_landmarks, refine_face
 
     rgb = load_image(sample.image_path).rgb
     ann = np.asarray(read_landmarks(sample.landmarks_path), np.float64)
     if ann.shape != (metrics.N_LANDMARKS, 2):
         raise FaceEditError(f"{sample.landmarks_path}: expected 68 points, got {ann.shape[0]}")
     t0 = time.perf_counter()
-    face = detect_landmarks(rgb, box=face_box_from_landmarks(ann))
+    face = detect_landmarks(rgb, box=face_box_from_landmarks(ann), variants=1)
     detect_ms = (time.perf_counter() - t0) * 1000.0
+    refined = refine_ms = None
+    if variants > 1:
+        # the same face, its single prediction reused: time = detection + the extra predictions
+        t0 = time.perf_counter()
+        refined = np.asarray(refine_face(rgb, face.face, variants).landmarks, np.float64)
+        refine_ms = detect_ms + (time.perf_counter() - t0) * 1000.0
     h, w = rgb.shape[:2]
     return SampleInput(int(w), int(h), ann, np.asarray(face.landmarks, np.float64), detect_ms,
-                       str(getattr(face, "source", "detector")))
+                       str(getattr(face, "source", "detector")), refined, refine_ms, int(variants))
 
 
 def score_points(dynamic: np.ndarray, fixed: np.ndarray, annotation: np.ndarray) -> dict:
@@ -89,20 +111,21 @@ def score_points(dynamic: np.ndarray, fixed: np.ndarray, annotation: np.ndarray)
     }
 
 
-def score_detector(inp: SampleInput) -> dict:
-    """The detector row: the detected points themselves vs the annotation."""
-    rec = score_points(inp.detected, inp.detected, inp.annotation)
-    rec["time_ms"] = inp.detect_ms
+def score_detector(inp: SampleInput, refined: bool = False) -> dict:
+    """The detector row: the detected (or ``refined``) points themselves vs the annotation."""
+    points = inp.refined if refined else inp.detected
+    rec = score_points(points, points, inp.annotation)
+    rec["time_ms"] = inp.refine_ms if refined else inp.detect_ms
     rec["source"] = inp.detect_source
     return rec
 
 
-def score_fit(model, inp: SampleInput, method: str, gt_yaw: float | None) -> dict:
-    """Fit ``method`` to the detected points and score it (see the module docstring)."""
+def score_fit(model, inp: SampleInput, method: str, gt_yaw: float | None, refined: bool = False) -> dict:
+    """Fit ``method`` to the detected (or ``refined``) points and score it (module docstring)."""
     from faceedit.fit import fit_face, project
 
     t0 = time.perf_counter()
-    fit = fit_face(model, inp.detected, method=method)
+    fit = fit_face(model, inp.refined if refined else inp.detected, method=method)
     wall_ms = (time.perf_counter() - t0) * 1000.0
     lv = np.asarray(fit.landmark_vertices, np.int64)
     dynamic = project(model.vertices(fit.identity, fit.expression, indices=lv), fit.pose)
@@ -124,11 +147,11 @@ def score_fit(model, inp: SampleInput, method: str, gt_yaw: float | None) -> dic
     return rec
 
 
-def score_eos(eos_fitter, inp: SampleInput, gt_yaw: float | None) -> dict:
-    """Fit eos to the detected points and score it.  eos defines no vertex for iBUG 60 and 64
-    (0-based) and no fixed contour vertices except the chin, so ``all68`` averages 66 points and
-    ``fixed68`` the 50 the landmark mapper defines (NaN points are left out of the mean)."""
-    ef = eos_fitter.fit(inp.detected, inp.width, inp.height)
+def score_eos(eos_fitter, inp: SampleInput, gt_yaw: float | None, refined: bool = False) -> dict:
+    """Fit eos to the detected (or ``refined``) points and score it.  eos defines no vertex for
+    iBUG 60 and 64 (0-based) and no fixed contour vertices except the chin, so ``all68`` averages
+    66 points and ``fixed68`` the 50 the landmark mapper defines (NaN points are left out of the mean)."""
+    ef = eos_fitter.fit(inp.refined if refined else inp.detected, inp.width, inp.height)
     rec = score_points(ef.dynamic_2d, ef.semantic_2d, inp.annotation)
     rec.update(
         time_ms=ef.fit_ms,
@@ -155,53 +178,59 @@ def binning_yaw(sample: Sample, rows: dict[str, dict], methods: Sequence[str]) -
     return None, "none"
 
 
-def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=None) -> dict:
+def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=None, variants: int = 1) -> dict:
     """Everything measured on one image -> a JSON-safe record.
 
     ``rows`` maps "detector", each method and "eos" to its scores, or to ``{"error": message}``
-    when that step failed (a fit that raises FitError, eos raising).  A failed detection
-    (NoFaceError) leaves only ``error`` at the top level.
+    when that step failed (a fit that raises FitError, eos raising); with ``variants`` > 1 the same
+    rows on refined landmarks too (:func:`refined_row` names).  A failed detection (NoFaceError)
+    leaves only ``error`` at the top level.  The yaw bin comes from the single-prediction rows.
     """
     rec: dict = {"name": sample.name, "image": str(sample.image_path)}
     if sample.pose is not None:
         rec["pose_gt"] = {"yaw_deg": sample.pose.yaw_deg, "pitch_deg": sample.pose.pitch_deg,
                           "roll_deg": sample.pose.roll_deg}
     try:
-        inp = prepare_sample(sample)
+        inp = prepare_sample(sample, variants)
     except NoFaceError as exc:
         rec["error"] = f"detection failed: {exc}"
         return rec
     gt_yaw = sample.pose.yaw_deg if sample.pose is not None else None
     rec.update(width=inp.width, height=inp.height,
                outer_eye_distance_px=metrics.outer_eye_distance(inp.annotation))
-    rows: dict[str, dict] = {DETECTOR: score_detector(inp)}
-    for method in methods:
-        try:
-            rows[method] = score_fit(model, inp, method, gt_yaw)
-        except FitError as exc:
-            rows[method] = {"error": str(exc)}
-    if eos_fitter is not None:
-        try:
-            rows[EOS] = score_eos(eos_fitter, inp, gt_yaw)
-        except (RuntimeError, ValueError) as exc:
-            rows[EOS] = {"error": f"eos failed: {exc}"}
+    rows: dict[str, dict] = {}
+    for refined in (False, True) if inp.refined is not None else (False,):
+        row = refined_row if refined else (lambda name: name)
+        rows[row(DETECTOR)] = score_detector(inp, refined)
+        for method in methods:
+            try:
+                rows[row(method)] = score_fit(model, inp, method, gt_yaw, refined)
+            except FitError as exc:
+                rows[row(method)] = {"error": str(exc)}
+        if eos_fitter is not None:
+            try:
+                rows[row(EOS)] = score_eos(eos_fitter, inp, gt_yaw, refined)
+            except (RuntimeError, ValueError) as exc:
+                rows[row(EOS)] = {"error": f"eos failed: {exc}"}
     yaw, source = binning_yaw(sample, rows, methods)
     rec["yaw_deg"] = yaw
     rec["yaw_source"] = source
     rec["yaw_bin"] = metrics.YAW_BIN_LABELS[metrics.yaw_bin(yaw)] if yaw is not None else None
+    rec["variants"] = inp.variants
     rec["rows"] = rows
     return rec
 
 
 def evaluate(dataset: Dataset, model, methods: Sequence[str], eos_fitter=None,
-             progress: bool = True, on_image: Callable[[dict], None] | None = None) -> list[dict]:
+             progress: bool = True, on_image: Callable[[dict], None] | None = None,
+             variants: int = 1) -> list[dict]:
     """:func:`evaluate_sample` for every sample of ``dataset`` (tqdm progress on stderr)."""
     from tqdm import tqdm
 
     records = []
     bar = tqdm(dataset.samples, desc=f"eval {dataset.name}", unit="img", disable=not progress, leave=False)
     for sample in bar:
-        rec = evaluate_sample(sample, model, methods, eos_fitter)
+        rec = evaluate_sample(sample, model, methods, eos_fitter, variants)
         records.append(rec)
         if on_image is not None:
             on_image(rec)

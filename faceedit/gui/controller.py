@@ -90,6 +90,8 @@ class EditorController(QObject):
     idle = Signal()                        # nothing is running any more
 
     TEXTURE_TILE = 512
+    #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
+    detect_variants: int | None = None
     LIVE_OPTIONS: ClassVar[dict] = {"max_rounds": 1, "refit_iter": 12, "max_iter": 60}  # FitOptions while dragging
 
     def __init__(self, model, parent: QObject | None = None) -> None:
@@ -177,24 +179,25 @@ class EditorController(QObject):
         return True
 
     def detect(self) -> None:
-        """Find the face in the photo (background); unlocked landmarks move to the detection."""
+        """Find the face in the photo (background; refined landmarks, ``detect_variants``): the
+        landmarks still at the previous detection move to the new one, locked landmarks and the
+        ones the user moved stay (``Session.set_detected``), also when moved during the detection."""
         s = self.session
         if s.image is None:
             return
         rgb = s.image
-        image_revision = s.input_revision
+        variants = self.detect_variants
 
         def work(report, should_cancel):
             from faceedit.landmarks.detect import detect_landmarks
 
             report("Finding the face…", -1.0)
-            face = detect_landmarks(rgb)
+            face = detect_landmarks(rgb, variants=variants)
             return np.asarray(face.landmarks, np.float64)
 
         def done(lm):
             self._open_task = None
-            same_photo = self.session.image is rgb
-            if same_photo and (self.session.input_revision == image_revision or self.session.landmarks is None):
+            if self.session.image is rgb:
                 self.session.set_detected(lm)
                 self.inputs_changed()
             self._notify_busy()

@@ -1,0 +1,16 @@
+"""Options shared by several subcommands (not a subcommand itself)."""
+
+from __future__ import annotations
+
+
+def add_variants_option(parser) -> None:
+    """``--variants N``: how many shape-predictor runs the detected landmarks average
+    (:mod:`faceedit.landmarks.refine`; 1 = dlib's single prediction)."""
+    from faceedit.landmarks.refine import DEFAULT_VARIANTS, MAX_VARIANTS
+
+    parser.add_argument(
+        "--variants", type=int, choices=range(1, MAX_VARIANTS + 1), default=DEFAULT_VARIANTS, metavar="N",
+        help=f"average the landmarks over N predictions (1-{MAX_VARIANTS}: the photo, its mirror image, "
+             f"shifted and scaled face boxes; 1 = a single prediction; default {DEFAULT_VARIANTS}, "
+             "the most accurate measured on HELEN test)",
+    )
