@@ -13,6 +13,7 @@ import pytest
 from datapaths import shared_path
 from faceedit.evaluation import metrics
 from faceedit.evaluation.dataset import DatasetError, load_dataset
+from faceedit.landmarks.refine import DEFAULT_VARIANTS
 
 HELEN = ("data", "helen-test")
 AFLW = ("data", "aflw2000-subset")
@@ -238,7 +239,9 @@ def test_eval_on_helen_subset_writes_the_report(tmp_path, model):
     assert res.paths["figure"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads(res.paths["json"].read_text())
     s = data["summary"]
-    assert s["rows_order"] == ["detector", "adaptive", "fixed", "candidates", "eos"]
+    assert s["rows_order"] == ["detector", "detector refined", "adaptive", "adaptive refined", "fixed",
+                               "fixed refined", "candidates", "candidates refined", "eos", "eos refined"]
+    assert s["variants"] == DEFAULT_VARIANTS > 1
     assert s["n_evaluated"] == 3 and sum(s["bin_counts"].values()) == 3
     assert set(s["yaw_sources"]) == {"adaptive fit"}
     for name in s["rows_order"]:
@@ -254,8 +257,23 @@ def test_eval_on_helen_subset_writes_the_report(tmp_path, model):
         assert img["rows"]["adaptive"]["landmarks_2d_max_diff_px"] < 0.5
     assert all(np.isfinite(list(_finite_numbers(data))))
     md = res.paths["markdown"].read_text()
-    for label in ("detector (dlib)", "| adaptive", "| fixed", "| candidates", "| eos", "overall (n=3)"):
+    for label in ("detector (dlib)", "| adaptive", "| fixed", "| candidates", "| eos", "overall (n=3)",
+                  f"detector refined (dlib, mean of {DEFAULT_VARIANTS})", "| adaptive refined", "| eos refined"):
         assert label in md
+    for img in data["images"]:
+        # the refined rows fit other landmarks than the plain rows, and their detection takes longer
+        assert img["rows"]["detector refined"]["contour"] != img["rows"]["detector"]["contour"]
+        assert img["rows"]["adaptive refined"]["contour"] != img["rows"]["adaptive"]["contour"]
+        assert img["rows"]["detector refined"]["time_ms"] > img["rows"]["detector"]["time_ms"]
+
+
+def test_eval_with_a_single_prediction_has_no_refined_rows(tmp_path):
+    from faceedit.evaluation import run_evaluation
+
+    res = run_evaluation(shared_path(*HELEN), tmp_path / "h", methods=(), limit=2, progress=False, variants=1)
+    assert res.summary["rows_order"] == ["detector"] and res.summary["variants"] == 1
+    with pytest.raises(ValueError, match="variants"):
+        run_evaluation(shared_path(*HELEN), tmp_path / "h", methods=(), limit=2, progress=False, variants=9)
 
 
 def test_eval_command_on_aflw_with_3d_convention(tmp_path, model_path, capsys, monkeypatch):
@@ -264,14 +282,16 @@ def test_eval_command_on_aflw_with_3d_convention(tmp_path, model_path, capsys, m
     monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
     out = tmp_path / "aflw"
     rc = main(["eval", str(shared_path(*AFLW)), "--convention", "3d", "--limit", "3", "--methods", "adaptive",
-               "fixed", "--out", str(out), "--no-progress"])
+               "fixed", "--out", str(out), "--no-progress", "--variants", "2"])
     assert rc == 0
     printed = capsys.readouterr().out
     assert "fixed semantic landmark" in printed and "median \\|yaw err\\|" in printed
     data = json.loads((out / "report.json").read_text())
     s = data["summary"]
     assert s["convention"] == "3d" and s["primary_metric"] == "fixed68"
-    assert s["rows_order"] == ["detector", "adaptive", "fixed"]
+    assert s["rows_order"] == ["detector", "detector refined", "adaptive", "adaptive refined", "fixed",
+                               "fixed refined"]
+    assert s["variants"] == 2 and "mean of 2" in printed
     assert set(s["yaw_sources"]) == {"pose.json"}
     for name in ("adaptive", "fixed"):
         assert np.isfinite(s["rows"][name]["fixed68"]["overall"]["mean"])

@@ -147,3 +147,33 @@ def test_refinement_lowers_the_contour_error_on_helen():
         ref_n.append(normalized_error(ref.landmarks, truth))
     assert np.mean(ref_c) < np.mean(plain_c), (np.mean(ref_c), np.mean(plain_c))
     assert np.mean(ref_n) < np.mean(plain_n), (np.mean(ref_n), np.mean(plain_n))
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def test_cli_variants_option(tmp_path, capsys, model_path, monkeypatch):
+    import json
+
+    from faceedit.cli import main
+
+    image = shared_path("data", "fixtures", "takeo.jpg")
+    rgb = load_image(image).rgb
+    one, default = tmp_path / "one.pts", tmp_path / "default.pts"
+    assert main(["landmarks", str(image), "--variants", "1", "--out", str(one)]) == 0
+    assert "landmarks: a single prediction" in capsys.readouterr().out
+    assert main(["landmarks", str(image), "--out", str(default)]) == 0
+    assert f"landmarks: mean of {DEFAULT_VARIANTS} predictions" in capsys.readouterr().out
+    np.testing.assert_allclose(read_landmarks(one), detect_landmarks(rgb, variants=1).landmarks, atol=1e-3)
+    np.testing.assert_allclose(read_landmarks(default), detect_landmarks(rgb).landmarks, atol=1e-3)
+    with pytest.raises(SystemExit):
+        main(["landmarks", str(image), "--variants", str(MAX_VARIANTS + 1)])
+    capsys.readouterr()
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    targets = {}
+    for n in (1, 4):
+        out = tmp_path / f"fit{n}.json"
+        assert main(["fit", str(image), "--variants", str(n), "--json", str(out)]) == 0
+        targets[n] = np.asarray(json.loads(out.read_text())["target_landmarks"])
+    np.testing.assert_allclose(targets[1], detect_landmarks(rgb, variants=1).landmarks, atol=1e-6)
+    np.testing.assert_allclose(targets[4], detect_landmarks(rgb, variants=4).landmarks, atol=1e-6)

@@ -96,6 +96,35 @@ def test_edits_emit_their_kind_and_keep_shapes(model, photo, landmarks):
         s.set_image(np.zeros((4, 4), np.uint8))
 
 
+def test_a_new_detection_never_moves_locked_or_user_moved_landmarks(model, photo, landmarks):
+    """A refined (or repeated) detection moves only the landmarks still at the previous detection."""
+    from faceedit.landmarks import refine_face
+    from faceedit.landmarks.detect import detect_landmarks
+
+    rgb = photo[1]
+    plain = detect_landmarks(rgb, variants=1)
+    refined = refine_face(rgb, plain.face, 8).landmarks
+    s = Session(model.expression_names)
+    s.set_image(rgb, photo[0])
+    s.set_detected(plain.landmarks)
+    assert not s.user_moved().any()
+    s.move_landmark(8, plain.landmarks[8] + (4.0, -3.0))     # dragged
+    locked = np.zeros(68, bool)
+    locked[36] = True                                          # locked, never moved
+    s.set_locked(locked)
+    np.testing.assert_array_equal(np.flatnonzero(s.user_moved()), [8])
+    s.set_detected(refined)
+    np.testing.assert_array_equal(s.landmarks[8], plain.landmarks[8] + (4.0, -3.0))
+    np.testing.assert_array_equal(s.landmarks[36], plain.landmarks[36])
+    others = np.setdiff1d(np.arange(68), [8, 36])
+    np.testing.assert_array_equal(s.landmarks[others], refined[others])
+    np.testing.assert_array_equal(s.detected, refined)
+    assert np.abs(refined[others] - plain.landmarks[others]).max() > 0.5  # the refinement did move them
+    # the dragged point stays the user's; the locked one, unmoved, now counts as moved off the new
+    # detection and stays too until it is reset
+    assert s.user_moved()[8] and s.user_moved()[36]
+
+
 def test_expression_is_the_fit_with_the_user_overrides(model, photo, landmarks, fit):
     s = new_session(model, photo, landmarks, fit)
     np.testing.assert_allclose(s.expression(), fit.expression)
