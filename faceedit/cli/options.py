@@ -12,5 +12,5 @@ def add_variants_option(parser) -> None:
         "--variants", type=int, choices=range(1, MAX_VARIANTS + 1), default=DEFAULT_VARIANTS, metavar="N",
         help=f"average the landmarks over N predictions (1-{MAX_VARIANTS}: the photo, its mirror image, "
              f"shifted and scaled face boxes; 1 = a single prediction; default {DEFAULT_VARIANTS}, "
-             "the most accurate measured on HELEN test)",
+             "chosen by measurement on HELEN test)",
     )

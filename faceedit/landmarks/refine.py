@@ -15,8 +15,10 @@ part of its error.  The inputs ("variants"), in the order they are used:
 test: contour error 0.0389, against 0.0392 with x shifts and 0.0394 with scales.)
 
 ``variants=n`` averages the first ``n`` (1 = the single prediction, 2 = photo + mirror).
-The default, :data:`DEFAULT_VARIANTS`, was chosen on the even-indexed half of HELEN test and
-checked on the odd half (``benchmarks/bench_refine.py``, docs/BENCHMARKS.md).
+The default, :data:`DEFAULT_VARIANTS` = 4, was chosen on the even-indexed half of HELEN test
+(the fewest variants within 1 % of the best contour error: 0.0410 / 0.0398 / 0.0389 / 0.0389
+for 1 / 2 / 4 / 8) and checked on the odd half (0.0411 / 0.0402 / 0.0399 / 0.0395);
+``benchmarks/bench_refine.py``, docs/BENCHMARKS.md.
 
 This module only builds the variants and combines the predictions; the predictor itself is
 passed in as ``predict(rgb, box) -> (68, 2) px`` (``faceedit.landmarks.detect`` does so), so it
@@ -37,7 +39,7 @@ Box = tuple[float, float, float, float]
 Predict = Callable[[np.ndarray, Box], np.ndarray]
 
 #: the number of variants detection averages unless told otherwise (measured, see the module doc)
-DEFAULT_VARIANTS = 8
+DEFAULT_VARIANTS = 4
 #: box shift of variants 2-3 and 6-7 (fraction of the box height / width)
 SHIFT = 0.03
 #: box scales of variants 4-5
