@@ -306,14 +306,20 @@ def _png_header_only(path, width, height):
                      + chunk(b"IEND", b""))
 
 
-@pytest.mark.parametrize("size", [(12000, 9000), (60000, 60000)])
+@pytest.mark.parametrize("size", [(12000, 9000), (60000, 60000), (30000, 7000)])
 def test_decompression_bomb_is_refused_from_the_header(tmp_path, size):
     assert size[0] * size[1] > MAX_PIXELS
     p = tmp_path / "bomb.png"
     _png_header_only(p, *size)
     with pytest.raises(ImageError) as err:
         load_image(p)
-    assert f"{MAX_PIXELS // 1_000_000}-megapixel limit" in str(err.value)
+    msg = str(err.value)
+    assert f"{MAX_PIXELS // 1_000_000}-megapixel limit" in msg and str(p) in msg
+    # one message, ours: the size, and the size to downscale to; not Pillow's "DOS attack" text
+    assert f"{size[0]}x{size[1]} px" in msg and "Downscale it to at most" in msg
+    assert "DOS" not in msg and "exceeds limit of" not in msg
+    w, h = (int(v) for v in msg.split("at most ")[1].split(" px")[0].split("x"))
+    assert w * h <= MAX_PIXELS and w * h > 0.99 * MAX_PIXELS and abs(w / h - size[0] / size[1]) < 0.01
 
 
 # --------------------------------------------------------------------------- saving

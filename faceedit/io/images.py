@@ -30,7 +30,10 @@ then a rename, so a crash never leaves half an image under the final name.
 
 from __future__ import annotations
 
+import math
 import os
+import re
+import struct
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -114,10 +117,8 @@ def load_image(path: str | os.PathLike) -> LoadedImage:
         except UnidentifiedImageError:
             raise ImageError(_not_an_image(path)) from None
         except Image.DecompressionBombError as exc:
-            raise ImageError(
-                f"{path} is larger than the {MAX_PIXELS / 1e6:.0f}-megapixel limit (a guard against "
-                f"decompression bombs): {exc}"
-            ) from None
+            # Pillow's own guard (at twice its limit) fired before ours: same message as ours
+            raise ImageError(_too_large(path, _header_size(path), str(exc))) from None
         except (OSError, SyntaxError, ValueError, EOFError) as exc:
             raise ImageError(f"{path} could not be read as an image: {exc}") from None
         with im:
@@ -191,16 +192,48 @@ def _not_an_image(path: Path) -> str:
 def _check_size(path: Path, size: tuple[int, int]) -> None:
     w, h = int(size[0]), int(size[1])
     if w * h > MAX_PIXELS:
-        raise ImageError(
-            f"{path} is {w}x{h} px ({w * h / 1e6:.0f} megapixels), more than the "
-            f"{MAX_PIXELS / 1e6:.0f}-megapixel limit (a guard against decompression bombs); "
-            "downscale it first"
-        )
+        raise ImageError(_too_large(path, (w, h)))
     if min(w, h) < MIN_SIDE:
         raise ImageError(
             f"{path} is only {w}x{h} px, too small to hold a face: FaceEdit needs at least "
             f"{MIN_SIDE}x{MIN_SIDE} px"
         )
+
+
+def _too_large(path: Path, size: tuple[int, int] | None, pillow_message: str = "") -> str:
+    """The message for an image over ``MAX_PIXELS``: its size and the size to downscale it to."""
+    limit = f"FaceEdit's {MAX_PIXELS / 1e6:.0f}-megapixel limit"
+    if size is None:  # the header could not be read again: Pillow's message has the pixel count
+        found = re.search(r"\((\d+) pixels\)", pillow_message)
+        mp = f" ({int(found.group(1)) / 1e6:.0f} megapixels)" if found else ""
+        return (f"{path} is too large{mp}: it exceeds {limit}. Downscale it and open "
+                "the smaller copy")
+    w, h = size
+    s = math.sqrt(MAX_PIXELS / (w * h))
+    return (f"{path} is {w}x{h} px ({w * h / 1e6:.0f} megapixels), more than {limit}. "
+            f"Downscale it to at most {math.floor(w * s + 1e-6)}x{math.floor(h * s + 1e-6)} px and open the smaller copy")
+
+
+def _header_size(path: Path) -> tuple[int, int] | None:
+    """``(width, height)`` from the file's header through Pillow's format plugins, without
+    Pillow's decompression-bomb check (which ``Image.open`` applies); None if none reads it."""
+    Image.init()
+    try:
+        with open(path, "rb") as fp:
+            prefix = fp.read(16)
+            for fmt in Image.ID:
+                factory, accept = Image.OPEN[fmt]
+                if accept is not None and not accept(prefix):
+                    continue
+                fp.seek(0)
+                try:
+                    im = factory(fp, str(path))
+                except (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error):
+                    continue
+                return int(im.size[0]), int(im.size[1])
+    except OSError:
+        return None
+    return None
 
 
 def _bit_depth(path: Path, im: Image.Image) -> int:
