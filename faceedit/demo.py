@@ -1,6 +1,7 @@
 """The demo photo: scikit-image's ``astronaut`` (Eileen Collins, NASA portrait,
 public domain), for trying FaceEdit without a photo of one's own
-(``faceedit landmarks demo``).
+(``faceedit demo``, ``faceedit fit demo``, ``faceedit landmarks demo``: every
+command resolves its IMAGE argument through :func:`resolve_image`).
 
 It is written once as a PNG into the user cache, ``$XDG_CACHE_HOME/faceedit``
 (default ``~/.cache/faceedit``), atomically, so a path can be handed to anything
@@ -9,6 +10,7 @@ that wants a file.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +20,16 @@ from faceedit.paths import cache_dir
 
 DEMO_FILENAME = "demo-astronaut.png"
 DEMO_CREDIT = "Eileen Collins, NASA astronaut portrait (public domain, NASA), via scikit-image"
-#: what `faceedit landmarks IMAGE` (and other commands) accept for the demo photo
+#: what every command accepts as IMAGE for the demo photo (a file called demo: ./demo)
 DEMO_NAME = "demo"
+
+
+def resolve_image(name: str | os.PathLike) -> Path:
+    """The photo a user named: exactly ``"demo"`` -> :func:`demo_image_path` (a file of that
+    name is reached as ``./demo``); anything else -> ``Path(name)`` with ``~`` expanded."""
+    if isinstance(name, str) and name == DEMO_NAME:
+        return demo_image_path()
+    return Path(name).expanduser()
 
 
 def demo_image_path() -> Path:

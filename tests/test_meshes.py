@@ -8,7 +8,7 @@ import trimesh
 from PIL import Image
 
 import faceedit.io.atomic as atomic
-from faceedit.io.meshes import ExportMesh, MeshExportError, MeshPart, save_mesh
+from faceedit.io.meshes import MESH_SUFFIXES, ExportMesh, MeshExportError, MeshPart, save_mesh
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_ply_has_positions_and_texture_colours(face_mesh, model, tmp_path):
 
 
 def test_glb_holds_both_parts_and_the_texture(face_mesh, tmp_path):
-    out = save_mesh(tmp_path / "face.gltf", face_mesh)  # .gltf is written as binary .glb
+    out = save_mesh(tmp_path / "face.glb", face_mesh)
     assert out == [tmp_path / "face.glb"]
     assert (tmp_path / "face.glb").read_bytes()[:4] == b"glTF"
     scene = trimesh.load(tmp_path / "face.glb")
@@ -112,3 +112,12 @@ def test_unwritable_folder_is_a_clear_error(face_mesh, tmp_path):
     blocker.write_text("x")
     with pytest.raises(MeshExportError, match="Choose another folder"):
         save_mesh(blocker / "sub" / "face.ply", face_mesh)
+
+
+@pytest.mark.parametrize("name", ["face.gltf", "face.stl", "face"])
+def test_an_unknown_mesh_format_is_refused_with_the_one_list(face_mesh, tmp_path, name):
+    with pytest.raises(MeshExportError) as err:
+        save_mesh(tmp_path / name, face_mesh)
+    msg = str(err.value)
+    assert str(tmp_path / name) in msg and f"use one of {', '.join(MESH_SUFFIXES)}" in msg
+    assert ".gltf" not in MESH_SUFFIXES and list(tmp_path.iterdir()) == []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from faceedit import __version__
@@ -37,11 +38,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: exit status when standard output was closed early (`faceedit ... | head`): 128 + SIGPIPE, as a shell reports
+EXIT_BROKEN_PIPE = 141
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The ``faceedit`` entry point -> exit status (errors for the user on stderr, never a traceback)."""
+    try:
+        status = _run(argv)
+        sys.stdout.flush()  # a cut pipe shows here, not in the interpreter's exit
+    except BrokenPipeError:
+        # the reader went away (`faceedit model info | head`): stop quietly; point stdout at
+        # /dev/null so the flush at exit does not fail again
+        _stdout_to_devnull()
+        return EXIT_BROKEN_PIPE
+    return status
+
+
+def _run(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     known = set(parser._subparsers._group_actions[0].choices) if parser._subparsers else set()
-    # `faceedit` and `faceedit IMAGE` open the editor
+    # `faceedit`, `faceedit IMAGE` and `faceedit demo` open the editor
     if (not argv or (argv[0] not in known and not argv[0].startswith("-"))) and "editor" in known:
         argv = ["editor", *argv]
     args = parser.parse_args(argv)
@@ -56,3 +74,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("faceedit: interrupted", file=sys.stderr)
         return 130
+
+
+def _stdout_to_devnull() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is not a file (replaced, e.g. under a test's capture)
+        pass

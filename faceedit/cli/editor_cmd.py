@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from faceedit.cli.common import IMAGE_HELP, image_path
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -15,7 +17,8 @@ def register(subparsers) -> None:
                      "in the background; drag landmarks to correct them, use the FACS sliders to "
                      "change the expression."),
     )
-    parser.add_argument("path", nargs="?", type=Path, help="a face photo or a .faceedit project")
+    parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT",
+                        help=f"a .faceedit project, or IMAGE: {IMAGE_HELP}")
     parser.add_argument("--landmarks", type=Path, help="68-point .pts file for the photo instead of detecting")
     parser.add_argument("--method", choices=("adaptive", "fixed", "candidates"), help="fit method to start with")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
@@ -28,5 +31,5 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from faceedit.gui.app import run_editor
 
-    return run_editor(args.path, landmarks=args.landmarks, method=args.method, model_path=args.model,
+    return run_editor(image_path(args.path), landmarks=args.landmarks, method=args.method, model_path=args.model,
                       demo=not args.no_demo, screenshot=args.screenshot)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from faceedit.cli.common import IMAGE_HELP, image_path as resolve_image_arg
 
 HELP = "find the face and its 68 landmarks in a photo"
 DESCRIPTION = """\
@@ -25,7 +26,7 @@ score is used (or, with --box, the one overlapping the box most).
 def register(subparsers) -> None:
     p = subparsers.add_parser("landmarks", help=HELP, description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("image", metavar="IMAGE", help="photo file (JPEG, PNG, TIFF...), or `demo`")
+    p.add_argument("image", metavar="IMAGE", help=IMAGE_HELP)
     p.add_argument("--out", metavar="FILE", help="write the landmarks to FILE.pts or FILE.json")
     p.add_argument("--overlay", metavar="FILE", help="write a copy of the photo with the landmarks drawn "
                                                      "(FILE.png, .jpg, ...)")
@@ -49,7 +50,7 @@ def run(args) -> int:
     if args.overlay:
         image_format_for(args.overlay)
 
-    image_path = _image_path(args.image)
+    image_path = resolve_image_arg(args.image)
     image = load_image(image_path)
     det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample)
 
@@ -89,14 +90,6 @@ def run(args) -> int:
         drawn = landmark_overlay(image.rgb, det.landmarks, box=det.box, other_boxes=others, label=label)
         say(f"overlay written to {save_image(args.overlay, drawn)}")
     return 0
-
-
-def _image_path(name: str) -> Path:
-    from faceedit.demo import DEMO_NAME, demo_image_path
-
-    if name == DEMO_NAME:
-        return demo_image_path()
-    return Path(name)
 
 
 def _parse_box(text: str) -> tuple[float, float, float, float]:

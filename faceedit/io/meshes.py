@@ -19,7 +19,9 @@ import numpy as np
 from faceedit.errors import FaceEditError
 from faceedit.io.atomic import atomic_write
 
-MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
+#: the mesh formats FaceEdit writes, by file suffix: the one list `faceedit fit --help` and
+#: every error message show
+MESH_SUFFIXES = (".obj", ".ply", ".glb")
 
 
 class MeshExportError(FaceEditError):
@@ -228,16 +230,24 @@ def write_glb(path: str | Path, mesh: ExportMesh) -> list[Path]:
     return [atomic_write_bytes(path, data)]
 
 
+def mesh_format_for(path: str | Path) -> str:
+    """The suffix (one of ``MESH_SUFFIXES``) ``save_mesh`` writes ``path`` as; MeshExportError
+    naming the file otherwise (check before long work, as ``faceedit fit --mesh`` does)."""
+    suffix = Path(path).suffix.lower()
+    if suffix in MESH_SUFFIXES:
+        return suffix
+    hint = " (glTF is written in its binary form, .glb)" if suffix == ".gltf" else ""
+    raise MeshExportError(f"{path}: cannot write a mesh as {suffix or 'a file without suffix'}; "
+                          f"use one of {', '.join(MESH_SUFFIXES)}{hint}")
+
+
 def save_mesh(path: str | Path, mesh: ExportMesh) -> list[Path]:
-    """Write ``mesh`` in the format of ``path``'s suffix (.obj, .ply, .glb; .gltf is written as
-    GLB under a .glb name).  Returns the files written."""
+    """Write ``mesh`` in the format of ``path``'s suffix (``MESH_SUFFIXES``: .obj, .ply, .glb).
+    Returns the files written."""
     path = Path(path)
-    suffix = path.suffix.lower()
+    suffix = mesh_format_for(path)
     if suffix == ".obj":
         return write_obj(path, mesh)
     if suffix == ".ply":
         return write_ply(path, mesh)
-    if suffix in (".glb", ".gltf"):
-        return write_glb(path.with_suffix(".glb"), mesh)
-    raise MeshExportError(f"cannot export a mesh as {suffix or 'a file without suffix'}: "
-                          f"use one of {', '.join(MESH_SUFFIXES)}")
+    return write_glb(path, mesh)
