@@ -395,16 +395,36 @@ def _damaged(path: Path, why: str) -> ProjectFileError:
     )
 
 
+def _check_project_file(path: Path) -> None:
+    """ProjectFileError, naming ``path``, for what is plainly not a project: missing, a folder,
+    empty, unreadable."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        raise ProjectFileError(f"The project file {path} does not exist. Check the name and folder.") from None
+    except OSError as exc:
+        raise ProjectFileError(f"The project file {path} cannot be read ({exc.strerror or exc}).") from None
+    if path.is_dir():
+        raise ProjectFileError(f"{path} is a folder, not a FaceEdit project file. Open the .faceedit file "
+                               "FaceEdit saved (a single file), not a folder.")
+    if st.st_size == 0:
+        raise ProjectFileError(f"The project file {path} is empty (0 bytes): it was not saved completely "
+                               "or was overwritten. Open a backup copy, or start again from the photo.")
+    if not os.access(path, os.R_OK):
+        raise ProjectFileError(f"The project file {path} cannot be read: permission denied.")
+
+
 def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
-    if not path.exists():
-        raise ProjectFileError(f"The project file {path} does not exist. Check the name and folder.")
+    _check_project_file(path)
     try:
         z = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, EOFError):
         raise ProjectFileError(
-            f"{path} is not a FaceEdit project or is damaged ({exc}). "
-            "Open a .faceedit file saved by FaceEdit, or a backup copy."
-        ) from exc
+            f"{path} is not a FaceEdit project: a project is a zip archive saved by FaceEdit, and this "
+            "file is not one (or it was cut short). Open a .faceedit file saved by FaceEdit, or a backup copy."
+        ) from None
+    except OSError as exc:
+        raise ProjectFileError(f"The project file {path} cannot be read ({exc.strerror or exc}).") from None
     try:
         raw = z.read(MANIFEST_NAME)
     except KeyError:

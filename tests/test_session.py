@@ -213,14 +213,21 @@ def test_damaged_foreign_and_future_files_give_messages_not_crashes(model, tmp_p
     data = good.read_bytes()
     (tmp_path / "cut.faceedit").write_bytes(data[: len(data) // 2])
     cases["cut"] = tmp_path / "cut.faceedit"
+    (tmp_path / "folder.faceedit").mkdir()
+    cases["folder"] = tmp_path / "folder.faceedit"
+    (tmp_path / "empty.faceedit").write_bytes(b"")
+    cases["empty"] = tmp_path / "empty.faceedit"
     expect = {"missing": "does not exist", "text": "not a FaceEdit project", "future": "newer FaceEdit",
               "other": "not a FaceEdit project", "nomanifest": "no project.json", "json": "damaged",
-              "shape": "damaged", "png": "cannot be decoded", "cut": "not a FaceEdit project or is damaged"}
+              "shape": "damaged", "png": "cannot be decoded", "cut": "cut short",
+              "folder": "is a folder, not a FaceEdit project file", "empty": "is empty (0 bytes)"}
     for key, path in cases.items():
         with pytest.raises(ProjectFileError) as info:
             load_project(path, names)
         assert expect[key] in str(info.value), (key, str(info.value))
-        assert str(path.name) in str(info.value)
+        assert str(path) in str(info.value)
+        # the user's terms, not the library's
+        assert "Errno" not in str(info.value) and "File is not a zip file" not in str(info.value)
 
 
 def test_older_versions_are_migrated_or_refused(model, photo, landmarks, tmp_path, monkeypatch):
