@@ -89,3 +89,18 @@ def test_fit_help_and_mesh_error_list_the_same_formats(model_path, tmp_path, mon
     rc = main(["fit", str(img), "--landmarks", str(img.with_suffix(".pts")), "--mesh", str(tmp_path / "f.gltf")])
     err = capsys.readouterr().err
     assert rc == 1 and f"use one of {listed}" in err and "f.gltf" in err
+
+
+def test_readme_shows_every_subcommand_where_faceedit_lives_and_the_licences():
+    from faceedit.cli import build_parser
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    commands = build_parser()._subparsers._group_actions[0].choices
+    assert set(commands) >= {"model", "landmarks", "fit", "eval", "editor"}
+    for name in commands:
+        assert f"faceedit {name}" in readme, name
+    assert "faceedit demo" in readme
+    assert ".venv/bin/faceedit" in readme and ". .venv/bin/activate" in readme
+    assert "300-W" in readme and "commercial" in readme and "public domain" in readme
+    assert "MIT License" in (root / "LICENSE").read_text() and "FaceEdit contributors" in (root / "LICENSE").read_text()
