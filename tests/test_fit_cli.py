@@ -66,3 +66,21 @@ def test_fit_command_rejects_a_mesh_format_before_fitting(model_path, tmp_path, 
     assert rc == 1 and "use one of .obj" in out.err
     assert "yaw" not in out.out  # nothing was fitted
     assert list(tmp_path.iterdir()) == []
+
+
+def test_fit_overlay_markers_follow_the_face_not_the_photo_size(model, tmp_path):
+    """The same face on a 3x larger canvas gets the same markers (they used to grow with the photo)."""
+    from faceedit.fit import fit_face
+    from faceedit.fit.export import draw_overlay
+    from faceedit.io import load_image, read_landmarks
+
+    rgb = load_image(shared_path("data", "fixtures", "takeo.jpg")).rgb
+    pts = read_landmarks(shared_path("data", "fixtures", "takeo.pts"))
+    result = fit_face(model, pts)
+    h, w = rgb.shape[:2]
+    big = np.zeros((3 * h, 3 * w, 3), np.uint8)
+    big[:h, :w] = rgb
+    on_photo = draw_overlay(rgb, model, result)
+    on_big = draw_overlay(big, model, result)[:h, :w]
+    assert np.abs(on_photo.astype(int) - rgb.astype(int)).sum() > 0
+    np.testing.assert_array_equal(on_big, on_photo)

@@ -18,7 +18,7 @@ from faceedit.io import load_image, read_landmarks
 from faceedit.io.landmark_files import parse_pts
 from faceedit.landmarks import (
     IBUG_GROUPS, Detection, Face, detect_faces, detect_landmarks, face_box_from_landmarks,
-    load_models, normalized_error, predict_landmarks,
+    load_models, main_face, normalized_error, predict_landmarks,
 )
 from faceedit.landmarks.detect import DETECT_MAX_SIDE, box_iou
 from faceedit.render.overlay import (
@@ -173,11 +173,35 @@ def test_several_faces_are_all_returned_best_first():
     assert sides == [False, True]  # one face in each half
     det = detect_landmarks(rgb)
     assert isinstance(det, Detection) and det.n_faces == 2
-    assert det.box == faces[0].box and det.score == max(scores)
+    largest = max(faces, key=lambda f: f.width * f.height)
+    assert det.box == largest.box and det.score == largest.score  # the main subject
     # both faces have their own landmarks
     for truth in (left_truth, right_truth):
         best = min(normalized_error(f.landmarks, truth) for f in faces)
         assert best < MAX_ERROR
+
+
+def test_the_main_subject_is_the_largest_face_not_the_highest_score():
+    # breakingbad at upsample 1: the large annotated face scores 0.07, a smaller one 0.62
+    rgb, truth = fixture("breakingbad")
+    det = detect_landmarks(rgb, upsample=1)
+    assert det.n_faces >= 2
+    best_score = max(det.faces, key=lambda f: f.score)
+    assert normalized_error(best_score.landmarks, truth) > 1  # the old rule: the wrong face
+    assert det.score < best_score.score
+    assert all(det.width * det.height >= f.width * f.height for f in det.faces)
+    assert normalized_error(det.landmarks, truth) < MAX_ERROR  # the annotated face
+    assert det.faces[main_face(det.faces)].box == det.box
+
+
+def test_main_face_rule():
+    lm = np.zeros((68, 2))
+    small, big, big_better = (Face((0, 0, 50, 50), 2.0, lm), Face((100, 0, 200, 100), 0.1, lm),
+                              Face((300, 0, 400, 100), 0.5, lm))
+    assert main_face([small, big]) == 1
+    assert main_face([small, big, big_better]) == 2  # same size: the higher score
+    with pytest.raises(ValueError):
+        main_face([])
 
 
 def test_a_box_picks_the_face_it_overlaps():
@@ -346,12 +370,44 @@ def test_cli_json_and_several_faces(tmp_path, capsys):
     out_json = tmp_path / "two.json"
     assert main(["landmarks", str(photo), "--out", str(out_json)]) == 0
     out = capsys.readouterr().out
-    assert "2 faces found, using the one with the highest score" in out
+    assert "2 faces found, using the largest (the main subject)" in out
     import json
 
     doc = json.loads(out_json.read_text())
     assert doc["image"] == {"path": str(photo), "width": rgb.shape[1], "height": rgb.shape[0]}
     assert read_landmarks(out_json).shape == (68, 2)
+
+
+def test_cli_all_lists_every_face_and_draws_them(tmp_path, capsys):
+    import json
+
+    image = shared_path("data", "fixtures", "breakingbad.jpg")
+    truth = read_landmarks(image.with_suffix(".pts"))
+    over = tmp_path / "all.png"
+    assert main(["landmarks", str(image), "--upsample", "1", "--all", "--overlay", str(over)]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    faces = doc["faces"]
+    assert len(faces) == 3 and sum(f["main"] for f in faces) == 1
+    main_entry = next(f for f in faces if f["main"])
+    np.testing.assert_allclose(main_entry["points"], doc["points"], atol=1e-3)
+    assert normalized_error(np.asarray(doc["points"]), truth) < MAX_ERROR
+    assert all(len(f["box"]) == 4 and np.asarray(f["points"]).shape == (68, 2) and f["score"] > 0 for f in faces)
+    assert "3 faces found" in captured.err and captured.err.count("  face ") == 3
+    # the file form reads back as the main face; .pts cannot hold several faces
+    out = tmp_path / "all.json"
+    assert main(["landmarks", str(image), "--upsample", "1", "--all", "--out", str(out)]) == 0
+    np.testing.assert_allclose(read_landmarks(out), doc["points"], atol=1e-3)
+    capsys.readouterr()
+    assert main(["landmarks", str(image), "--all", "--out", str(tmp_path / "all.pts")]) == 1
+    assert ".json" in capsys.readouterr().err and not (tmp_path / "all.pts").exists()
+    # the overlay draws every face's landmarks, each in its own box
+    src, drawn = load_image(image).rgb.astype(int), load_image(over).rgb.astype(int)
+    changed = np.abs(drawn - src).sum(axis=2) > 60
+    for f in faces:
+        x0, y0, x1, y1 = (int(round(v)) for v in f["box"])
+        inner = changed[y0 + 3:y1 - 3, x0 + 3:x1 - 3]  # inside the box outline: the landmarks
+        assert inner.sum() > 100, f["box"]
 
 
 def test_cli_prints_the_points_without_out(capsys):
@@ -405,3 +461,22 @@ def test_entry_point_runs(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "1 face found" in result.stdout
     assert read_landmarks(tmp_path / "t.pts").shape == (68, 2)
+
+
+# --------------------------------------------------------------------------- marker size (issue 7, item 11)
+
+
+def test_marker_size_follows_the_face_and_the_zoom():
+    from faceedit.render.overlay import MIN_MARKER_RADIUS, face_size, marker_size
+
+    _, truth = fixture("lfpw_image_0010")
+    size = face_size(truth)
+    assert size == pytest.approx(float(np.ptp(truth, axis=0).max()))
+    big, half = marker_size(size), marker_size(size / 2)
+    assert big.radius == pytest.approx(2 * half.radius) and big.line_width >= half.line_width >= 1
+    assert marker_size(size, zoom=0.5).radius == pytest.approx(half.radius)
+    assert marker_size(size, zoom=4, max_radius=6).radius == 6
+    assert marker_size(5.0).radius == MIN_MARKER_RADIUS  # still visible on a tiny face
+    with pytest.raises(ValueError):
+        marker_size(size, zoom=0)
+

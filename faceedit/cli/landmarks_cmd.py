@@ -18,8 +18,11 @@ public domain); to open a file that is called `demo`, write ./demo.
 
 Without --out the points are printed as a .pts file on standard output (and the
 summary goes to standard error), so `faceedit landmarks photo.jpg > photo.pts`
-works.  When the photo shows several faces the one with the highest detector
-score is used (or, with --box, the one overlapping the box most).
+works.  When the photo shows several faces the main subject, the largest face, is
+used (or, with --box, the one overlapping the box most); --all lists every face
+found (box, detector score, landmarks) as a FaceEdit .json landmark document whose
+"points" are the chosen face's and whose "faces" list holds them all, and the
+overlay then draws every face.
 """
 
 
@@ -36,17 +39,23 @@ def register(subparsers) -> None:
     p.add_argument("--box", type=_parse_box, metavar="X0,Y0,X1,Y1",
                    help="use the face overlapping this box (px), or predict the landmarks inside it "
                         "when no detected face does")
+    p.add_argument("--all", action="store_true",
+                   help="list every face found (box, score, landmarks) as JSON on standard output or in "
+                        "--out FILE.json, and draw them all on --overlay")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from faceedit.io.images import image_format_for, load_image, save_image
-    from faceedit.io.landmark_files import format_pts, landmark_format_for, write_landmarks
+    from faceedit.io.landmark_files import format_landmarks_json, format_pts, landmark_format_for, write_landmarks
     from faceedit.landmarks.detect import detect_landmarks
 
     # refuse bad output names before the (slower) detection
     if args.out:
-        landmark_format_for(args.out)
+        if landmark_format_for(args.out) == ".pts" and args.all:
+            from faceedit.errors import LandmarkFileError
+
+            raise LandmarkFileError(f"{args.out}: a .pts file holds one face; with --all write a .json file")
     if args.overlay:
         image_format_for(args.overlay)
 
@@ -64,32 +73,46 @@ def run(args) -> int:
         say(f"{n} face{'s' if n != 1 else ''} found, none overlapping --box: landmarks predicted "
             "inside the box")
     elif n > 1:
-        rule = "overlapping --box most" if args.box else "with the highest score"
-        say(f"{n} faces found, using the one {rule}")
+        rule = "overlapping --box most" if args.box else "largest (the main subject)"
+        say(f"{n} faces found, using the {rule}" + ("" if args.all else "; --all lists them all"))
     else:
         say("1 face found")
-    x0, y0, x1, y1 = det.box
-    box = f"box x0={x0:.0f} y0={y0:.0f} x1={x1:.0f} y1={y1:.0f} px"
     if det.source == "box":
-        say(f"face: no detector score (given box), {box}; detector tried upsample {levels}")
+        say(f"face: no detector score (given box), {_box_text(det.box)}; detector tried upsample {levels}")
     else:
-        say(f"face: score {det.score:.3f}, {box}, found at upsample {det.upsample}")
+        say(f"face: score {det.score:.3f}, {_box_text(det.box)}, found at upsample {det.upsample}")
+    faces = None
+    if args.all:
+        faces = [(f.box, f.score, f.landmarks, f.box == det.box) for f in det.faces]
+        if det.source == "box":
+            faces.append((det.box, float("nan"), det.landmarks, True))
+        for k, (box, score, _, chosen) in enumerate(faces, 1):
+            say(f"  face {k}: score {score:.3f}, {_box_text(box)}" + (" (used)" if chosen else ""))
 
+    source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor)"
     if args.out:
-        source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor)"
         written = write_landmarks(args.out, det.landmarks, image_path=image_path,
-                                  image_size=image.size, source=source)
+                                  image_size=image.size, source=source, faces=faces)
         say(f"landmarks written to {written}")
+    elif args.all:
+        sys.stdout.write(format_landmarks_json(det.landmarks, image_path=image_path, image_size=image.size,
+                                               source=source, faces=faces))
     else:
         sys.stdout.write(format_pts(det.landmarks))
     if args.overlay:
         from faceedit.render.overlay import landmark_overlay
 
-        others = [f.box for f in det.faces if f.box != det.box]
+        others = [f for f in det.faces if f.box != det.box]
         label = None if det.source == "box" else f"score {det.score:.2f}"
-        drawn = landmark_overlay(image.rgb, det.landmarks, box=det.box, other_boxes=others, label=label)
+        drawn = landmark_overlay(image.rgb, det.landmarks, box=det.box, other_boxes=[f.box for f in others],
+                                 label=label, other_landmarks=[f.landmarks for f in others] if args.all else ())
         say(f"overlay written to {save_image(args.overlay, drawn)}")
     return 0
+
+
+def _box_text(box) -> str:
+    x0, y0, x1, y1 = box
+    return f"box x0={x0:.0f} y0={y0:.0f} x1={x1:.0f} y1={y1:.0f} px"
 
 
 def _parse_box(text: str) -> tuple[float, float, float, float]:

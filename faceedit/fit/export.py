@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from faceedit.errors import FaceEditError
 from faceedit.fit.result import FitResult
+from faceedit.io.atomic import atomic_write
 
 
 def fitted_mesh(model, result: FitResult):
@@ -31,14 +30,12 @@ def write_mesh(path: str | Path, model, result: FitResult) -> list[Path]:
 
 
 def write_json(path: str | Path, data: dict) -> Path:
-    """Write ``data`` as indented JSON atomically (temporary file + rename)."""
+    """Write ``data`` as indented JSON atomically (``faceedit.io.atomic_write``)."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        with atomic_write(path, "w") as f:
             json.dump(data, f, indent=1, allow_nan=False)
-        os.replace(tmp, path)
     except OSError as exc:
         raise FaceEditError(f"cannot write {path}: {exc.strerror or exc}") from None
     return path
@@ -62,17 +59,16 @@ def overlay_layers(model, result: FitResult) -> dict[str, np.ndarray]:
 def draw_overlay(rgb: np.ndarray, model, result: FitResult) -> np.ndarray:
     """The photo (H,W,3) uint8 with the input landmarks (green), the fitted landmarks (red), the
     hull (cyan, closed) and the contact points (yellow rings) joined to their targets
-    -> a new (H,W,3) uint8 array (``faceedit.render.overlay`` draws; PIL if it is missing)."""
+    -> a new (H,W,3) uint8 array.  Markers scale with the face (``overlay.marker_size``)."""
+    from faceedit.render import overlay as ov
+
     lay = overlay_layers(model, result)
     canvas = np.array(rgb, dtype=np.uint8, copy=True)
     if canvas.ndim == 2:
         canvas = np.repeat(canvas[..., None], 3, axis=2)
-    r = max(1.5, 0.004 * max(canvas.shape[:2]))
-    width = max(1, int(round(r / 2)))
-    try:
-        from faceedit.render import overlay as ov
-    except ImportError:
-        return _draw_overlay_pil(canvas, lay, r, width)
+    canvas = np.ascontiguousarray(canvas)
+    size = ov.marker_size(ov.face_size(lay["targets"]))
+    r, width = size.radius, size.line_width
     if lay["hull"].shape[0] >= 2:
         ov.draw_polyline(canvas, lay["hull"], (0, 220, 255), width, closed=True)
     n = lay["contacts"].shape[0]
@@ -82,22 +78,3 @@ def draw_overlay(rgb: np.ndarray, model, result: FitResult) -> np.ndarray:
     ov.draw_points(canvas, lay["targets"], (0, 230, 0), r)
     ov.draw_points(canvas, lay["fitted"], (255, 40, 40), 0.8 * r)
     return canvas
-
-
-def _draw_overlay_pil(canvas: np.ndarray, lay: dict, r: float, width: int) -> np.ndarray:
-    from PIL import Image, ImageDraw
-
-    img = Image.fromarray(canvas)
-    draw = ImageDraw.Draw(img)
-    if lay["hull"].shape[0] >= 2:
-        pts = [tuple(p) for p in lay["hull"].tolist()]
-        draw.line(pts + [pts[0]], fill=(0, 220, 255), width=width)
-    for a, b in zip(lay["targets"][: lay["contacts"].shape[0]], lay["contacts"]):
-        draw.line([tuple(a), tuple(b)], fill=(255, 220, 0), width=width)
-    for p in lay["contacts"]:
-        draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], outline=(255, 220, 0), width=width)
-    for p in lay["targets"]:
-        draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], fill=(0, 230, 0))
-    for p in lay["fitted"]:
-        draw.ellipse([p[0] - r * 0.8, p[1] - r * 0.8, p[0] + r * 0.8, p[1] + r * 0.8], fill=(255, 40, 40))
-    return np.asarray(img)

@@ -25,7 +25,11 @@ or without one (just ``x y`` lines).  Blank lines are ignored.
       "units": "px",                      # image px, origin top-left, y down
       "points": [[x, y], ...],            # required, N pairs of finite numbers
       "image": {"path": "...", "width": W, "height": H},   # optional
-      "source": "dlib-hog+shape-predictor-68"              # optional free text
+      "source": "dlib-hog+shape-predictor-68",             # optional free text
+      "faces": [                                           # optional: every face found
+        {"box": [x0, y0, x1, y1], "score": s, "main": true, "points": [[x, y], ...]},
+        ...                                                # ("points" above: the main face's)
+      ]
     }
 
 Readers raise :class:`~faceedit.errors.LandmarkFileError` for a missing or empty
@@ -222,21 +226,26 @@ def write_landmarks(
     image_path: str | os.PathLike | None = None,
     image_size: tuple[int, int] | None = None,
     source: str | None = None,
+    faces=None,
 ) -> Path:
     """Write ``points`` ``(N, 2)`` px to a ``.pts`` or ``.json`` file, atomically.
 
     ``header`` (``.pts`` only): write the ``version/n_points/{ }`` header.
-    ``image_path``, ``image_size`` ``(width, height)`` and ``source`` are recorded in
-    ``.json`` files (and ignored for ``.pts``).  Raises LandmarkFileError for an
+    ``image_path``, ``image_size`` ``(width, height)``, ``source`` and ``faces`` (see
+    ``format_landmarks_json``) are recorded in ``.json`` files; a ``.pts`` file holds one
+    face, so ``faces`` with a ``.pts`` name is refused.  Raises LandmarkFileError for an
     unknown extension or points that are not a finite ``(N, 2)`` array.
     """
     path = Path(path).expanduser()
     suffix = _suffix(path)
     pts = _check_points(points, path)
     if suffix == ".pts":
+        if faces is not None:
+            raise LandmarkFileError(f"cannot write {path}: a .pts file holds one face; write every face to .json")
         text = format_pts(pts, header=header)
     else:
-        text = format_landmarks_json(pts, image_path=image_path, image_size=image_size, source=source)
+        text = format_landmarks_json(pts, image_path=image_path, image_size=image_size, source=source,
+                                     faces=faces)
     _write_atomic(path, text)
     return path
 
@@ -255,8 +264,14 @@ def format_landmarks_json(
     image_path: str | os.PathLike | None = None,
     image_size: tuple[int, int] | None = None,
     source: str | None = None,
+    faces=None,
 ) -> str:
-    """Text of a FaceEdit landmark JSON file (schema version 1) for ``points (N, 2)``."""
+    """Text of a FaceEdit landmark JSON file (schema version 1) for ``points (N, 2)``.
+
+    ``faces``: optionally every face found, a sequence of ``(box (x0, y0, x1, y1) px, score
+    (float, NaN when none), points (N, 2) px, main (bool))``, written as the ``"faces"`` list;
+    readers take ``"points"`` (the main face's) and ignore the list.
+    """
     pts = _check_points(points, "points")
     doc: dict = {
         "format": JSON_FORMAT,
@@ -274,9 +289,22 @@ def format_landmarks_json(
         doc["image"] = image
     if source is not None:
         doc["source"] = str(source)
-    head = json.dumps(doc, indent=1)
     rows = ",\n".join(f"  [{float(x)!r}, {float(y)!r}]" for x, y in pts)
-    return head.replace('"points": null', '"points": [\n' + rows + "\n ]") + "\n"
+    listing = None
+    if faces is not None:
+        doc["faces"] = None  # filled in below, one face per line
+        listing = []
+        for k, (box, score, face_points, main) in enumerate(faces):
+            fp = _check_points(face_points, f"face {k}")
+            entry = {"box": [round(float(v), 3) for v in box],
+                     "score": None if score is None or not math.isfinite(score) else round(float(score), 4),
+                     "main": bool(main), "points": [[round(float(x), 3), round(float(y), 3)] for x, y in fp]}
+            listing.append("  " + json.dumps(entry))
+    head = json.dumps(doc, indent=1)
+    text = head.replace('"points": null', '"points": [\n' + rows + "\n ]")
+    if listing is not None:
+        text = text.replace('"faces": null', '"faces": [\n' + ",\n".join(listing) + "\n ]")
+    return text + "\n"
 
 
 def _check_points(points: np.ndarray, where) -> np.ndarray:

@@ -5,7 +5,7 @@ Point ``i`` of a ``(68, 2)`` px array follows the iBUG / 300-W order.  "Right" a
 
 Detection (dlib HOG detector + 68-point shape predictor) lives in
 :mod:`faceedit.landmarks.detect`; ``detect_faces``, ``detect_landmarks``,
-``predict_landmarks``, ``face_box_from_landmarks``, ``Face`` and ``Detection`` are
+``predict_landmarks``, ``face_box_from_landmarks``, ``main_face``, ``Face`` and ``Detection`` are
 importable from here too (loaded on first use, so importing this package is cheap).
 """
 
@@ -32,7 +32,7 @@ IBUG_CLOSED_GROUPS = frozenset({"right_eye", "left_eye", "outer_lips", "inner_li
 #: the outer eye corners (subject's right eye outer corner, left eye outer corner)
 OUTER_EYE_CORNERS = (36, 45)
 
-_DETECT_NAMES = ("detect_faces", "detect_landmarks", "predict_landmarks", "face_box_from_landmarks",
+_DETECT_NAMES = ("detect_faces", "detect_landmarks", "main_face", "predict_landmarks", "face_box_from_landmarks",
                  "Face", "Detection", "load_models")
 
 

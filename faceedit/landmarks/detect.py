@@ -18,7 +18,11 @@ How faces are searched (``detect_faces``):
    makes false faces more likely (on the einstein fixture level 1 finds a false face
    with a higher score than the real one, which level 0 finds), so a level that
    found something is never followed by a higher one.
-3. Faces are sorted by detector score, highest first.
+3. Faces are sorted by detector score, highest first.  Without a given box the face
+   used is the main subject: the largest box (``main_face``), not the highest score
+   (on the breakingbad fixture, at upsample 1, the large annotated face scores 0.07
+   and a smaller one 0.62; at level 0 only the smaller one is found, so there the
+   main subject is reached with ``box=``).
 4. The shape predictor then runs at full resolution, on a crop around each box,
    resampled so the box is at least ``PREDICT_MIN_BOX`` px wide: dlib returns
    whole-pixel positions, and on small faces that rounding costs accuracy
@@ -82,7 +86,8 @@ class Face:
 
 @dataclass(frozen=True, eq=False)
 class Detection(Face):
-    """The face ``detect_landmarks`` chose, plus how it was found.
+    """The face ``detect_landmarks`` chose (the main subject, or the one matching a given
+    box), plus how it was found.
 
     ``faces``: every face the detector found at the level that ended the search,
     best score first (the chosen one is among them unless ``source == "box"``);
@@ -146,6 +151,16 @@ def _load_models():
 # --------------------------------------------------------------------------- public API
 
 
+def main_face(faces) -> int:
+    """Index of the main subject among ``faces`` (a sequence of :class:`Face`): the largest
+    box (area in px²), the higher detector score on a tie.  The one rule every caller uses
+    (``detect_landmarks`` without a box: the editor, ``faceedit fit``/``landmarks``).
+    Raises ValueError for no faces."""
+    if not len(faces):
+        raise ValueError("no faces to choose from")
+    return max(range(len(faces)), key=lambda i: (faces[i].width * faces[i].height, faces[i].score))
+
+
 def detect_faces(rgb: np.ndarray, upsample: int | None = None) -> list[Face]:
     """All faces in ``rgb`` ``(H, W, 3) uint8``, best score first, each with 68 landmarks.
 
@@ -160,7 +175,7 @@ def detect_faces(rgb: np.ndarray, upsample: int | None = None) -> list[Face]:
 def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | None = None) -> Detection:
     """The best face in ``rgb`` ``(H, W, 3) uint8`` -> :class:`Detection` (a Face).
 
-    Without ``box``: the face with the highest detector score.  With ``box``
+    Without ``box``: the main subject, the largest face (``main_face``).  With ``box``
     ``(x0, y0, x1, y1)`` px (e.g. ``face_box_from_landmarks(annotated_points)``): the
     detected face that overlaps it most (IoU >= ``MATCH_IOU``; the upsample ladder goes
     on while none does), else the predictor is run inside ``box`` itself
@@ -227,7 +242,7 @@ def box_iou(a: Box, b: Box) -> float:
 
 def _search(rgb, upsample, box):
     """Run the detector ladder -> ``(faces best first, levels tried, detect_size, chosen)``;
-    ``chosen`` indexes ``faces`` (best score, or best match for ``box``), or None."""
+    ``chosen`` indexes ``faces`` (``main_face``, or best match for ``box``), or None."""
     rgb = _check_rgb(rgb)
     detector, predictor = load_models()
     small, sx, sy = _detection_copy(rgb)
@@ -258,7 +273,7 @@ def _search(rgb, upsample, box):
     chosen = None
     if faces:
         if box is None:
-            chosen = 0
+            chosen = main_face(faces)
         else:
             ious = [box_iou(f.box, box) for f in faces]
             k = int(np.argmax(ious))

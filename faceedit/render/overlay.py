@@ -1,5 +1,5 @@
 """Drawing on RGB arrays with OpenCV: points, polylines, segments, boxes, text, and
-the landmark overlay.  No Qt.
+the landmark overlay, and the marker size for a face (``marker_size``).  No Qt.
 
 Canvases are ``(H, W, 3) uint8`` C-contiguous RGB arrays; colours are RGB triples
 of 0-255 ints.  Coordinates are px with pixel centres at integers (the landmark
@@ -11,6 +11,7 @@ skipped (a NaN splits a polyline).  ``landmark_overlay`` returns a new array.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -34,8 +35,49 @@ GROUP_COLORS: dict[str, Color] = {
 BOX_COLOR: Color = (0, 170, 255)
 OTHER_BOX_COLOR: Color = (170, 170, 170)
 
+#: marker radius per px of face size (``face_size``), so markers cover the same share of any face
+MARKER_RADIUS_PER_FACE = 1 / 100
+#: the smallest marker radius drawn (px), so markers stay visible on small faces
+MIN_MARKER_RADIUS = 1.0
+
 _SHIFT = 4  # sub-pixel bits
 _ONE = 1 << _SHIFT
+
+
+@dataclass(frozen=True)
+class MarkerSize:
+    """How big to draw a face's markers: dot ``radius`` and ``line_width`` (px of the canvas
+    drawn on: image px for overlays written to files, screen px in a zoomed view)."""
+
+    radius: float
+    line_width: int
+
+
+def face_size(points: np.ndarray) -> float:
+    """The size of a face in px: the longest side of the bounding box of its finite
+    ``points`` ``(N, 2)`` px (for 68 landmarks: about the face width, brows to chin high);
+    0.0 for fewer than two finite points."""
+    p = _as_points(points)
+    p = p[np.isfinite(p).all(axis=1)]
+    return float(np.ptp(p, axis=0).max()) if len(p) > 1 else 0.0
+
+
+def marker_size(face_px: float, zoom: float = 1.0, min_radius: float = MIN_MARKER_RADIUS,
+                max_radius: float | None = None) -> MarkerSize:
+    """Marker size for a face ``face_px`` image px large (``face_size``) shown at ``zoom``
+    (canvas px per image px; 1 for an overlay drawn on the photo itself).
+
+    ``radius = face_px * zoom * MARKER_RADIUS_PER_FACE`` clamped to ``[min_radius, max_radius]``
+    (canvas px), ``line_width = max(1, round(radius / 2))``.  Every overlay uses it: the
+    landmark overlay, ``faceedit fit --overlay``; the editor can call it with its view zoom
+    (and a ``max_radius`` so close-ups do not get huge markers).
+    """
+    if not (math.isfinite(face_px) and face_px >= 0 and math.isfinite(zoom) and zoom > 0):
+        raise ValueError(f"face size and zoom must be finite, size >= 0 and zoom > 0, got {face_px!r}, {zoom!r}")
+    radius = max(float(min_radius), face_px * zoom * MARKER_RADIUS_PER_FACE)
+    if max_radius is not None:
+        radius = min(radius, float(max_radius))
+    return MarkerSize(radius, max(1, round(radius / 2)))
 
 
 def point_colors(n: int = 68) -> np.ndarray:
@@ -143,39 +185,44 @@ def draw_text(canvas: np.ndarray, text: str, origin, color: Color = (255, 255, 2
 
 def landmark_overlay(rgb: np.ndarray, landmarks: np.ndarray, box=None, other_boxes=(),
                      lines: bool = True, numbers: bool = False, radius: float | None = None,
-                     label: str | None = None) -> np.ndarray:
+                     label: str | None = None, other_landmarks=()) -> np.ndarray:
     """A copy of ``rgb`` ``(H, W, 3) uint8`` with the 68 ``landmarks`` ``(68, 2)`` px drawn:
     points coloured by iBUG group (contour 0-16 in its own colour), the group
     polylines when ``lines``, point numbers when ``numbers``, the chosen face ``box``
-    (with ``label``) and ``other_boxes`` (other faces found) in grey.
+    (with ``label``) and ``other_boxes`` (other faces found) in grey; ``other_landmarks``
+    (a sequence of ``(68, 2)``: other faces' points) are drawn too.
 
-    ``radius`` defaults to 1/120 of the face's size (at least 1.5 px).
+    ``radius`` defaults to ``marker_size(face_size(points))`` for each face.
     """
     canvas = np.array(rgb, dtype=np.uint8, copy=True, order="C")
     _check_canvas(canvas)
-    pts = _as_points(landmarks)
-    if len(pts) != 68:
-        raise ValueError(f"expected 68 landmarks, got {len(pts)}")
-    finite = pts[np.isfinite(pts).all(axis=1)]
-    extent = float(np.ptp(finite, axis=0).max()) if len(finite) > 1 else 100.0
-    if radius is None:
-        radius = max(1.5, extent / 120)
-    thickness = max(1, round(radius / 2))
+    faces = [_as_points(p) for p in (landmarks, *other_landmarks)]
+    for pts in faces:
+        if len(pts) != 68:
+            raise ValueError(f"expected 68 landmarks, got {len(pts)}")
+    main = marker_size(face_size(faces[0])) if radius is None else MarkerSize(radius, max(1, round(radius / 2)))
     for other in other_boxes:
-        draw_box(canvas, other, OTHER_BOX_COLOR, thickness)
+        draw_box(canvas, other, OTHER_BOX_COLOR, main.line_width)
     if box is not None:
-        draw_box(canvas, box, BOX_COLOR, thickness, label)
+        draw_box(canvas, box, BOX_COLOR, main.line_width, label)
+    for k, pts in enumerate(faces):
+        size = main if k == 0 or radius is not None else marker_size(face_size(pts))
+        _draw_face(canvas, pts, size, lines, numbers)
+    return canvas
+
+
+def _draw_face(canvas: np.ndarray, pts: np.ndarray, size: MarkerSize, lines: bool, numbers: bool) -> None:
     if lines:
         for name, idx in IBUG_GROUPS.items():
-            draw_polyline(canvas, pts[list(idx)], GROUP_COLORS[name], max(1, thickness // 2),
+            draw_polyline(canvas, pts[list(idx)], GROUP_COLORS[name], max(1, size.line_width // 2),
                           closed=name in IBUG_CLOSED_GROUPS)
-    draw_points(canvas, pts, point_colors(68), radius)
+    draw_points(canvas, pts, point_colors(68), size.radius)
     if numbers:
-        scale = max(0.3, radius / 5)
+        r = size.radius
+        scale = max(0.3, r / 5)
         for i, (x, y) in enumerate(pts):
             if math.isfinite(x) and math.isfinite(y):
-                draw_text(canvas, str(i), (x + radius + 1, y - radius - 1), (255, 255, 255), scale, 1)
-    return canvas
+                draw_text(canvas, str(i), (x + r + 1, y - r - 1), (255, 255, 255), scale, 1)
 
 
 # --------------------------------------------------------------------------- helpers
