@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     from faceedit.io.images import image_format_for, load_image, save_image
     from faceedit.io.landmark_files import read_landmarks
     from faceedit.io.meshes import mesh_format_for
-    from faceedit.landmarks.detect import detect_landmarks
+    from faceedit.landmarks.detect import detect_faces, detect_landmarks
+    from faceedit.landmarks.validate import check_landmarks
     from faceedit.model import load_model
 
     # refuse bad output names before the work, not after it
@@ -55,6 +57,11 @@ def run(args: argparse.Namespace) -> int:
     rgb = load_image(photo).rgb
     if args.landmarks is not None:
         landmarks = read_landmarks(args.landmarks)
+        # do the points belong to this photo? (refused when none lies on it)
+        boxes = [f.box for f in detect_faces(rgb)]
+        for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
+                                       source=str(args.landmarks), photo=f"the photo {photo}"):
+            print(f"faceedit: warning: {warning}", file=sys.stderr)
     else:
         landmarks = np.asarray(detect_landmarks(rgb).landmarks, np.float64)
     prepare(model)  # the per-model caches, so fit_ms is the fit alone

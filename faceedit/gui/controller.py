@@ -84,6 +84,7 @@ class EditorController(QObject):
     busyChanged = Signal(bool)
     progress = Signal(str, float)          # status text, fraction (-1: unknown)
     failed = Signal(object, str)           # exception, what was being done ("open the photo")
+    warned = Signal(str, str)              # title, text: a warning for the user (e.g. imported landmarks)
     textureChanged = Signal(object)        # TextureResult or None
     imageOpened = Signal(object)           # Path or None
     projectPathChanged = Signal(object)    # Path or None
@@ -114,6 +115,7 @@ class EditorController(QObject):
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
         self.project_warnings: list[str] = []
+        self.face_boxes: list = []  # (x0, y0, x1, y1) px of every face the last detection found
         self._cold_pending = False
         self._user_cancel = False
         self.session.changed.connect(self._on_session_changed)
@@ -168,6 +170,7 @@ class EditorController(QObject):
         self.project_path = None
         self.projectPathChanged.emit(None)
         self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
+        self.face_boxes = []
         self.imageOpened.emit(path)
         if landmarks is not None:
             self.session.set_detected(landmarks)
@@ -188,12 +191,14 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_landmarks
 
             report("Finding the face…", -1.0)
-            face = detect_landmarks(rgb)
-            return np.asarray(face.landmarks, np.float64)
+            return detect_landmarks(rgb)
 
-        def done(lm):
+        def done(face):
             self._open_task = None
+            lm = np.asarray(face.landmarks, np.float64)
             same_photo = self.session.image is rgb
+            if same_photo:
+                self.face_boxes = [f.box for f in face.faces]
             if same_photo and (self.session.input_revision == image_revision or self.session.landmarks is None):
                 self.session.set_detected(lm)
                 self.inputs_changed()
@@ -220,6 +225,7 @@ class EditorController(QObject):
             return False
         self.undo_stack.clear()
         self.session.assign(loaded)
+        self.face_boxes = []
         self.project_path = path
         self.projectPathChanged.emit(path)
         self.imageOpened.emit(self.session.image_path)
@@ -505,18 +511,26 @@ class EditorController(QObject):
             self.undo_stack.push(C.SetMethodCommand(self, s.method, method))
 
     def import_landmarks(self, path: str | Path) -> bool:
-        """Read a .pts file for the current photo (undoable when landmarks exist)."""
+        """Read a .pts file for the current photo (undoable when landmarks exist).  Points that
+        do not belong to the photo are refused (none inside it) or imported with a ``warned``
+        message (some outside, a face box the detector disagrees with)."""
         from faceedit.io.landmark_files import read_landmarks
+        from faceedit.landmarks.validate import check_landmarks
 
-        try:
-            lm = np.asarray(read_landmarks(path), np.float64).reshape(68, 2)
-        except Exception as exc:  # noqa: BLE001 - reported
-            self.failed.emit(exc, f"import the landmarks {Path(path).name}")
-            return False
         s = self.session
         if s.image is None:
             self.failed.emit(FaceEditError("Open a photo first; the landmarks belong to a photo."), "import landmarks")
             return False
+        h, w = s.image.shape[:2]
+        try:
+            lm = np.asarray(read_landmarks(path), np.float64).reshape(68, 2)
+            warnings = check_landmarks(lm, (w, h), self.face_boxes, source=str(path),
+                                       photo=f"the photo {Path(s.image_path).name}" if s.image_path else "the photo")
+        except Exception as exc:  # noqa: BLE001 - reported
+            self.failed.emit(exc, f"import the landmarks {Path(path).name}")
+            return False
+        if warnings:
+            self.warned.emit("Landmarks may not belong to this photo", "\n\n".join(warnings))
         if self._open_task is not None:
             self._open_task.cancel()
         if s.landmarks is None:

@@ -329,6 +329,7 @@ class MainWindow(QMainWindow):
         self.actions_by_name["redo"] = redo
         ctrl.session.changed.connect(self._on_session_changed)
         ctrl.failed.connect(self._on_failed)
+        ctrl.warned.connect(self.dialogs.warning)
         ctrl.progress.connect(self._on_progress)
         ctrl.busyChanged.connect(self._on_busy)
         ctrl.textureChanged.connect(self._on_texture)

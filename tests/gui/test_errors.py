@@ -198,3 +198,37 @@ def test_window_without_model_imports_the_real_model(qtbot, tmp_path, monkeypatc
     assert win.stack.currentWidget() is not win.no_model_page
     assert win.actions_by_name["open"].isEnabled()
     win.close()
+
+
+def test_imported_landmarks_of_another_photo_are_warned_about_or_refused(window, recorder, qtbot, shared):
+    """issue 7, item 10: a .pts of another photo is not accepted silently."""
+    photo = shared_file(shared, "data", "fixtures", "einstein.jpg")
+    assert window.open_path(photo)
+    wait_settled(qtbot, window)
+    s = window.controller.session
+    assert window.controller.face_boxes  # the detection's faces, to compare imported points with
+    before = s.landmarks.copy()
+    # takeo's points (a 150x225 photo) land in einstein's top-left corner, far from his face
+    recorder.seen.clear()
+    assert window.open_path(shared_file(shared, "data", "fixtures", "takeo.pts"))
+    warnings = recorder.kinds("warning")
+    assert len(warnings) == 1 and "may not belong" in warnings[0][1]
+    assert "takeo.pts" in warnings[0][2] and "detector" in warnings[0][2]
+    assert not np.allclose(s.landmarks, before)  # imported all the same: the user decides (undoable)
+    window.controller.undo_stack.undo()
+    np.testing.assert_allclose(s.landmarks, before)
+    wait_settled(qtbot, window)
+    # the photo's own annotation: no warning
+    recorder.seen.clear()
+    assert window.open_path(shared_file(shared, "data", "fixtures", "einstein.pts"))
+    assert recorder.kinds("warning") == [] and recorder.kinds("error") == []
+    wait_settled(qtbot, window)
+    # on takeo (150x225) einstein's points all lie off the photo: refused, nothing changes
+    assert window.open_path(shared_file(shared, "data", "fixtures", "takeo.jpg"))
+    wait_settled(qtbot, window)
+    before = s.landmarks.copy()
+    recorder.seen.clear()
+    assert not window.open_path(shared_file(shared, "data", "fixtures", "einstein.pts"))
+    errors = recorder.kinds("error")
+    assert len(errors) == 1 and "none of its 68 points lies inside" in errors[0][2] and "einstein.pts" in errors[0][2]
+    np.testing.assert_allclose(s.landmarks, before)
