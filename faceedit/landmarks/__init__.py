@@ -5,7 +5,7 @@ Point ``i`` of a ``(68, 2)`` px array follows the iBUG / 300-W order.  "Right" a
 
 Detection (dlib HOG detector + 68-point shape predictor) lives in
 :mod:`faceedit.landmarks.detect`; ``detect_faces``, ``detect_landmarks``,
-``predict_landmarks``, ``face_box_from_landmarks``, ``Face`` and ``Detection`` are
+``predict_landmarks``, ``face_box_from_landmarks``, ``main_face``, ``Face`` and ``Detection`` are
 importable from here too (loaded on first use, so importing this package is cheap).
 :mod:`faceedit.landmarks.refine` averages the predictor over a mirrored photo and shifted
 boxes (the default output of detection); :data:`IBUG_MIRROR` is the left/right map it uses.
@@ -66,7 +66,9 @@ def mirror_landmarks(points: np.ndarray, width: int) -> np.ndarray:
     out[:, 0] = (width - 1) - out[:, 0]
     return out
 
-_DETECT_NAMES = ("detect_faces", "detect_landmarks", "predict_landmarks", "refine_face", "face_box_from_landmarks",
+
+_DETECT_NAMES = ("detect_faces", "detect_landmarks", "main_face", "predict_landmarks", "refine_face",
+                 "face_box_from_landmarks",
                  "Face", "Detection", "load_models")
 
 
