@@ -30,9 +30,10 @@ How faces are searched (``detect_faces``):
    native size, 0.0265 on the 200 px resampled crop; on large faces full resolution
    and a downscaled copy give the same 0.0257, so large crops are never shrunk).
 
-5. Unless ``variants=1``, the landmarks of the chosen face (of every face for ``detect_faces``) are the mean of several predictions
-   (the photo, its mirror image, shifted and scaled boxes: :mod:`faceedit.landmarks.refine`;
-   ``variants=None`` means ``refine.DEFAULT_VARIANTS``).
+5. Unless ``variants=1``, the landmarks of the chosen face (of every face for
+   ``detect_faces``) are the mean of several predictions (the photo, its mirror image,
+   shifted and scaled boxes: :mod:`faceedit.landmarks.refine`; ``variants=None`` means
+   ``refine.DEFAULT_VARIANTS``).
 
 The dlib models are loaded once per process (``load_models``); the detector is
 not thread-safe, so its calls are serialized with a lock.
