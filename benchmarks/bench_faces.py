@@ -45,10 +45,10 @@ def main() -> None:
         image = load_image(root / f"{n}.jpg")
         truth = read_landmarks(root / f"{n}.pts")
         t = time.perf_counter()
-        ladder = detect_faces(image.rgb)
+        ladder = detect_faces(image.rgb, variants=1)  # single predictions, as measured in BENCHMARKS.md
         t_ladder.append(time.perf_counter() - t)
         t = time.perf_counter()
-        f0, f1 = detect_faces(image.rgb, upsample=0), detect_faces(image.rgb, upsample=1)
+        f0, f1 = detect_faces(image.rgb, upsample=0, variants=1), detect_faces(image.rgb, upsample=1, variants=1)
         t_both.append(time.perf_counter() - t)
         merged = list(f0) + [f for f in f1 if all(box_iou(f.box, g.box) < 0.3 for g in f0)] or ladder
 

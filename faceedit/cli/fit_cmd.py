@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from faceedit.cli.common import IMAGE_HELP, image_path
+from faceedit.cli.options import add_variants_option
 from faceedit.errors import FaceEditError
 from faceedit.io.meshes import MESH_SUFFIXES
 
@@ -33,6 +34,7 @@ def register(subparsers) -> None:
     parser.add_argument("--overlay", type=Path, help="write the photo with landmarks, fitted points, hull and "
                                                      "contacts (.png, .jpg, ...)")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
+    add_variants_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -58,12 +60,12 @@ def run(args: argparse.Namespace) -> int:
     if args.landmarks is not None:
         landmarks = read_landmarks(args.landmarks)
         # do the points belong to this photo? (refused when none lies on it)
-        boxes = [f.box for f in detect_faces(rgb)]
+        boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
         for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
                                        source=str(args.landmarks), photo=f"the photo {photo}"):
             print(f"faceedit: warning: {warning}", file=sys.stderr)
     else:
-        landmarks = np.asarray(detect_landmarks(rgb).landmarks, np.float64)
+        landmarks = np.asarray(detect_landmarks(rgb, variants=args.variants).landmarks, np.float64)
     prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from faceedit.cli.common import IMAGE_HELP, image_path as resolve_image_arg
+from faceedit.cli.options import add_variants_option
 
 HELP = "find the face and its 68 landmarks in a photo"
 DESCRIPTION = """\
@@ -23,6 +24,8 @@ used (or, with --box, the one overlapping the box most); --all lists every face
 found (box, detector score, landmarks) as a FaceEdit .json landmark document whose
 "points" are the chosen face's and whose "faces" list holds them all, and the
 overlay then draws every face.
+The chosen face's landmarks are the mean of --variants predictions (the photo, its
+mirror image, shifted and scaled boxes), more accurate than dlib's single prediction.
 """
 
 
@@ -39,6 +42,7 @@ def register(subparsers) -> None:
     p.add_argument("--box", type=_parse_box, metavar="X0,Y0,X1,Y1",
                    help="use the face overlapping this box (px), or predict the landmarks inside it "
                         "when no detected face does")
+    add_variants_option(p)
     p.add_argument("--all", action="store_true",
                    help="list every face found (box, score, landmarks) as JSON on standard output or in "
                         "--out FILE.json, and draw them all on --overlay")
@@ -61,7 +65,7 @@ def run(args) -> int:
 
     image_path = resolve_image_arg(args.image)
     image = load_image(image_path)
-    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample)
+    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample, variants=args.variants)
 
     info = sys.stdout if args.out else sys.stderr
     say = lambda text: print(text, file=info)  # noqa: E731
@@ -81,6 +85,7 @@ def run(args) -> int:
         say(f"face: no detector score (given box), {_box_text(det.box)}; detector tried upsample {levels}")
     else:
         say(f"face: score {det.score:.3f}, {_box_text(det.box)}, found at upsample {det.upsample}")
+    say("landmarks: a single prediction" if det.variants == 1 else f"landmarks: mean of {det.variants} predictions")
     faces = None
     if args.all:
         faces = [(f.box, f.score, f.landmarks, f.box == det.box) for f in det.faces]
@@ -89,7 +94,8 @@ def run(args) -> int:
         for k, (box, score, _, chosen) in enumerate(faces, 1):
             say(f"  face {k}: score {score:.3f}, {_box_text(box)}" + (" (used)" if chosen else ""))
 
-    source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor)"
+    source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor" + (
+        f", mean of {det.variants} predictions)" if det.variants > 1 else ")")
     if args.out:
         written = write_landmarks(args.out, det.landmarks, image_path=image_path,
                                   image_size=image.size, source=source, faces=faces)
