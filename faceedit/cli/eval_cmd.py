@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.options import add_detector_option, add_variants_option
 from faceedit.fit.result import METHODS
 
 
@@ -40,6 +40,7 @@ def register(subparsers) -> None:
                         help="eos fit_shape_and_pose iterations (default 5)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_variants_option(parser)
+    add_detector_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -51,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         args.dataset, out, methods=tuple(args.methods), eos_model_dir=args.eos_model,
         convention=args.convention, limit=args.limit, model_path=args.model,
         eos_iterations=args.eos_iterations, progress=not args.no_progress, variants=args.variants,
+        detector=args.detector,
     )
     print(tables_markdown(outcome.summary))
     s = outcome.summary

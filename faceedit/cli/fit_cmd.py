@@ -1,4 +1,5 @@
-"""``faceedit fit IMAGE [--landmarks FILE.pts] [--method M] [--json OUT] [--mesh OUT] [--overlay OUT]``."""
+"""``faceedit fit IMAGE [--landmarks FILE.pts | --pins X,Y;...] [--detector D] [--method M] [--json OUT]
+[--mesh OUT] [--overlay OUT]``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from faceedit.cli.common import IMAGE_HELP, image_path
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.options import add_detector_option, add_variants_option
 from faceedit.errors import FaceEditError
 from faceedit.io.meshes import MESH_SUFFIXES
 
@@ -20,12 +21,19 @@ def register(subparsers) -> None:
         help="fit the 3D face model to a photo",
         description=(
             "Fit the face model (pose, identity, expression) to the 68 landmarks of a face photo "
-            "and print the pose. Without --landmarks the landmarks are detected (the largest face)."
+            "and print the pose. Without --landmarks or --pins the landmarks are detected (the largest "
+            "face; dlib's HOG detector, then its CNN detector when HOG finds none). The summary says "
+            "which detector found the face and warns when the landmarks are unreliable at the fitted pose."
         ),
     )
     parser.add_argument("image", metavar="IMAGE", help=IMAGE_HELP)
     parser.add_argument("--landmarks", type=Path, help="68-point landmark file (300-W .pts or .json) instead of "
                                                        "detecting; checked against the photo (warnings on stderr)")
+    parser.add_argument("--pins", metavar="X,Y;X,Y;X,Y;X,Y;X,Y",
+                        help="manual start instead of detecting: five points in px, in this order: the "
+                             "subject's right eye, left eye, nose tip, right and left mouth corner "
+                             "(or a file holding them, one x,y pair a line); the 68 landmarks come from "
+                             "the model's mean face posed to them")
     parser.add_argument("--method", choices=("adaptive", "fixed", "candidates"), default="adaptive",
                         help="contour correspondences: adaptive (Algorithm 1, default), fixed, candidates (eos-style)")
     parser.add_argument("--json", type=Path, help="write the fit result as JSON")
@@ -35,6 +43,7 @@ def register(subparsers) -> None:
                                                      "contacts (.png, .jpg, ...)")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
     add_variants_option(parser)
+    add_detector_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -54,10 +63,24 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay is not None:
         image_format_for(args.overlay)
         _make_folder(args.overlay)
+    from faceedit.fit.pins import landmarks_from_pins, pins_argument
+    from faceedit.fit.reliability import assess_landmarks
+
+    if args.landmarks is not None and args.pins is not None:
+        raise FaceEditError("give either --landmarks or --pins, not both")
+    pins = pins_argument(args.pins) if args.pins is not None else None
     photo = image_path(args.image)
     model = load_model(args.model) if args.model else load_model()
     rgb = load_image(photo).rgb
-    if args.landmarks is not None:
+    found_by = detector = None
+    if pins is not None:
+        h, w = rgb.shape[:2]
+        outside = [k for k, (x, y) in enumerate(pins) if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5)]
+        if outside:
+            raise FaceEditError(f"--pins: pin {outside[0] + 1} lies outside the {w}x{h} photo {photo}")
+        landmarks = landmarks_from_pins(model, pins)
+        found_by = "landmarks from five pins (the mean face posed to them)"
+    elif args.landmarks is not None:
         landmarks = read_landmarks(args.landmarks)
         # do the points belong to this photo? (refused when none lies on it)
         boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
@@ -65,16 +88,26 @@ def run(args: argparse.Namespace) -> int:
                                        source=str(args.landmarks), photo=f"the photo {photo}"):
             print(f"faceedit: warning: {warning}", file=sys.stderr)
     else:
-        landmarks = np.asarray(detect_landmarks(rgb, variants=args.variants).landmarks, np.float64)
+        det = detect_landmarks(rgb, variants=args.variants, detector=args.detector)
+        landmarks = np.asarray(det.landmarks, np.float64)
+        found_by = det.summary()
+        detector = det.detector
     prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose
     print(f"{photo}: method {result.method}, yaw {p.yaw:.1f}, pitch {p.pitch:.1f}, roll {p.roll:.1f} deg, "
           f"scale {p.scale:.2f} px/cm, mean landmark error {result.residuals.mean():.2f} px, "
           f"{len(result.rounds)} rounds, {result.fit_ms:.1f} ms")
+    if found_by:
+        print(f"{photo}: {found_by}")
+    check = assess_landmarks(result, detector)
+    if check.unreliable:
+        print(f"faceedit: warning: {photo}: {check.message}", file=sys.stderr)
     if args.json:
         d = result.to_dict()
         d["image"] = str(photo)
+        d["landmarks_source"] = found_by or f"landmark file {args.landmarks}"
+        d["reliability"] = check.to_dict()
         write_json(args.json, d)
     if args.mesh:
         write_mesh(args.mesh, model, result)

@@ -14,3 +14,13 @@ def add_variants_option(parser) -> None:
              f"shifted and scaled face boxes; 1 = a single prediction; default {DEFAULT_VARIANTS}, "
              "chosen by measurement on HELEN test)",
     )
+
+
+def add_detector_option(parser) -> None:
+    """``--detector auto|hog|cnn``: which dlib face detector finds the face
+    (:func:`faceedit.landmarks.detect.detect_landmarks`)."""
+    parser.add_argument(
+        "--detector", choices=("auto", "hog", "cnn"), default="auto",
+        help="face detector: auto (default: the HOG detector, then dlib's CNN detector when HOG finds "
+             "no face; the CNN finds turned faces but takes ~1-3 s), hog (never the CNN), cnn (only the CNN)",
+    )

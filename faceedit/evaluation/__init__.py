@@ -39,14 +39,15 @@ def run_evaluation(dataset_dir: str | Path, out_dir: str | Path, methods=DEFAULT
                    eos_model_dir: str | Path | None = None, convention: str | None = None,
                    limit: int | None = None, model=None, model_path: str | Path | None = None,
                    eos_iterations: int = 5, progress: bool = True,
-                   variants: int = DEFAULT_VARIANTS) -> EvaluationOutcome:
+                   variants: int = DEFAULT_VARIANTS, detector: str = "auto") -> EvaluationOutcome:
     """Evaluate ``methods`` (and eos when ``eos_model_dir`` is given) on a dataset folder.
 
     Every row is computed on dlib's single prediction and, when ``variants`` > 1, again on the
     refined landmarks (the mean of ``variants`` predictions, :mod:`faceedit.landmarks.refine`).
 
     ``model`` a loaded FaceModel, else it is loaded from ``model_path`` / the installed default
-    (only when ``methods`` is not empty).  Raises DatasetError, EosUnavailableError,
+    (only when ``methods`` is not empty).  ``detector``: "auto" (HOG, then dlib's CNN detector as a
+    fallback), "hog" or "cnn" (:func:`faceedit.landmarks.detect.detect_landmarks`).  Raises DatasetError, EosUnavailableError,
     ModelNotInstalledError, FitError (unknown method) before any image is processed.
     """
     from faceedit.errors import FitError
@@ -64,8 +65,9 @@ def run_evaluation(dataset_dir: str | Path, out_dir: str | Path, methods=DEFAULT
         from faceedit.model import load_model
 
         model = load_model(model_path)
-    records = evaluate(dataset, model, methods, eos_fitter, progress=progress, variants=variants)
-    extra = {"methods": list(methods), "eos_model": str(eos_model_dir) if eos_model_dir else None,
+    records = evaluate(dataset, model, methods, eos_fitter, progress=progress, variants=variants,
+                       detector=detector)
+    extra = {"methods": list(methods), "detector": detector, "eos_model": str(eos_model_dir) if eos_model_dir else None,
              "eos_iterations": eos_iterations if eos_fitter else None}
     summary = summarise(records, dataset, methods, eos_fitter is not None, extra, variants=variants)
     paths = write_report(out_dir, summary, records)

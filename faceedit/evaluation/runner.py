@@ -73,10 +73,12 @@ class SampleInput:
     variants: int = 1
 
 
-def prepare_sample(sample: Sample, variants: int = 1) -> SampleInput:
+def prepare_sample(sample: Sample, variants: int = 1, detector: str = "auto") -> SampleInput:
     """Read a sample's image and annotation and detect its landmarks on the annotation's box
     (a single prediction, and with ``variants`` > 1 also the refined landmarks of that face).
 
+    ``detector``: "auto" (HOG, then dlib's CNN detector when HOG finds no face matching the box),
+    "hog" or "cnn".  ``detect_source`` is "detector" (HOG), "cnn" or "box".
     Raises ImageError / LandmarkFileError for unreadable files, NoFaceError when dlib finds no face.
     """
     from faceedit.io.images import load_image
@@ -88,7 +90,7 @@ def prepare_sample(sample: Sample, variants: int = 1) -> SampleInput:
     if ann.shape != (metrics.N_LANDMARKS, 2):
         raise FaceEditError(f"{sample.landmarks_path}: expected 68 points, got {ann.shape[0]}")
     t0 = time.perf_counter()
-    face = detect_landmarks(rgb, box=face_box_from_landmarks(ann), variants=1)
+    face = detect_landmarks(rgb, box=face_box_from_landmarks(ann), variants=1, detector=detector)
     detect_ms = (time.perf_counter() - t0) * 1000.0
     refined = refine_ms = None
     if variants > 1:
@@ -98,7 +100,8 @@ def prepare_sample(sample: Sample, variants: int = 1) -> SampleInput:
         refine_ms = detect_ms + (time.perf_counter() - t0) * 1000.0
     h, w = rgb.shape[:2]
     return SampleInput(int(w), int(h), ann, np.asarray(face.landmarks, np.float64), detect_ms,
-                       str(getattr(face, "source", "detector")), refined, refine_ms, int(variants))
+                       "cnn" if face.detector == "cnn" else str(face.source), refined, refine_ms,
+                       int(variants))
 
 
 def score_points(dynamic: np.ndarray, fixed: np.ndarray, annotation: np.ndarray) -> dict:
@@ -178,7 +181,8 @@ def binning_yaw(sample: Sample, rows: dict[str, dict], methods: Sequence[str]) -
     return None, "none"
 
 
-def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=None, variants: int = 1) -> dict:
+def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=None, variants: int = 1,
+                    detector: str = "auto") -> dict:
     """Everything measured on one image -> a JSON-safe record.
 
     ``rows`` maps "detector", each method and "eos" to its scores, or to ``{"error": message}``
@@ -191,7 +195,7 @@ def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=No
         rec["pose_gt"] = {"yaw_deg": sample.pose.yaw_deg, "pitch_deg": sample.pose.pitch_deg,
                           "roll_deg": sample.pose.roll_deg}
     try:
-        inp = prepare_sample(sample, variants)
+        inp = prepare_sample(sample, variants, detector)
     except NoFaceError as exc:
         rec["error"] = f"detection failed: {exc}"
         return rec
@@ -223,14 +227,14 @@ def evaluate_sample(sample: Sample, model, methods: Sequence[str], eos_fitter=No
 
 def evaluate(dataset: Dataset, model, methods: Sequence[str], eos_fitter=None,
              progress: bool = True, on_image: Callable[[dict], None] | None = None,
-             variants: int = 1) -> list[dict]:
+             variants: int = 1, detector: str = "auto") -> list[dict]:
     """:func:`evaluate_sample` for every sample of ``dataset`` (tqdm progress on stderr)."""
     from tqdm import tqdm
 
     records = []
     bar = tqdm(dataset.samples, desc=f"eval {dataset.name}", unit="img", disable=not progress, leave=False)
     for sample in bar:
-        rec = evaluate_sample(sample, model, methods, eos_fitter, variants)
+        rec = evaluate_sample(sample, model, methods, eos_fitter, variants, detector)
         records.append(rec)
         if on_image is not None:
             on_image(rec)

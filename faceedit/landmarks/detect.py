@@ -30,7 +30,16 @@ How faces are searched (``detect_faces``):
    native size, 0.0265 on the 200 px resampled crop; on large faces full resolution
    and a downscaled copy give the same 0.0257, so large crops are never shrunk).
 
-5. Unless ``variants=1``, the landmarks of the chosen face (of every face for
+5. ``detector="auto"`` (the default): when the HOG ladder finds no face at all, dlib's CNN
+   face detector (MMOD, ``mmod_human_face_detector.dat`` from ``face_recognition_models``)
+   runs once, at level 0, on a copy whose longest side is at most ``CNN_MAX_SIDE``; it finds
+   far more turned faces (AFLW2000-3D image00251, yaw -55) but costs ~1-3 s per photo on
+   2 cores (docs/BENCHMARKS.md), so it is a fallback; ``detector="cnn"`` uses it alone,
+   ``"hog"`` never.  Its boxes are mapped to the HOG detector's box convention
+   (``CNN_BOX_*``, measured on HELEN, see ``cnn_box_to_hog``) before the shape predictor,
+   which was trained on HOG boxes.  ``Face.detector`` says which detector found a face.
+
+6. Unless ``variants=1``, the landmarks of the chosen face (of every face for
    ``detect_faces``) are the mean of several predictions (the photo, its mirror image,
    shifted and scaled boxes: :mod:`faceedit.landmarks.refine`; ``variants=None`` means
    ``refine.DEFAULT_VARIANTS``).
@@ -64,6 +73,17 @@ PREDICT_MARGIN = 0.6
 MATCH_IOU = 0.3
 #: the frontal detector's scanning window (px): the smallest face found at level 0
 HOG_WINDOW = 80
+#: which face detectors run: "auto" = HOG, then CNN only when HOG finds nothing
+DETECTORS = ("auto", "hog", "cnn")
+#: longest side (px) of the copy the CNN detector searches (its cost grows with the pixel count)
+CNN_MAX_SIDE = 512
+#: CNN (MMOD) box -> HOG-style box: side = CNN_BOX_SCALE * cnn side, centre moved by
+#: (CNN_BOX_DX, CNN_BOX_DY) * cnn side (measured on the even half of HELEN test, see cnn_box_to_hog)
+CNN_BOX_SCALE = 1.0
+CNN_BOX_DX = 0.0
+CNN_BOX_DY = 0.0
+#: human-readable detector names for summaries
+DETECTOR_NAMES = {"hog": "dlib HOG detector", "cnn": "dlib CNN (MMOD) detector", "box": "given box"}
 
 Box = tuple[float, float, float, float]
 
@@ -73,8 +93,10 @@ class Face:
     """One face: ``box`` ``(x0, y0, x1, y1)`` px (edges), detector ``score`` (higher is
     more face-like; NaN when the box was given, not detected), ``landmarks`` ``(68, 2)
     float64`` px (pixel centres), the ``upsample`` level it was found at (None when
-    given), ``source``: ``"detector"`` or ``"box"`` (predictor run in a given box), and
-    ``variants``: how many predictions the landmarks average (1 = a single one)."""
+    given), ``source``: ``"detector"`` or ``"box"`` (predictor run in a given box),
+    ``variants``: how many predictions the landmarks average (1 = a single one), and
+    ``detector``: ``"hog"``, ``"cnn"`` (the fallback) or ``"box"``.  A CNN face's ``score``
+    is the MMOD confidence (not comparable with HOG scores)."""
 
     box: Box
     score: float
@@ -82,6 +104,7 @@ class Face:
     upsample: int | None = 0
     source: str = "detector"
     variants: int = 1
+    detector: str = "hog"
 
     @property
     def width(self) -> float:
@@ -100,13 +123,15 @@ class Detection(Face):
     ``faces``: every face the detector found at the level that ended the search,
     best score first (the chosen one is among them unless ``source == "box"``);
     ``image_size`` / ``detect_size``: ``(width, height)`` of the image and of the copy
-    searched; ``upsample_tried``: the levels run, in order.
+    searched; ``upsample_tried``: the HOG levels run, in order; ``cnn_ms``: the time the CNN
+    detector took (None when it did not run).
     """
 
     faces: tuple[Face, ...] = ()
     image_size: tuple[int, int] = (0, 0)
     detect_size: tuple[int, int] = (0, 0)
     upsample_tried: tuple[int, ...] = ()
+    cnn_ms: float | None = None
 
     @property
     def n_faces(self) -> int:
@@ -115,7 +140,25 @@ class Detection(Face):
     @property
     def face(self) -> Face:
         """The chosen face as a plain :class:`Face`."""
-        return Face(self.box, self.score, self.landmarks, self.upsample, self.source, self.variants)
+        return Face(self.box, self.score, self.landmarks, self.upsample, self.source, self.variants,
+                    self.detector)
+
+    def summary(self) -> str:
+        """Which detector found the face, in words (for the fit summary)."""
+        return detection_summary(self)
+
+
+def detection_summary(det: "Detection") -> str:
+    """``"found by the dlib HOG detector (upsample 0)"`` / ``"... CNN ... (fallback: HOG found no
+    face at upsample 0, 1)"`` / ``"predicted in the given box"``."""
+    levels = ", ".join(str(v) for v in det.upsample_tried)
+    if det.source == "box":
+        return "landmarks predicted in the given box (no detected face overlaps it)"
+    if det.detector == "cnn":
+        why = f" (fallback: the HOG detector found no face at upsample {levels})" if det.upsample_tried else ""
+        took = f", {det.cnn_ms:.0f} ms" if det.cnn_ms is not None else ""
+        return f"face found by the {DETECTOR_NAMES['cnn']}{why}{took}"
+    return f"face found by the {DETECTOR_NAMES['hog']} (upsample {det.upsample})"
 
 
 # --------------------------------------------------------------------------- models
@@ -123,6 +166,7 @@ class Detection(Face):
 _load_lock = threading.Lock()
 _detect_lock = threading.Lock()
 _models: tuple | None = None
+_cnn = None
 
 
 def load_models():
@@ -156,6 +200,62 @@ def _load_models():
     return dlib.get_frontal_face_detector(), predictor
 
 
+def load_cnn_detector():
+    """dlib's CNN (MMOD) face detector, loaded on first call and cached; ModelError when missing."""
+    global _cnn
+    load_models()  # dlib and face_recognition_models are there
+    with _load_lock:
+        if _cnn is None:
+            import dlib
+            import face_recognition_models
+
+            location = face_recognition_models.cnn_face_detector_model_location()
+            try:
+                _cnn = dlib.cnn_face_detection_model_v1(location)
+            except RuntimeError as exc:
+                raise ModelError(f"the CNN face detector model {location} cannot be loaded ({exc}); "
+                                 "reinstall face-recognition-models") from None
+        return _cnn
+
+
+def cnn_box_to_hog(box: Box) -> Box:
+    """A CNN (MMOD) detector box ``(x0, y0, x1, y1)`` px -> the box the HOG detector would give
+    the same face (the shape predictor's input convention): scaled by ``CNN_BOX_SCALE`` and moved
+    by ``(CNN_BOX_DX, CNN_BOX_DY)`` times its side."""
+    x0, y0, x1, y1 = box
+    side = math.sqrt(max(x1 - x0, 1.0) * max(y1 - y0, 1.0))
+    cx = (x0 + x1) / 2 + CNN_BOX_DX * side
+    cy = (y0 + y1) / 2 + CNN_BOX_DY * side
+    half = CNN_BOX_SCALE * side / 2
+    return (cx - half, cy - half, cx + half, cy + half)
+
+
+def run_cnn_detector(rgb: np.ndarray) -> tuple[list[tuple[Box, float]], float]:
+    """The CNN detector on ``rgb`` (a copy at most ``CNN_MAX_SIDE`` px long, level 0) ->
+    ``([(hog-style box px, confidence)], milliseconds)``, best confidence first."""
+    import time
+
+    import cv2
+
+    rgb = _check_rgb(rgb)
+    cnn = load_cnn_detector()
+    h, w = rgb.shape[:2]
+    s = min(1.0, CNN_MAX_SIDE / max(h, w))
+    if s < 1.0:
+        small = np.ascontiguousarray(cv2.resize(rgb, (max(1, round(w * s)), max(1, round(h * s))),
+                                                interpolation=cv2.INTER_AREA))
+    else:
+        small = rgb
+    sx, sy = small.shape[1] / w, small.shape[0] / h
+    t = time.perf_counter()
+    with _detect_lock:
+        found = cnn(small, 0)
+    ms = (time.perf_counter() - t) * 1000
+    boxes = [(cnn_box_to_hog((d.rect.left() / sx, d.rect.top() / sy, (d.rect.right() + 1) / sx,
+                              (d.rect.bottom() + 1) / sy)), float(d.confidence)) for d in found]
+    return sorted(boxes, key=lambda t: -t[1]), ms
+
+
 # --------------------------------------------------------------------------- public API
 
 
@@ -169,21 +269,23 @@ def main_face(faces) -> int:
     return max(range(len(faces)), key=lambda i: (faces[i].width * faces[i].height, faces[i].score))
 
 
-def detect_faces(rgb: np.ndarray, upsample: int | None = None, variants: int | None = None) -> list[Face]:
+def detect_faces(rgb: np.ndarray, upsample: int | None = None, variants: int | None = None,
+                 detector: str = "auto") -> list[Face]:
     """All faces in ``rgb`` ``(H, W, 3) uint8``, best score first, each with 68 landmarks.
 
     ``upsample=None`` runs the automatic ladder (0, then 1, then 2 for small images,
     stopping at the first level that finds a face); an int runs that level only.
     ``variants``: predictions averaged per face (:mod:`faceedit.landmarks.refine`; None = the default).
+    ``detector``: "auto" (HOG, then the CNN detector when HOG finds nothing), "hog" or "cnn".
     Returns an empty list when no face is found (``detect_landmarks`` raises instead).
     """
     variants = refine.check_variants(variants)
-    faces, _, _, _ = _search(rgb, upsample, None)
+    faces, _, _, _, _ = _search(rgb, upsample, None, detector)
     return [refine_face(rgb, f, variants) for f in faces]
 
 
 def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | None = None,
-                     variants: int | None = None) -> Detection:
+                     variants: int | None = None, detector: str = "auto") -> Detection:
     """The best face in ``rgb`` ``(H, W, 3) uint8`` -> :class:`Detection` (a Face).
 
     Without ``box``: the main subject, the largest face (``main_face``).  With ``box``
@@ -193,7 +295,8 @@ def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | No
     (``source == "box"``).  Several faces are not an error: all are in ``.faces``.
     ``variants``: predictions averaged for the chosen face (:mod:`faceedit.landmarks.refine`;
     None = ``refine.DEFAULT_VARIANTS``, 1 = a single prediction); the other faces in ``.faces``
-    keep a single prediction.
+    keep a single prediction.  ``detector``: "auto" (default: the HOG ladder, then the CNN
+    detector when HOG found no face), "hog" or "cnn" (``Detection.detector`` says which found it).
 
     Raises NoFaceError (saying the image size and the levels tried) when no face is
     found and no box is given; ImageError for an array that is not an RGB image.
@@ -203,16 +306,16 @@ def detect_landmarks(rgb: np.ndarray, box: Box | None = None, upsample: int | No
     variants = refine.check_variants(variants)
     if box is not None:
         box = _check_box(box)
-    faces, tried, detect_size, chosen = _search(rgb, upsample, box)
-    common = dict(image_size=(w, h), detect_size=detect_size, upsample_tried=tried)
+    faces, tried, detect_size, chosen, cnn_ms = _search(rgb, upsample, box, detector)
+    common = dict(image_size=(w, h), detect_size=detect_size, upsample_tried=tried, cnn_ms=cnn_ms)
     if chosen is not None:
         f = faces[chosen] = refine_face(rgb, faces[chosen], variants)
-        return Detection(f.box, f.score, f.landmarks, f.upsample, f.source, f.variants,
+        return Detection(f.box, f.score, f.landmarks, f.upsample, f.source, f.variants, f.detector,
                          faces=tuple(faces), **common)
     if box is not None:
         points = predict_landmarks(rgb, box, variants)
-        return Detection(box, math.nan, points, None, "box", variants, faces=tuple(faces), **common)
-    raise NoFaceError(_no_face_message(w, h, detect_size, tried))
+        return Detection(box, math.nan, points, None, "box", variants, "box", faces=tuple(faces), **common)
+    raise NoFaceError(_no_face_message(w, h, detect_size, tried, cnn_ms is not None))
 
 
 def predict_landmarks(rgb: np.ndarray, box: Box, variants: int | None = None) -> np.ndarray:
@@ -270,10 +373,12 @@ def box_iou(a: Box, b: Box) -> float:
 # --------------------------------------------------------------------------- internals
 
 
-def _search(rgb, upsample, box):
-    """Run the detector ladder -> ``(faces best first, levels tried, detect_size, chosen)``;
+def _search(rgb, upsample, box, which="auto"):
+    """Run the detector ladder -> ``(faces best first, levels tried, detect_size, chosen, cnn_ms)``;
     ``chosen`` indexes ``faces`` (``main_face``, or best match for ``box``), or None."""
     rgb = _check_rgb(rgb)
+    if which not in DETECTORS:
+        raise ValueError(f"detector must be one of {', '.join(DETECTORS)}, got {which!r}")
     detector, predictor = load_models()
     small, sx, sy = _detection_copy(rgb)
     detect_size = (small.shape[1], small.shape[0])
@@ -284,6 +389,8 @@ def _search(rgb, upsample, box):
                 or not 0 <= upsample <= MAX_UPSAMPLE:
             raise ValueError(f"upsample must be an integer 0-{MAX_UPSAMPLE}, got {upsample!r}")
         levels = [int(upsample)]
+    if which == "cnn":
+        levels = []
     tried: list[int] = []
     found: list[tuple[Box, float, int]] = []
     for level in levels:
@@ -300,6 +407,11 @@ def _search(rgb, upsample, box):
         if box is None or max(box_iou(b, box) for b, _, _ in found) >= MATCH_IOU:
             break
     faces = [Face(b, s, _predict(predictor, rgb, b), lvl) for b, s, lvl in found]
+    cnn_ms = None
+    if which != "hog" and (not faces or (box is not None and max(box_iou(f.box, box) for f in faces) < MATCH_IOU)):
+        cnn_found, cnn_ms = run_cnn_detector(rgb)
+        if cnn_found:
+            faces = [Face(b, s, _predict(predictor, rgb, b), None, detector="cnn") for b, s in cnn_found]
     chosen = None
     if faces:
         if box is None:
@@ -308,7 +420,7 @@ def _search(rgb, upsample, box):
             ious = [box_iou(f.box, box) for f in faces]
             k = int(np.argmax(ious))
             chosen = k if ious[k] >= MATCH_IOU else None
-    return faces, tuple(tried), detect_size, chosen
+    return faces, tuple(tried), detect_size, chosen, cnn_ms
 
 
 def _detection_copy(rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -386,7 +498,12 @@ def _check_box(box) -> Box:
     return b  # type: ignore[return-value]
 
 
-def _no_face_message(w: int, h: int, detect_size: tuple[int, int], tried: tuple[int, ...]) -> str:
+def _no_face_message(w: int, h: int, detect_size: tuple[int, int], tried: tuple[int, ...],
+                     cnn: bool = False) -> str:
+    if not tried:
+        return (f"no face found in the {w}x{h} image: the dlib CNN face detector found none (it searched a "
+                f"copy at most {CNN_MAX_SIDE} px long). Place five pins (--pins: both eyes, nose tip, "
+                "both mouth corners) or load landmarks from a .pts or .json file")
     names = [str(t) for t in tried]
     levels = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
     scale = detect_size[0] / w
@@ -396,6 +513,8 @@ def _no_face_message(w: int, h: int, detect_size: tuple[int, int], tried: tuple[
         f"no face found in the {w}x{h} image{searched}: the dlib HOG face detector ran at "
         f"upsample level{'s' if len(tried) > 1 else ''} {levels}; it finds faces that look roughly "
         f"toward the camera (turned less than about 30 degrees) and are at least about "
-        f"{smallest:.0f} px wide. Try a frontal, well-lit photo where the face is "
-        "larger, or load landmarks from a .pts or .json file"
+        f"{smallest:.0f} px wide"
+        + ("; the dlib CNN face detector, which finds turned faces, found none either" if cnn else "")
+        + ". Try a frontal, well-lit photo where the face is larger, place five pins (both eyes, "
+        "nose tip, both mouth corners; `faceedit fit --pins`), or load landmarks from a .pts or .json file"
     )
