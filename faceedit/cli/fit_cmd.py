@@ -100,14 +100,16 @@ def run(args: argparse.Namespace) -> int:
           f"{len(result.rounds)} rounds, {result.fit_ms:.1f} ms")
     if found_by:
         print(f"{photo}: {found_by}")
-    check = assess_landmarks(result, detector)
-    if check.unreliable:
+    # the check is about dlib's predictor: only for detected landmarks (not pins or a landmark file)
+    check = assess_landmarks(result, detector) if detector is not None else None
+    if check is not None and check.unreliable:
         print(f"faceedit: warning: {photo}: {check.message}", file=sys.stderr)
     if args.json:
         d = result.to_dict()
         d["image"] = str(photo)
         d["landmarks_source"] = found_by or f"landmark file {args.landmarks}"
-        d["reliability"] = check.to_dict()
+        if check is not None:
+            d["reliability"] = check.to_dict()
         write_json(args.json, d)
     if args.mesh:
         write_mesh(args.mesh, model, result)

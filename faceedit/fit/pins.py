@@ -121,8 +121,9 @@ def read_pins(path: str | Path) -> np.ndarray:
 
 
 def pins_argument(value: str) -> np.ndarray:
-    """The CLI's ``--pins``: ``x,y;...`` text, or the name of a file holding it."""
+    """The CLI's ``--pins``: ``x,y;...`` text, or the name of a file holding it (a value without
+    ``;`` that names an existing file, or has no ``,``)."""
     candidate = Path(value)
-    if ";" not in value and candidate.exists():
+    if ";" not in value and (candidate.exists() or "," not in value):
         return read_pins(candidate)
     return parse_pins(value)
