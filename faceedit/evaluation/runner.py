@@ -71,6 +71,7 @@ class SampleInput:
     refined: np.ndarray | None = None
     refine_ms: float | None = None
     variants: int = 1
+    box: tuple | None = None  # (x0, y0, x1, y1) px: the detected (or given) face box
 
 
 def prepare_sample(sample: Sample, variants: int = 1, detector: str = "auto") -> SampleInput:
@@ -101,7 +102,7 @@ def prepare_sample(sample: Sample, variants: int = 1, detector: str = "auto") ->
     h, w = rgb.shape[:2]
     return SampleInput(int(w), int(h), ann, np.asarray(face.landmarks, np.float64), detect_ms,
                        "cnn" if face.detector == "cnn" else str(face.source), refined, refine_ms,
-                       int(variants))
+                       int(variants), tuple(float(v) for v in face.box))
 
 
 def score_points(dynamic: np.ndarray, fixed: np.ndarray, annotation: np.ndarray) -> dict:
