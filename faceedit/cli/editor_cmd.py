@@ -1,4 +1,5 @@
-"""``faceedit [IMAGE|PROJECT]`` / ``faceedit editor [IMAGE|PROJECT]``: the desktop editor."""
+"""``faceedit [IMAGE|PROJECT|REPORT_DIR]`` / ``faceedit editor [IMAGE|PROJECT|REPORT_DIR]``: the desktop
+editor (a ``faceedit eval`` report folder opens the failure inspector)."""
 
 from __future__ import annotations
 
@@ -13,12 +14,13 @@ def register(subparsers) -> None:
         "editor",
         help="open the desktop editor (the default command)",
         description=("Open the FaceEdit editor on a face photo or a .faceedit project "
-                     "(no argument: the demo photo). Landmarks are detected and the model fitted "
+                     "(no argument: the demo photo), or the failure inspector on a `faceedit eval` "
+                     "report folder (REPORT_DIR, holding report.json). Landmarks are detected and the model fitted "
                      "in the background; drag landmarks to correct them, use the FACS sliders to "
                      "change the expression."),
     )
-    parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT",
-                        help=f"a .faceedit project, or IMAGE: {IMAGE_HELP}")
+    parser.add_argument("path", nargs="?", metavar="IMAGE|PROJECT|REPORT_DIR",
+                        help=f"a .faceedit project, a `faceedit eval` report folder, or IMAGE: {IMAGE_HELP}")
     parser.add_argument("--landmarks", type=Path, help="68-point .pts file for the photo instead of detecting")
     parser.add_argument("--method", choices=("adaptive", "fixed", "candidates"), help="fit method to start with")
     parser.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")

@@ -61,6 +61,11 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
             window.controller.session.set_method(method)
             window.facs_panel and window.facs_panel.show_method(method)
         target = Path(path) if path is not None else (demo_path() if demo else None)
+        from faceedit.gui.inspector import is_report, open_report
+
+        if target is not None and is_report(target):  # `faceedit REPORT_DIR`: the failure inspector
+            open_report(window, target)
+            target = None
         if target is not None:
             if landmarks is not None and target.suffix.lower() != ".faceedit":
                 from faceedit.io.landmark_files import read_landmarks

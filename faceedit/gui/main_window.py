@@ -33,7 +33,8 @@ from PySide6.QtWidgets import (
 from faceedit import __version__
 from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
-from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
+from faceedit.gui import inspector as _inspector  # noqa: F401  (registers its actions and panel)
+from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 from faceedit.session import (
     EXPRESSION,
@@ -233,6 +234,8 @@ class MainWindow(QMainWindow):
         add(f, "embed", "Embed Photo in Project", None, checkable=True, checked=True)
         f.addSeparator()
         add(f, "import_landmarks", "Import &Landmarks (.pts)…", self.import_landmarks_dialog)
+        for spec in registered_actions("File"):  # feature modules (gui/panels.register_action)
+            add(f, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
         ex = f.addMenu("&Export")
         add(ex, "export_mesh", "&Mesh (OBJ, PLY, GLB)…", self.export_mesh_dialog, "Ctrl+E")
         add(ex, "export_landmarks", "&Landmarks (.pts)…", self.export_landmarks_dialog)

@@ -1,5 +1,6 @@
 """A registry of dockable panels, so later features (frontalization, expression presets, wrinkle
-browser, ...) add themselves to the main window without editing it.
+browser, ...) add themselves to the main window without editing it; and of menu actions
+(:func:`register_action`, e.g. File > Open Evaluation Report from ``gui/inspector.py``).
 
 A panel is registered with :func:`register_panel`; each :class:`MainWindow` builds every
 registered panel into a QDockWidget (``factory(window) -> QWidget``) and lists it in
@@ -43,3 +44,31 @@ def unregister_panel(panel_id: str) -> None:
 def registered_panels() -> list[PanelSpec]:
     """All panel types in display order."""
     return sorted(_PANELS.values(), key=lambda s: (s.order, s.id))
+
+
+@dataclass(frozen=True)
+class ActionSpec:
+    """A menu action a feature module adds: ``id`` unique key (``window.actions_by_name[id]``),
+    ``menu`` the top-level menu ("File", ...), ``text``, ``slot(window)`` called when triggered,
+    ``shortcut`` (a QKeySequence string or None), ``order`` among the menu's registered actions."""
+
+    id: str
+    menu: str
+    text: str
+    slot: Callable
+    shortcut: str | None = None
+    order: int = 100
+
+
+_ACTIONS: dict[str, ActionSpec] = {}
+
+
+def register_action(spec: ActionSpec) -> ActionSpec:
+    """Add (or replace) a menu action (register at import time, before windows are built)."""
+    _ACTIONS[spec.id] = spec
+    return spec
+
+
+def registered_actions(menu: str) -> list[ActionSpec]:
+    """The actions registered for ``menu``, in order."""
+    return sorted((a for a in _ACTIONS.values() if a.menu == menu), key=lambda a: (a.order, a.id))
