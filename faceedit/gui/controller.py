@@ -201,6 +201,7 @@ class EditorController(QObject):
             self._open_task = None
             lm = np.asarray(face.landmarks, np.float64)
             if self.session.image is rgb:
+                self.last_detection = face  # which detector found it (gui/fit_check.py)
                 self.face_boxes = [f.box for f in face.faces]
                 self.session.set_detected(lm)
                 self.inputs_changed()

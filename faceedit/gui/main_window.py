@@ -33,7 +33,9 @@ from PySide6.QtWidgets import (
 from faceedit import __version__
 from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
-from faceedit.gui import inspector as _inspector  # noqa: F401  (registers its actions and panel)
+from faceedit.gui import fit_check as _fit_check  # noqa: F401  (registers the Landmark check panel)
+from faceedit.gui import inspector as _inspector  # noqa: F401  (registers File > Open Evaluation Report)
+from faceedit.gui import pins_tool as _pins_tool  # noqa: F401  (registers Edit > Place Five Pins)
 from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 from faceedit.session import (
@@ -252,6 +254,8 @@ class MainWindow(QMainWindow):
         add(self.edit_menu, "reset_all", "Reset &All Landmarks", lambda: self.controller.reset_landmarks())
         self.edit_menu.addSeparator()
         add(self.edit_menu, "reset_expression", "Reset &Expression", lambda: self.controller.reset_weights())
+        for spec in registered_actions("Edit"):  # feature modules (gui/panels.register_action)
+            add(self.edit_menu, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
 
         self.view_menu = mb.addMenu("&View")
         self.overlay_menu = self.view_menu.addMenu("Photo &Overlays")
