@@ -78,11 +78,13 @@ DETECTORS = ("auto", "hog", "cnn")
 #: longest side (px) of the copy the CNN detector searches (its cost grows with the pixel count)
 CNN_MAX_SIDE = 512
 #: CNN (MMOD) box -> HOG-style box: side = CNN_BOX_SCALE * cnn side, centre moved by
-#: (CNN_BOX_DX, CNN_BOX_DY) * cnn side: the map with the lowest predictor error on the even half of
-#: the HELEN faces both detectors find (benchmarks/calibrate_cnn_box.py, docs/BENCHMARKS.md)
-CNN_BOX_SCALE = 1.0
-CNN_BOX_DX = 0.0
-CNN_BOX_DY = 0.05
+#: (CNN_BOX_DX, CNN_BOX_DY) * cnn side: the median HOG/CNN box relation on the even half of the
+#: HELEN faces both detectors find, the lowest predictor error of the maps tried there; on the odd
+#: half it brings the predictor's NME68 in CNN boxes from 0.0262 to 0.0245, that of HOG boxes
+#: (benchmarks/calibrate_cnn_box.py, docs/BENCHMARKS.md)
+CNN_BOX_SCALE = 1.081
+CNN_BOX_DX = 0.055
+CNN_BOX_DY = 0.079
 #: human-readable detector names for summaries
 DETECTOR_NAMES = {"hog": "dlib HOG detector", "cnn": "dlib CNN (MMOD) detector", "box": "given box"}
 
