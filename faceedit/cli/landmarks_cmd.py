@@ -6,11 +6,12 @@ import argparse
 import sys
 
 from faceedit.cli.common import IMAGE_HELP, image_path as resolve_image_arg
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.options import add_detector_option, add_variants_option
 
 HELP = "find the face and its 68 landmarks in a photo"
 DESCRIPTION = """\
-Find the face in IMAGE with dlib (HOG face detector + 68-point shape predictor)
+Find the face in IMAGE with dlib (HOG face detector, its CNN detector when HOG finds
+no face; 68-point shape predictor)
 and write its landmarks (iBUG 68-point order, image px) to a .pts (300-W) or
 .json file, and/or draw them on a copy of the photo.
 
@@ -43,6 +44,7 @@ def register(subparsers) -> None:
                    help="use the face overlapping this box (px), or predict the landmarks inside it "
                         "when no detected face does")
     add_variants_option(p)
+    add_detector_option(p)
     p.add_argument("--all", action="store_true",
                    help="list every face found (box, score, landmarks) as JSON on standard output or in "
                         "--out FILE.json, and draw them all on --overlay")
@@ -65,7 +67,8 @@ def run(args) -> int:
 
     image_path = resolve_image_arg(args.image)
     image = load_image(image_path)
-    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample, variants=args.variants)
+    det = detect_landmarks(image.rgb, box=args.box, upsample=args.upsample, variants=args.variants,
+                           detector=args.detector)
 
     info = sys.stdout if args.out else sys.stderr
     say = lambda text: print(text, file=info)  # noqa: E731
@@ -84,7 +87,7 @@ def run(args) -> int:
     if det.source == "box":
         say(f"face: no detector score (given box), {_box_text(det.box)}; detector tried upsample {levels}")
     else:
-        say(f"face: score {det.score:.3f}, {_box_text(det.box)}, found at upsample {det.upsample}")
+        say(f"face: score {det.score:.3f}, {_box_text(det.box)}, {det.summary()}")
     say("landmarks: a single prediction" if det.variants == 1 else f"landmarks: mean of {det.variants} predictions")
     faces = None
     if args.all:
@@ -94,7 +97,7 @@ def run(args) -> int:
         for k, (box, score, _, chosen) in enumerate(faces, 1):
             say(f"  face {k}: score {score:.3f}, {_box_text(box)}" + (" (used)" if chosen else ""))
 
-    source = "faceedit landmarks (dlib HOG detector + 68-point shape predictor" + (
+    source = f"faceedit landmarks (dlib {'CNN' if det.detector == 'cnn' else 'HOG'} detector + 68-point shape predictor" + (
         f", mean of {det.variants} predictions)" if det.variants > 1 else ")")
     if args.out:
         written = write_landmarks(args.out, det.landmarks, image_path=image_path,
