@@ -194,13 +194,17 @@ def _load_models():
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
-    location = face_recognition_models.pose_predictor_model_location()
-    try:
-        predictor = dlib.shape_predictor(location)
-    except RuntimeError as exc:
-        raise ModelError(f"the 68-point landmark model {location} cannot be loaded ({exc}); "
-                         "reinstall face-recognition-models") from None
+    predictor = _load_dlib_model(dlib.shape_predictor, face_recognition_models.pose_predictor_model_location(),
+                                 "the 68-point landmark model")
     return dlib.get_frontal_face_detector(), predictor
+
+
+def _load_dlib_model(loader, location: str, what: str):
+    """``loader(location)``, or ModelError saying ``what`` cannot be loaded and how to fix it."""
+    try:
+        return loader(location)
+    except RuntimeError as exc:
+        raise ModelError(f"{what} {location} cannot be loaded ({exc}); reinstall face-recognition-models") from None
 
 
 def load_cnn_detector():
@@ -212,12 +216,9 @@ def load_cnn_detector():
             import dlib
             import face_recognition_models
 
-            location = face_recognition_models.cnn_face_detector_model_location()
-            try:
-                _cnn = dlib.cnn_face_detection_model_v1(location)
-            except RuntimeError as exc:
-                raise ModelError(f"the CNN face detector model {location} cannot be loaded ({exc}); "
-                                 "reinstall face-recognition-models") from None
+            _cnn = _load_dlib_model(dlib.cnn_face_detection_model_v1,
+                                    face_recognition_models.cnn_face_detector_model_location(),
+                                    "the CNN face detector model")
         return _cnn
 
 
