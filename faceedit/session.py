@@ -14,7 +14,10 @@ State (N_LM = 68 landmarks, K = number of expression shapes):
 - ``method``: the fit method, one of :data:`METHODS`;
 - ``fit``: the current ``faceedit.fit.FitResult`` (or None);
 - ``overrides`` {expression name: weight}: sliders the user set; every other
-  shape keeps the fitted weight.  :meth:`Session.expression` combines them.
+  shape keeps the fitted weight.  :meth:`Session.expression` combines them;
+- ``faces``: every face the detector found (:class:`DetectedFace`: box, score,
+  landmarks) and ``face_index`` the one whose landmarks are edited (None when the
+  landmarks came from a file or there was no detection).
 
 Project files (``.faceedit``) are described in docs/FILE_FORMATS.md; the
 functions here write them atomically and read every version they know, and
@@ -45,7 +48,7 @@ N_LANDMARKS = 68
 METHODS = ("adaptive", "fixed", "candidates")
 
 PROJECT_FORMAT = "faceedit-project"
-PROJECT_VERSION = 1
+PROJECT_VERSION = 2
 PROJECT_SUFFIX = ".faceedit"
 MANIFEST_NAME = "project.json"
 EMBEDDED_IMAGE_NAME = "photo.png"
@@ -57,6 +60,7 @@ LOCKS = "locks"
 METHOD = "method"
 FIT = "fit"              # a new FitResult (or None)
 EXPRESSION = "expression"  # detail: tuple of changed expression names, or None for all
+FACES = "faces"          # the detected faces, or which of them is edited, changed
 
 
 class ProjectFileError(FaceEditError):
@@ -100,6 +104,32 @@ def landmarks_key(landmarks: np.ndarray, method: str) -> bytes:
     return method.encode() + b":" + q.tobytes()
 
 
+@dataclass(frozen=True, eq=False)
+class DetectedFace:
+    """One face the detector found: ``box`` ``(x0, y0, x1, y1)`` px (pixel edges), detector
+    ``score`` (NaN when unknown), ``landmarks`` (68,2) float64 px the predictor gave in that box."""
+
+    box: tuple[float, float, float, float]
+    score: float
+    landmarks: np.ndarray
+
+    @classmethod
+    def make(cls, box: Any, score: Any, landmarks: Any) -> DetectedFace:
+        b = tuple(float(v) for v in box)
+        if len(b) != 4 or not all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
+            raise ValueError(f"a face box is four finite numbers (x0, y0, x1, y1) with x1 > x0, y1 > y0; got {box!r}")
+        s = float("nan") if score is None else float(score)
+        return cls(b, s, as_landmarks(landmarks, "face landmarks"))  # type: ignore[arg-type]
+
+    @property
+    def area(self) -> float:
+        return (self.box[2] - self.box[0]) * (self.box[3] - self.box[1])
+
+    def to_dict(self) -> dict:
+        return {"box": [float(v) for v in self.box], "score": None if not np.isfinite(self.score) else float(self.score),
+                "landmarks": self.landmarks.tolist()}
+
+
 @dataclass
 class ProjectInfo:
     """What :func:`load_project` found besides the state: ``warnings`` are non-fatal problems
@@ -133,6 +163,8 @@ class Session:
         self.method = "adaptive"
         self.fit = None
         self.overrides: dict[str, float] = {}
+        self.faces: tuple[DetectedFace, ...] = ()
+        self.face_index: int | None = None
         self.input_revision = 0  # bumps whenever the fit inputs (landmarks, method) change
         self._fit_cache: OrderedDict[bytes, Any] = OrderedDict()
 
@@ -201,6 +233,8 @@ class Session:
         self.locked = np.zeros(N_LANDMARKS, dtype=bool)
         self.fit = None
         self.overrides = {}
+        self.faces = ()
+        self.face_index = None
         self._fit_cache.clear()
         self.input_revision += 1
         self.changed.emit(IMAGE, None)
@@ -215,6 +249,30 @@ class Session:
             self.landmarks = np.where(self.locked[:, None], self.landmarks, det)
         self.input_revision += 1
         self.changed.emit(LANDMARKS, None)
+
+    def set_faces(self, faces: Any, index: int | None) -> None:
+        """The detected faces (a sequence of :class:`DetectedFace`) and the index of the one edited
+        (None: none of them); the landmarks are the caller's business (``set_detected``)."""
+        faces = tuple(faces)
+        if index is not None and not 0 <= int(index) < len(faces):
+            raise ValueError(f"face index {index} out of range for {len(faces)} faces")
+        self.faces = faces
+        self.face_index = None if index is None else int(index)
+        self.changed.emit(FACES, None)
+
+    def set_face_state(self, index: int | None, detected: Any, landmarks: Any, locked: Any) -> None:
+        """Edit another of the detected faces (or go back to one): its ``index``, detected and
+        current landmarks (68,2) px and locks (68,) bool, in one change."""
+        if index is not None and not 0 <= int(index) < len(self.faces):
+            raise ValueError(f"face index {index} out of range for {len(self.faces)} faces")
+        self.face_index = None if index is None else int(index)
+        self.detected = as_landmarks(detected, "detected landmarks")
+        self.landmarks = as_landmarks(landmarks)
+        self.locked = np.asarray(locked, dtype=bool).reshape(N_LANDMARKS).copy()
+        self.input_revision += 1
+        self.changed.emit(FACES, None)
+        self.changed.emit(LANDMARKS, None)
+        self.changed.emit(LOCKS, None)
 
     def set_landmarks(self, landmarks: Any, indices: tuple[int, ...] | None = None) -> None:
         """Replace the current landmarks (68,2) px; ``indices`` says which changed (for observers)."""
@@ -277,7 +335,7 @@ class Session:
 
     def assign(self, other: Session) -> None:
         """Take over another session's whole state (e.g. a loaded project); observers hear
-        IMAGE first, then LANDMARKS, LOCKS, METHOD, FIT and EXPRESSION."""
+        IMAGE first, then FACES, LANDMARKS, LOCKS, METHOD, FIT and EXPRESSION."""
         if other.expression_names != self.expression_names:
             raise ValueError("the sessions belong to models with different expression shapes")
         self.image = other.image
@@ -289,9 +347,11 @@ class Session:
         self.method = other.method
         self.fit = other.fit
         self.overrides = dict(other.overrides)
+        self.faces = tuple(other.faces)
+        self.face_index = other.face_index
         self._fit_cache = OrderedDict(other._fit_cache)
         self.input_revision += 1
-        for kind in (IMAGE, LANDMARKS, LOCKS, METHOD, FIT, EXPRESSION):
+        for kind in (IMAGE, FACES, LANDMARKS, LOCKS, METHOD, FIT, EXPRESSION):
             self.changed.emit(kind, None)
 
     def _check_name(self, name: str) -> None:
@@ -363,6 +423,8 @@ def project_manifest(session: Session, project_path: Path, embed_image: bool) ->
         "fit": fit,
         "expression_names": list(session.expression_names),
         "weights": {k: float(v) for k, v in sorted(session.overrides.items())},
+        "faces": [f.to_dict() for f in session.faces],
+        "face": session.face_index,
     }
 
 
@@ -425,7 +487,13 @@ def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
 
 
 # versions this FaceEdit can upgrade: {old version: function(manifest) -> manifest of version+1}
-_MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
+def _v1_to_v2(manifest: dict) -> dict:
+    """Version 2 added the detected faces and which one is edited; a version-1 project has none
+    recorded (its landmarks stay as saved)."""
+    return {**manifest, "version": 2, "faces": [], "face": None}
+
+
+_MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _v1_to_v2}
 
 
 def _migrate(manifest: dict, path: Path) -> dict:
@@ -495,6 +563,15 @@ def load_project(
             if method not in METHODS:
                 raise ValueError(f"unknown fit method {method!r}")
             session.method = method
+            faces = manifest.get("faces") or []
+            if not isinstance(faces, list):
+                raise ValueError("faces must be a list")
+            session.faces = tuple(DetectedFace.make(f["box"], f.get("score"), f["landmarks"]) for f in faces)
+            index = manifest.get("face")
+            if index is not None:
+                if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(session.faces):
+                    raise ValueError(f"face index {index!r} out of range for {len(session.faces)} faces")
+            session.face_index = index
             weights = manifest.get("weights") or {}
             if not isinstance(weights, dict):
                 raise ValueError("weights must be an object")

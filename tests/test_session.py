@@ -225,20 +225,64 @@ def test_damaged_foreign_and_future_files_give_messages_not_crashes(model, tmp_p
 
 def test_older_versions_are_migrated_or_refused(model, photo, landmarks, tmp_path, monkeypatch):
     s = new_session(model, photo, landmarks)
-    path = save_project(s, tmp_path / "v1.faceedit")
-    monkeypatch.setattr(S, "PROJECT_VERSION", 2)  # pretend FaceEdit moved on to version 2
+    path = save_project(s, tmp_path / "old.faceedit")
+    cur = S.PROJECT_VERSION
+    monkeypatch.setattr(S, "PROJECT_VERSION", cur + 1)  # pretend FaceEdit moved on a version
     monkeypatch.setattr(S, "_MIGRATIONS", {})
-    with pytest.raises(ProjectFileError, match="old project format version 1.*cannot read"):
+    with pytest.raises(ProjectFileError, match=f"old project format version {cur}.*cannot read"):
         load_project(path, model.expression_names)
 
-    def v1_to_v2(m):
-        m = dict(m, version=2)
+    def step(m):
+        m = dict(m, version=cur + 1)
         m["method"] = "fixed"  # a visible effect of the migration
         return m
 
-    monkeypatch.setattr(S, "_MIGRATIONS", {1: v1_to_v2})
+    monkeypatch.setattr(S, "_MIGRATIONS", {cur: step})
     s2, info = load_project(path, model.expression_names)
-    assert info.version == 2 and s2.method == "fixed"
+    assert info.version == cur + 1 and s2.method == "fixed"
+
+
+def test_version_1_projects_still_open_without_faces(model, photo, landmarks, tmp_path):
+    """Version 2 records the detected faces; a version-1 file (written as FaceEdit 0.x did,
+    without them) opens with its landmarks and no faces, and saving it again writes version 2."""
+    s = new_session(model, photo, landmarks)
+    path = save_project(s, tmp_path / "v1.faceedit")
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    for key in ("faces", "face"):
+        manifest.pop(key)
+    manifest["version"] = 1
+    _write_manifest(path, manifest, {"photo.png": png})
+    s2, info = load_project(path, model.expression_names)
+    assert info.version == 2 and s2.faces == () and s2.face_index is None
+    np.testing.assert_allclose(s2.landmarks, landmarks)
+    again = save_project(s2, tmp_path / "v2.faceedit")
+    with zipfile.ZipFile(again) as z:
+        m2 = json.loads(z.read("project.json"))
+    assert m2["version"] == 2 and m2["faces"] == [] and m2["face"] is None
+
+
+def test_detected_faces_and_the_chosen_one_round_trip(model, photo, landmarks, tmp_path):
+    s = new_session(model, photo, landmarks)
+    other = landmarks + np.array([40.0, 5.0])
+    faces = (S.DetectedFace.make((10, 20, 110, 120), 0.5, landmarks),
+             S.DetectedFace.make((60, 30, 200, 170), None, other))
+    s.set_faces(faces, 1)
+    path = save_project(s, tmp_path / "faces.faceedit")
+    s2, _ = load_project(path, model.expression_names)
+    assert s2.face_index == 1 and len(s2.faces) == 2
+    assert s2.faces[0].box == (10.0, 20.0, 110.0, 120.0) and s2.faces[0].score == 0.5
+    assert np.isnan(s2.faces[1].score)
+    np.testing.assert_allclose(s2.faces[1].landmarks, other)
+    # a face index that points at no face is a damaged file, said so
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    manifest["face"] = 5
+    _write_manifest(path, manifest, {"photo.png": png})
+    with pytest.raises(ProjectFileError, match="damaged.*face index 5"):
+        load_project(path, model.expression_names)
 
 
 def test_unreadable_fit_and_unknown_weights_are_warnings(model, photo, landmarks, fit, tmp_path):

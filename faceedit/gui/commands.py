@@ -117,3 +117,26 @@ class SetMethodCommand(QUndoCommand):
     def undo(self) -> None:
         self.controller.session.set_method(self.old)
         self.controller.inputs_changed()
+
+
+class ChooseFaceCommand(QUndoCommand):
+    """Edit another detected face: its landmarks (the predictor's, in that face's box) replace the
+    current ones, locks are cleared; undo gives back the previous face with its edits."""
+
+    def __init__(self, controller, new_index: int, text: str | None = None) -> None:
+        super().__init__(text or f"Fit face {int(new_index) + 1}")
+        s = controller.session
+        self.controller = controller
+        self.old = (s.face_index, s.detected.copy(), s.landmarks.copy(), s.locked.copy())
+        det = s.faces[int(new_index)].landmarks
+        self.new = (int(new_index), det.copy(), det.copy(), np.zeros_like(s.locked))
+
+    def _apply(self, state) -> None:
+        self.controller.session.set_face_state(*state)
+        self.controller.inputs_changed()
+
+    def redo(self) -> None:
+        self._apply(self.new)
+
+    def undo(self) -> None:
+        self._apply(self.old)

@@ -31,6 +31,7 @@ from faceedit.session import (
     FIT,
     IMAGE,
     METHOD,
+    DetectedFace,
     Session,
     load_project,
     save_project,
@@ -65,6 +66,24 @@ def interior_triangles(model) -> np.ndarray:
         if name in m:
             keep |= m[name][tris].all(1) & (facing > -0.3)
     return np.flatnonzero(keep)
+
+
+def largest_face_index(faces) -> int | None:
+    """Index of the largest face (by box area) of ``faces`` (DetectedFace or Face objects with
+    ``.box`` ``(x0, y0, x1, y1)`` px), None when there is none: the main subject of a photo
+    with several faces."""
+    areas = [(f.box[2] - f.box[0]) * (f.box[3] - f.box[1]) for f in faces]
+    return int(np.argmax(areas)) if areas else None
+
+
+def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
+    """Index of the face whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
+    from faceedit.landmarks.detect import box_iou
+
+    ious = [box_iou(tuple(f.box), tuple(box)) for f in faces]
+    if not ious or max(ious) < min_iou:
+        return None
+    return int(np.argmax(ious))
 
 
 class TextureResult:
@@ -177,7 +196,8 @@ class EditorController(QObject):
         return True
 
     def detect(self) -> None:
-        """Find the face in the photo (background); unlocked landmarks move to the detection."""
+        """Find the faces in the photo (background) and edit the main one (the largest, or on a
+        new detection of the same photo the one edited before); unlocked landmarks move to it."""
         s = self.session
         if s.image is None:
             return
@@ -188,15 +208,15 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_landmarks
 
             report("Finding the face…", -1.0)
-            face = detect_landmarks(rgb)
-            return np.asarray(face.landmarks, np.float64)
+            det = detect_landmarks(rgb)
+            found = det.faces if det.faces else (det.face,)
+            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in found]
 
-        def done(lm):
+        def done(faces):
             self._open_task = None
             same_photo = self.session.image is rgb
             if same_photo and (self.session.input_revision == image_revision or self.session.landmarks is None):
-                self.session.set_detected(lm)
-                self.inputs_changed()
+                self.apply_detection(faces)
             self._notify_busy()
 
         def failed(exc):
@@ -208,6 +228,31 @@ class EditorController(QObject):
 
         self._open_task = self.runner.start(Task(work, "detection"), done, failed, self.progress.emit)
         self._notify_busy()
+
+    def apply_detection(self, faces, keep_choice: bool = True) -> None:
+        """Take detected faces (a list of DetectedFace, at least one) for the photo shown: with
+        ``keep_choice`` the one edited before when a box matches it, else the largest; unlocked
+        landmarks move to it.  Not an undo step (like the first detection)."""
+        s = self.session
+        faces = list(faces)
+        index = None
+        if keep_choice and s.face_index is not None and s.face_index < len(s.faces):
+            index = matching_face_index(faces, s.faces[s.face_index].box)
+        if index is None:
+            index = largest_face_index(faces)
+        s.set_faces(faces, index)
+        s.set_detected(faces[index].landmarks)
+        self.inputs_changed()
+
+    def choose_face(self, index: int) -> None:
+        """Fit another of the detected faces (one undo step); nothing when it is the current one."""
+        s = self.session
+        index = int(index)
+        if s.landmarks is None or not 0 <= index < len(s.faces) or index == s.face_index:
+            return
+        if self._open_task is not None:
+            self._open_task.cancel()
+        self.undo_stack.push(C.ChooseFaceCommand(self, index))
 
     def open_project(self, path: str | Path) -> bool:
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
@@ -556,4 +601,5 @@ class EditorController(QObject):
         return False
 
 
-__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "skin_triangles"]
+__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "largest_face_index",
+           "matching_face_index", "skin_triangles"]

@@ -1,6 +1,7 @@
 """Every message the editor shows goes through :class:`Dialogs`, so each says what to do and
 tests can watch them: ``history`` records (kind, title, text) and a ``responder`` callable, when
-set, answers instead of a modal QMessageBox."""
+set, answers instead of a modal QMessageBox (for the Save / Discard / Cancel question it may
+answer "save", "discard" or "cancel"; True counts as "discard", False as "cancel")."""
 
 from __future__ import annotations
 
@@ -58,8 +59,12 @@ def describe(exc: BaseException, action: str) -> tuple[str, str]:
     return title, f"Could not {action}.\n\n{text}" + (f"\n\n{advice}" if advice else "")
 
 
+UNSAVED_CHOICES = ("save", "discard", "cancel")
+
+
 class Dialogs:
-    """Message boxes of one window.  ``responder(kind, title, text) -> bool`` replaces them when set."""
+    """Message boxes of one window.  ``responder(kind, title, text) -> bool`` (or a choice string
+    for :meth:`unsaved_changes`) replaces them when set."""
 
     def __init__(self, parent: QWidget | None = None) -> None:
         self.parent = parent
@@ -70,6 +75,9 @@ class Dialogs:
         self.history.append((kind, title, text))
         if self.responder is not None:
             return bool(self.responder(kind, title, text))
+        return self._box(kind, title, text).exec() in (QMessageBox.Yes, QMessageBox.Ok)
+
+    def _box(self, kind: str, title: str, text: str) -> QMessageBox:
         icon = {"error": QMessageBox.Critical, "warning": QMessageBox.Warning,
                 "info": QMessageBox.Information, "question": QMessageBox.Question}[kind]
         box = QMessageBox(icon, title, text, parent=self.parent)
@@ -77,7 +85,7 @@ class Dialogs:
         if kind == "question":
             box.setStandardButtons(QMessageBox.Yes | QMessageBox.No)
             box.setDefaultButton(QMessageBox.Yes)
-        return box.exec() in (QMessageBox.Yes, QMessageBox.Ok)
+        return box
 
     def error(self, title: str, text: str) -> None:
         self._show("error", title, text)
@@ -90,6 +98,25 @@ class Dialogs:
 
     def question(self, title: str, text: str) -> bool:
         return self._show("question", title, text)
+
+    def unsaved_changes(self, title: str, text: str) -> str:
+        """Ask Save / Discard / Cancel about unsaved edits -> "save", "discard" or "cancel"
+        (closing the box, or Esc, is "cancel")."""
+        kind = "unsaved"
+        self.history.append((kind, title, text))
+        if self.responder is not None:
+            answer = self.responder(kind, title, text)
+            if isinstance(answer, str):
+                if answer not in UNSAVED_CHOICES:
+                    raise ValueError(f"answer one of {UNSAVED_CHOICES}, not {answer!r}")
+                return answer
+            return "discard" if answer else "cancel"
+        box = QMessageBox(QMessageBox.Warning, title, text, parent=self.parent)
+        box.setObjectName("faceedit-unsaved")
+        box.setStandardButtons(QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel)
+        box.setDefaultButton(QMessageBox.Save)
+        box.setEscapeButton(QMessageBox.Cancel)
+        return {QMessageBox.Save: "save", QMessageBox.Discard: "discard"}.get(box.exec(), "cancel")
 
     def exception(self, exc: BaseException, action: str) -> None:
         """Show ``exc`` raised while trying to ``action`` as an error that says what to do."""

@@ -1,6 +1,7 @@
 """The FACS panel: one slider per expression shape of the model, grouped by face region and
 labelled with its FACS action unit (``faceedit.model.facs``), a filter box, a reset button and
-the fit-method switch.
+the fit-method switch.  The rows form one grid (label, AU, slider, value columns, the same
+column widths in every region), and each slider's tooltip says what its action unit does.
 
 Sliders report through signals; :meth:`FacsPanel.show_weights` moves them without reporting
 (so undo/redo and new fits update the panel without creating edits).
@@ -39,12 +40,24 @@ _PREFIX_REGIONS = (("brow", "Brows"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("no
 @dataclass(frozen=True)
 class SliderSpec:
     """One slider: model shape ``name``, display ``label``, ``au`` e.g. "AU12 Lip corner puller"
-    (None when the table names none), ``region`` label."""
+    (None when the table names none), ``region`` label, ``description`` e.g. "AU12 lip corner
+    puller: smile" (what moving it does)."""
 
     name: str
     label: str
     au: str | None
     region: str
+    description: str = ""
+
+    @property
+    def au_code(self) -> str:
+        """e.g. "AU12" ("" without an AU)."""
+        return self.au.split()[0] if self.au else ""
+
+    @property
+    def tooltip(self) -> str:
+        what = self.description or f"{self.label} (no FACS action unit is listed for this ICT shape)"
+        return f"{what}\nShape {self.name}: 0 = neutral, 1 = full."
 
 
 def slider_specs(expression_names: tuple[str, ...]) -> list[SliderSpec]:
@@ -59,7 +72,10 @@ def slider_specs(expression_names: tuple[str, ...]) -> list[SliderSpec]:
         for region in table.regions:
             for shape in region.shapes:
                 if shape.name in names:
-                    specs.append(SliderSpec(shape.name, shape.label, shape.au_label, region.label))
+                    desc = shape.au.description if shape.au else ""
+                    if desc and shape.side:
+                        desc += f" ({shape.side} side of the face)"
+                    specs.append(SliderSpec(shape.name, shape.label, shape.au_label, region.label, desc))
     except Exception:  # noqa: BLE001 - no (valid) table: group by name prefix below
         specs = []
     known = {s.name for s in specs}
@@ -74,44 +90,43 @@ def slider_specs(expression_names: tuple[str, ...]) -> list[SliderSpec]:
     return specs
 
 
-class WeightSlider(QWidget):
-    """A labelled slider for one shape."""
+class WeightSlider:
+    """The widgets of one shape's row in its region's grid: ``label``, ``au`` (code), ``slider``,
+    ``value`` and ``mark`` ("•" when the user set it)."""
 
-    def __init__(self, spec: SliderSpec, parent: QWidget | None = None) -> None:
-        super().__init__(parent)
+    def __init__(self, spec: SliderSpec, grid: QGridLayout, row: int) -> None:
         self.spec = spec
-        self.setObjectName(f"slider-{spec.name}")
-        grid = QGridLayout(self)
-        grid.setContentsMargins(2, 1, 2, 1)
-        grid.setHorizontalSpacing(6)
-        grid.setVerticalSpacing(0)
         self.label = QLabel(spec.label)
-        self.label.setToolTip(spec.name)
-        self.au = QLabel(spec.au or "")
-        small = QFont(self.au.font())
-        small.setPointSizeF(max(6.0, small.pointSizeF() * 0.85))
-        self.au.setFont(small)
-        self.au.setStyleSheet("color: palette(mid);")
-        self.au.setToolTip(f"FACS: {spec.au}" if spec.au else "no FACS action unit listed for this shape")
+        self.label.setObjectName(f"slider-label-{spec.name}")
+        self.au = QLabel(spec.au_code)
+        self.au.setObjectName(f"slider-au-{spec.name}")
         self.slider = QSlider(Qt.Horizontal)
+        self.slider.setObjectName(f"slider-{spec.name}")
         self.slider.setRange(0, STEPS)
         self.slider.setSingleStep(10)
         self.slider.setPageStep(100)
-        self.slider.setToolTip(f"{spec.name}: 0 = neutral, 1 = full")
+        self.slider.setMinimumWidth(60)
         self.value = QLabel("0.00")
-        self.value.setMinimumWidth(34)
         self.value.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
-        self.mark = QLabel("")  # "•" when the user set this slider
+        self.mark = QLabel("")
         self.mark.setToolTip("set by you (Reset gives it back to the fit)")
-        grid.addWidget(self.label, 0, 0)
-        grid.addWidget(self.au, 0, 1, 1, 2, Qt.AlignRight)
-        grid.addWidget(self.slider, 1, 0, 1, 2)
-        grid.addWidget(self.value, 1, 2)
-        grid.addWidget(self.mark, 1, 3)
+        for w in (self.label, self.au, self.slider, self.value):
+            w.setToolTip(spec.tooltip)
+        self.widgets = (self.label, self.au, self.slider, self.value, self.mark)
+        for col, w in enumerate(self.widgets):
+            grid.addWidget(w, row, col, Qt.AlignVCenter)
 
     def matches(self, text: str) -> bool:
         t = text.strip().lower()
-        return not t or any(t in s.lower() for s in (self.spec.name, self.spec.label, self.spec.au or "", self.spec.region))
+        return not t or any(t in s.lower() for s in (self.spec.name, self.spec.label, self.spec.au or "",
+                                                     self.spec.region, self.spec.description))
+
+    def setVisible(self, on: bool) -> None:  # noqa: N802 - the QWidget spelling, for the callers
+        for w in self.widgets:
+            w.setVisible(on)
+
+    def isHidden(self) -> bool:  # noqa: N802
+        return self.slider.isHidden()
 
     def show_value(self, w: float, overridden: bool) -> None:
         self.slider.blockSignals(True)
@@ -144,6 +159,7 @@ class FacsPanel(QWidget):
                                    "fixed: fixed landmark vertices; candidates: nearest jawline candidate")
         self.method_box.currentTextChanged.connect(self._method_chosen)
         form.addRow("Fit method", self.method_box)
+        self.method_box.setMinimumWidth(120)
         outer.addLayout(form)
         top = QHBoxLayout()
         self.filter = QLineEdit()
@@ -167,16 +183,31 @@ class FacsPanel(QWidget):
         outer.addWidget(self.scroll, 1)
         self.sliders: dict[str, WeightSlider] = {}
         self.groups: dict[str, QGroupBox] = {}
-        for spec in slider_specs(tuple(expression_names)):
+        self._rows: dict[str, list[WeightSlider]] = {}
+        specs = slider_specs(tuple(expression_names))
+        fm = body.fontMetrics()
+        # one set of column widths for every region, so all sliders line up
+        widths = (max((fm.horizontalAdvance(sp.label) for sp in specs), default=40) + 4,
+                  max((fm.horizontalAdvance(sp.au_code) for sp in specs), default=0) + 4,
+                  0, fm.horizontalAdvance("0.00") + 6, fm.horizontalAdvance("•") + 4)
+        for spec in specs:
             box = self.groups.get(spec.region)
             if box is None:
                 box = QGroupBox(spec.region)
                 box.setObjectName(f"region-{spec.region}")
-                QVBoxLayout(box).setContentsMargins(2, 2, 2, 2)
+                grid = QGridLayout(box)
+                grid.setContentsMargins(4, 2, 4, 2)
+                grid.setHorizontalSpacing(6)
+                grid.setVerticalSpacing(2)
+                for col, w in enumerate(widths):
+                    grid.setColumnMinimumWidth(col, w)
+                    grid.setColumnStretch(col, 1 if col == 2 else 0)
                 self.groups[spec.region] = box
+                self._rows[spec.region] = []
                 self.body_layout.addWidget(box)
-            row = WeightSlider(spec)
-            box.layout().addWidget(row)
+            rows = self._rows[spec.region]
+            row = WeightSlider(spec, box.layout(), len(rows))
+            rows.append(row)
             self.sliders[spec.name] = row
             row.slider.valueChanged.connect(lambda v, n=spec.name: self._moved(n, v))
             row.slider.sliderReleased.connect(lambda n=spec.name: self.weightReleased.emit(n))
@@ -196,7 +227,7 @@ class FacsPanel(QWidget):
         """Show only sliders whose name, label, AU or region contains ``text``."""
         for box in self.groups.values():
             any_shown = False
-            for row in box.findChildren(WeightSlider):
+            for row in self._rows[box.title()]:
                 ok = row.matches(text)
                 row.setVisible(ok)
                 any_shown |= ok

@@ -14,15 +14,18 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QActionGroup, QKeySequence
+from PySide6.QtGui import QAction, QActionGroup, QFont, QKeySequence
 from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
     QFormLayout,
+    QFrame,
+    QHBoxLayout,
     QLabel,
     QMainWindow,
     QProgressBar,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QStackedWidget,
     QToolButton,
@@ -37,6 +40,7 @@ from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
 from faceedit.gui.recent import RecentFiles
 from faceedit.session import (
     EXPRESSION,
+    FACES,
     FIT,
     IMAGE,
     LANDMARKS,
@@ -52,6 +56,24 @@ OPEN_FILTER = f"Photos and projects (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.web
               f"{IMAGE_FILTER};;{PROJECT_FILTER};;All files (*)"
 MESH_FILTERS = {"Wavefront OBJ with texture (*.obj)": ".obj", "PLY with vertex colours (*.ply)": ".ply",
                 "glTF binary (*.glb)": ".glb"}
+
+
+def documents_dir() -> Path:
+    """The user's Documents folder (Qt's idea of it; the home folder when there is none)."""
+    from PySide6.QtCore import QStandardPaths
+
+    loc = QStandardPaths.writableLocation(QStandardPaths.DocumentsLocation)
+    return Path(loc) if loc else Path.home()
+
+
+def _is_demo_photo(path: Path) -> bool:
+    from faceedit.demo import DEMO_FILENAME
+    from faceedit.paths import cache_dir
+
+    try:
+        return path.name == DEMO_FILENAME and path.resolve().parent == cache_dir().resolve()
+    except OSError:
+        return False
 
 
 # -- built-in panels ----------------------------------------------------------------------------
@@ -108,36 +130,89 @@ class FitInfoPanel(QWidget):
 
 register_panel(PanelSpec("facs", "Expression (FACS)", _make_facs_panel, Qt.RightDockWidgetArea, True, 10))
 register_panel(PanelSpec("fit", "Fit", FitInfoPanel, Qt.RightDockWidgetArea, True, 20))
+import faceedit.gui.legend  # noqa: E402, F401 - registers the overlay legend panel
 
 
-class NoModelPage(QWidget):
-    """Shown when no face model is installed: what is missing and a button to import one."""
+def _centred(widget: QWidget) -> QHBoxLayout:
+    """``widget`` centred between two stretches (a wrapped label keeps its height for its width)."""
+    row = QHBoxLayout()
+    row.addStretch(1)
+    row.addWidget(widget, 100)
+    row.addStretch(1)
+    return row
+
+
+class NoModelPage(QScrollArea):
+    """Shown when no face model is installed: what is missing, and the two ways to get it as
+    buttons (import a downloaded copy, or let FaceEdit download it); the command line only as a
+    hint.  The page wraps its text and scrolls, so nothing is cut at any window size."""
 
     def __init__(self, window: MainWindow, message: str) -> None:
         super().__init__()
         self.setObjectName("no-model-page")
-        lay = QVBoxLayout(self)
+        self.setWidgetResizable(True)
+        self.setFrameShape(QFrame.NoFrame)
+        body = QWidget()
+        lay = QVBoxLayout(body)
+        lay.setContentsMargins(24, 24, 24, 24)
         lay.addStretch(1)
-        title = QLabel("<h2>No face model installed</h2>")
-        title.setAlignment(Qt.AlignCenter)
+        self.title = QLabel("<h2>No face model installed</h2>")
+        self.title.setAlignment(Qt.AlignCenter)
+        self.title.setWordWrap(True)
         self.text = QLabel(
-            f"{message}<br><br>FaceEdit needs the ICT-FaceKit face model (MIT licence). Download it from "
-            "<a href='https://github.com/ICT-VGL/ICT-FaceKit'>github.com/ICT-VGL/ICT-FaceKit</a> "
-            "and import the downloaded .zip (or a .tar.xz or folder holding FaceXModel/).")
+            f"{message}<br><br>FaceEdit needs the ICT-FaceKit face model (MIT licence, "
+            "<a href='https://github.com/ICT-VGL/ICT-FaceKit'>github.com/ICT-VGL/ICT-FaceKit</a>). "
+            "Download it here (about 60 MB), or import a copy you downloaded: the .zip, a .tar.xz, "
+            "or a folder holding FaceXModel/.")
+        self.text.setObjectName("no-model-text")
         self.text.setWordWrap(True)
         self.text.setOpenExternalLinks(True)
         self.text.setAlignment(Qt.AlignCenter)
+        self.text.setTextInteractionFlags(Qt.TextBrowserInteraction)
         self.text.setMaximumWidth(640)
+        self.download_button = QPushButton("Download Face Model")
+        self.download_button.setObjectName("download-model")
+        self.download_button.setToolTip("Download the ICT-FaceKit model from GitHub and install it "
+                                        "(progress in the status bar; Cancel stops it)")
+        self.download_button.clicked.connect(window.download_model)
         self.button = QPushButton("Import Face Model…")
         self.button.setObjectName("import-model")
+        self.button.setToolTip("Install the model from a downloaded .zip or .tar.xz")
         self.button.clicked.connect(window.import_model_dialog)
         self.folder_button = QPushButton("Import Face Model Folder…")
+        self.folder_button.setToolTip("Install the model from a folder holding FaceXModel/")
         self.folder_button.clicked.connect(lambda: window.import_model_dialog(folder=True))
-        lay.addWidget(title)
-        lay.addWidget(self.text, 0, Qt.AlignHCenter)
-        lay.addWidget(self.button, 0, Qt.AlignHCenter)
+        for b in (self.download_button, self.button):
+            b.setDefault(True)
+            b.setMinimumHeight(34)
+        self.hint = QLabel("From a terminal: <code>faceedit model install</code> (download) or "
+                           "<code>faceedit model install PATH</code> (a downloaded copy).")
+        self.hint.setObjectName("no-model-cli-hint")
+        self.hint.setWordWrap(True)
+        self.hint.setAlignment(Qt.AlignCenter)
+        self.hint.setTextInteractionFlags(Qt.TextSelectableByMouse)
+        self.hint.setMaximumWidth(640)
+        small = QFont(self.hint.font())
+        small.setPointSizeF(max(7.0, small.pointSizeF() * 0.9))
+        self.hint.setFont(small)
+        buttons = QHBoxLayout()
+        buttons.addStretch(1)
+        buttons.addWidget(self.download_button)
+        buttons.addWidget(self.button)
+        buttons.addStretch(1)
+        lay.addWidget(self.title)
+        lay.addLayout(_centred(self.text))  # (not addWidget(..., AlignHCenter): that breaks the wrapping)
+        lay.addSpacing(8)
+        lay.addLayout(buttons)
         lay.addWidget(self.folder_button, 0, Qt.AlignHCenter)
+        lay.addSpacing(16)
+        lay.addLayout(_centred(self.hint))
         lay.addStretch(2)
+        self.setWidget(body)
+
+    def set_busy(self, busy: bool) -> None:
+        for b in (self.download_button, self.button, self.folder_button):
+            b.setEnabled(not busy)
 
 
 class MainWindow(QMainWindow):
@@ -305,6 +380,7 @@ class MainWindow(QMainWindow):
         self.photo_view.landmarkDropped.connect(lambda i, x, y: ctrl.end_drag(i, (x, y)))
         self.photo_view.lockToggled.connect(ctrl.toggle_lock)
         self.photo_view.resetRequested.connect(lambda i: ctrl.reset_landmarks([i]))
+        self.photo_view.faceClicked.connect(ctrl.choose_face)
         for act in self.photo_view.overlay_actions.values():
             self.overlay_menu.addAction(act)
         from faceedit.gui.controller import interior_triangles, skin_triangles
@@ -341,6 +417,14 @@ class MainWindow(QMainWindow):
         self._wire_timer.setInterval(0)
         self._wire_timer.timeout.connect(self._update_wireframe)
         self._build_panels()
+        if "legend" in self.docks:
+            legend = self.docks["legend"].toggleViewAction()
+            legend.setText("Legend")
+            legend.setObjectName("show-legend")
+            legend.setToolTip("What the colours and markers on the photo mean")
+            self.photo_view.toolbar.addSeparator()
+            self.photo_view.toolbar.addAction(legend)
+            self.actions_by_name["legend"] = legend
         self._update_actions()
         self._update_title()
 
@@ -380,6 +464,8 @@ class MainWindow(QMainWindow):
                 self.photo_view.zoom_to_face(s.landmarks)
         elif kind == LOCKS:
             self.photo_view.set_locks(s.locked)
+        elif kind == FACES:
+            self.photo_view.set_faces([f.box for f in s.faces], s.face_index)
         elif kind == METHOD:
             if self.facs_panel is not None:
                 self.facs_panel.show_method(s.method)
@@ -405,7 +491,7 @@ class MainWindow(QMainWindow):
         fit = s.fit
         if fit is None:
             self.photo_view.set_fit(None, None)
-            self.photo_view.set_wireframe_points(None)
+            self.photo_view.set_wireframe_source(None)
             return
         self.live_mesh.set_weights(fit.identity, s.expression())
         # the photo overlays first (what the user is looking at after a drop), drawn now ...
@@ -437,15 +523,18 @@ class MainWindow(QMainWindow):
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
         if self.photo_view.overlay_visible("wireframe"):
             self._wire_timer.start()  # coalesce: at most one redraw per event-loop pass
+        else:
+            self.photo_view.invalidate_wireframe()  # drawn from the current mesh when turned on
 
     def _update_wireframe(self) -> None:
+        self.photo_view.set_wireframe_source(self._projected_mesh)
+
+    def _projected_mesh(self) -> np.ndarray | None:
+        """The displayed mesh projected on the photo (N,2) px, None without a fit."""
         from faceedit.fit import project
 
         fit = self.controller.session.fit
-        if fit is None:
-            self.photo_view.set_wireframe_points(None)
-            return
-        self.photo_view.set_wireframe_points(project(self.live_mesh.vertices, fit.pose))
+        return None if fit is None else project(self.live_mesh.vertices, fit.pose)
 
     def _on_texture(self, result) -> None:
         if result is None:
@@ -515,11 +604,17 @@ class MainWindow(QMainWindow):
 
     # -- commands from the menus ----------------------------------------------------------------
     def _confirm_discard(self) -> bool:
+        """Before the current edits go away (quit, open another file): Save / Discard / Cancel.
+        True when it is fine to go on (saved, discarded, or nothing to save)."""
         ctrl = self.controller
         if ctrl is None or ctrl.undo_stack.isClean() or ctrl.session.image is None:
             return True
-        return self.dialogs.question("Unsaved changes",
-                                     "The current photo has edits that are not saved in a project. Discard them?")
+        name = Path(ctrl.project_path or ctrl.session.image_path or "the photo").name
+        answer = self.dialogs.unsaved_changes(
+            "Unsaved changes", f"{name} has edits that are not saved in a project. Save them before going on?")
+        if answer == "save":
+            return self.save_project()
+        return answer == "discard"
 
     def open_path(self, path: str | Path) -> bool:
         """Open a photo, a .faceedit project or (for the current photo) a .pts landmark file."""
@@ -586,10 +681,23 @@ class MainWindow(QMainWindow):
         return self.save_project_as()
 
     def save_project_as(self) -> bool:
-        s = self.controller.session
-        base = Path(s.image_path).with_suffix(PROJECT_SUFFIX) if s.image_path else self._last_dir() / f"face{PROJECT_SUFFIX}"
-        path, _ = QFileDialog.getSaveFileName(self, "Save project", str(base), PROJECT_FILTER)
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", str(self.default_project_path()), PROJECT_FILTER)
         return bool(path) and self.save_project_to(path)
+
+    def default_project_path(self) -> Path:
+        """Where Save As proposes to save: the project's own path, else beside the photo as
+        ``PHOTO.faceedit``; for the demo photo (kept in a hidden cache folder) the user's
+        Documents folder."""
+        ctrl = self.controller
+        if ctrl.project_path is not None:
+            return Path(ctrl.project_path)
+        image = ctrl.session.image_path
+        if image is None:
+            return self._last_dir() / f"face{PROJECT_SUFFIX}"
+        image = Path(image)
+        if _is_demo_photo(image):
+            return documents_dir() / f"faceedit-demo{PROJECT_SUFFIX}"
+        return image.with_suffix(PROJECT_SUFFIX)
 
     def save_project_to(self, path: str | Path) -> bool:
         try:
@@ -737,19 +845,36 @@ class MainWindow(QMainWindow):
 
     def import_model(self, source: str | Path) -> None:
         """Install the model from ``source`` in the background (faceedit.model.install)."""
+        self._install_model(Path(source))
+
+    def download_model(self) -> None:
+        """Download the model upstream and install it, in the background with progress and cancel
+        (``faceedit.model.install.install_model()`` with no source)."""
+        self._install_model(None)
+
+    def _install_model(self, source: Path | None) -> None:
         from faceedit.gui.workers import Task, TaskRunner
 
+        if self._install_task is not None:
+            return
+        what = "download" if source is None else "import"
+
         def work(report, should_cancel):
+            from faceedit.errors import Cancelled
             from faceedit.model.install import install_model
 
-            def progress(done, total, what):
+            def progress(done, total, name):
                 if should_cancel():
-                    from faceedit.errors import Cancelled
+                    raise Cancelled(f"model {what} cancelled")
+                report(f"Importing the face model: {name}", done / total if total else -1.0)
 
-                    raise Cancelled("model import cancelled")
-                report(f"Importing the face model: {what}", done / total if total else -1.0)
+            def download_progress(done, total, name):
+                if should_cancel():
+                    raise Cancelled("model download cancelled")
+                size = f"{done / 1e6:.1f} of {total / 1e6:.0f} MB" if total else f"{done / 1e6:.1f} MB"
+                report(f"Downloading the face model: {size}", done / total if total else -1.0)
 
-            return install_model(source, progress=progress)
+            return install_model(source, progress=progress, download_progress=download_progress)
 
         def done(result):
             self._install_task = None
@@ -760,25 +885,37 @@ class MainWindow(QMainWindow):
                 self.set_model(result.model)
                 self.status_label.setText(f"Face model installed at {result.path}. Open a photo to start.")
             else:
+                self.status_label.setText(f"Face model installed at {result.path}.")
                 self.dialogs.info("Face model imported",
                                   f"The face model was installed at {result.path}. It is used the next time FaceEdit starts.")
 
         def failed(exc):
+            from faceedit.errors import Cancelled
+
             self._install_task = None
             self._on_busy_install(False)
-            self.dialogs.exception(exc, "import the face model")
+            action = "download the face model" if source is None else "import the face model"
+            if isinstance(exc, Cancelled):
+                self.status_label.setText(f"Face model {what} cancelled.")
+                return
+            self.status_label.setText(f"Could not {action}: the {what} failed.")
+            self.dialogs.exception(exc, action)
 
         self._runner = getattr(self, "_runner", None) or TaskRunner()
-        self._install_task = Task(work, "model import")
+        self._install_task = Task(work, f"model {what}")
         self._on_busy_install(True)
+        self.status_label.setText("Downloading the face model…" if source is None else
+                                  f"Importing the face model from {source.name}…")
         self._runner.start(self._install_task, done, failed, self._on_progress)
 
     def _on_busy_install(self, busy: bool) -> None:
         self.progress_bar.setVisible(busy)
         self.cancel_button.setVisible(busy)
+        self.cancel_button.setEnabled(busy)
+        if busy:
+            self.progress_bar.setRange(0, 0)
         if hasattr(self, "no_model_page"):
-            self.no_model_page.button.setEnabled(not busy)
-            self.no_model_page.folder_button.setEnabled(not busy)
+            self.no_model_page.set_busy(busy)
 
     def about(self) -> None:
         self.dialogs.info("About FaceEdit",

@@ -33,6 +33,7 @@ from PySide6.QtWidgets import (
     QGraphicsPathItem,
     QGraphicsPixmapItem,
     QGraphicsPolygonItem,
+    QGraphicsRectItem,
     QGraphicsScene,
     QGraphicsView,
     QHBoxLayout,
@@ -61,11 +62,14 @@ COLORS = {
     "normal": QColor(255, 160, 40),
     "contact": QColor(90, 255, 120),
     "chosen": QColor(250, 250, 250),
+    "face": QColor(200, 200, 200),
+    "face_chosen": QColor(255, 214, 40),
 }
 WIREFRAME_RGBA = (90, 210, 255, 150)
 
 # overlay name -> (menu text, toolbar text, shown at start); the contour ones go in a drop-down
 OVERLAYS = {
+    "faces": ("Face boxes", "Faces", True),
     "landmarks": ("Landmarks", "Landmarks", True),
     "fitted": ("Fitted landmarks", "Fitted", True),
     "residuals": ("Residuals", "Residuals", True),
@@ -76,6 +80,35 @@ OVERLAYS = {
     "chosen": ("Chosen vertices", "Chosen", False),
 }
 CONTOUR_OVERLAYS = ("hull", "normals", "contacts", "chosen")
+
+# what each toolbar toggle shows (its tooltip; the legend names the colours)
+OVERLAY_TIPS = {
+    "faces": "Boxes of every face the detector found; the fitted face is highlighted. Click another box to fit that face.",
+    "landmarks": "The 68 landmarks the fit follows (drag to correct, right-click to lock or reset); jawline ones in pink.",
+    "fitted": "Where the fitted model puts each landmark (crosses).",
+    "residuals": "Lines from each landmark to its fitted position: the fit's error.",
+    "wireframe": "The fitted mesh (with the expression edits) projected on the photo.",
+    "hull": "Contour fitting: the silhouette (convex hull) of the projected mesh in the chosen round.",
+    "normals": "Contour fitting: the normals along which jawline landmarks meet the silhouette.",
+    "contacts": "Contour fitting: where the normals meet the silhouette (contact points).",
+    "chosen": "Contour fitting: the mesh vertices chosen as the jawline landmarks in that round.",
+}
+
+#: landmark handle radius on screen (px): a fraction of the face's size on screen, within these bounds
+HANDLE_FACE_FRACTION = 1.0 / 45.0
+HANDLE_RADIUS_MIN = 1.5
+HANDLE_RADIUS_MAX = 5.0
+
+
+def handle_radius(face_size_px: float, zoom: float) -> float:
+    """Screen radius (px) of a landmark handle for a face ``face_size_px`` image px across, shown at
+    ``zoom`` screen px per image px: ``HANDLE_FACE_FRACTION`` of the face's on-screen size, clipped
+    to [``HANDLE_RADIUS_MIN``, ``HANDLE_RADIUS_MAX``] (a small face is not covered by its markers,
+    a large one keeps grabbable handles)."""
+    size = float(face_size_px) * float(zoom)
+    if not np.isfinite(size) or size <= 0:
+        return HANDLE_RADIUS_MAX
+    return float(np.clip(size * HANDLE_FACE_FRACTION, HANDLE_RADIUS_MIN, HANDLE_RADIUS_MAX))
 
 
 def _cosmetic_pen(color: QColor, width: float = 1.5) -> QPen:
@@ -92,7 +125,7 @@ def _segments_path(segments: np.ndarray) -> QPainterPath:
     return path
 
 
-def _marker_path(kind: str, r: float) -> QPainterPath:
+def marker_path(kind: str, r: float) -> QPainterPath:
     path = QPainterPath()
     if kind == "cross":
         path.moveTo(-r, -r)
@@ -112,7 +145,9 @@ class MarkerSet:
     def __init__(self, scene: QGraphicsScene, kind: str, color: QColor, radius: float, z: float,
                  filled: bool = False) -> None:
         self.scene = scene
-        self.path = _marker_path(kind, radius)
+        self.kind = kind
+        self.radius = radius
+        self.path = marker_path(kind, radius)
         self.pen = _cosmetic_pen(color, 1.6)
         self.brush = QBrush(color) if filled else QBrush(Qt.NoBrush)
         self.z = z
@@ -140,6 +175,12 @@ class MarkerSet:
         self.visible = bool(on)
         self._apply()
 
+    def set_scale(self, factor: float) -> None:
+        """Markers ``factor`` times their base radius (on screen)."""
+        self.path = marker_path(self.kind, self.radius * float(factor))
+        for it in self.items:
+            it.setPath(self.path)
+
     def _apply(self) -> None:
         for k, it in enumerate(self.items):
             it.setVisible(self.visible and k < self.count)
@@ -152,10 +193,10 @@ class MarkerSet:
 class LandmarkHandle(QGraphicsEllipseItem):
     """One draggable landmark (constant screen size)."""
 
-    RADIUS = 4.0
+    RADIUS = 4.0  # screen px at start; PhotoView scales it with the face and the zoom
 
     def __init__(self, owner: PhotoView, index: int) -> None:
-        r = self.RADIUS
+        r = self.radius = self.RADIUS
         super().__init__(-r, -r, 2 * r, 2 * r)
         self.owner = owner
         self.index = index
@@ -177,10 +218,13 @@ class LandmarkHandle(QGraphicsEllipseItem):
         pen = QPen(COLORS["locked"] if self.locked else QColor(0, 0, 0, 200), 2.0 if self.locked else 1.0)
         self.setPen(pen)
         self.setBrush(QBrush(color))
-        r = self.RADIUS
-        if self.locked:
-            self.setRect(-r, -r, 2 * r, 2 * r)
         self.update()
+
+    def set_radius(self, r: float) -> None:
+        """The handle's radius on screen (px)."""
+        if r != self.radius:
+            self.radius = float(r)
+            self.setRect(-r, -r, 2 * r, 2 * r)
 
     def set_locked(self, locked: bool) -> None:
         if locked != self.locked:
@@ -200,7 +244,8 @@ class LandmarkHandle(QGraphicsEllipseItem):
         if self.isSelected():
             painter.setPen(QPen(QColor(255, 255, 255), 1.0, Qt.DashLine))
             painter.setBrush(Qt.NoBrush)
-            painter.drawEllipse(self.rect().adjusted(-3, -3, 3, 3))
+            grow = max(2.0, 0.75 * self.radius)
+            painter.drawEllipse(self.rect().adjusted(-grow, -grow, grow, grow))
 
     def mousePressEvent(self, event) -> None:
         if event.button() == Qt.LeftButton and not self.locked:
@@ -228,6 +273,40 @@ class LandmarkHandle(QGraphicsEllipseItem):
         self.owner._landmark_menu(self.index, event.screenPos())
 
 
+class FaceBoxItem(QGraphicsRectItem):
+    """The box of one detected face; a click on a box that is not the fitted face picks it."""
+
+    def __init__(self, owner: PhotoView, index: int) -> None:
+        super().__init__()
+        self.owner = owner
+        self.index = index
+        self.chosen = False
+        self.setZValue(1.5)
+
+    def set_chosen(self, chosen: bool, count: int) -> None:
+        self.chosen = bool(chosen)
+        pen = _cosmetic_pen(COLORS["face_chosen" if chosen else "face"], 2.0 if chosen else 1.5)
+        if not chosen:
+            pen.setStyle(Qt.DashLine)
+        self.setPen(pen)
+        self.setAcceptedMouseButtons(Qt.NoButton if chosen else Qt.LeftButton)
+        self.setCursor(Qt.ArrowCursor if chosen else Qt.PointingHandCursor)
+        r = self.rect()
+        size = f"{r.width():.0f}x{r.height():.0f} px"
+        self.setToolTip(f"Face {self.index + 1} of {count} ({size}): the fitted face" if chosen else
+                        f"Face {self.index + 1} of {count} ({size}): click to fit this face instead")
+
+    def mousePressEvent(self, event) -> None:
+        if event.button() == Qt.LeftButton and not self.chosen:
+            event.accept()
+        else:
+            event.ignore()
+
+    def mouseReleaseEvent(self, event) -> None:
+        if event.button() == Qt.LeftButton and not self.chosen and self.rect().contains(event.pos()):
+            self.owner.faceClicked.emit(self.index)
+
+
 class PhotoGraphicsView(QGraphicsView):
     """Wheel zoom around the cursor, drag the background to pan."""
 
@@ -240,6 +319,7 @@ class PhotoGraphicsView(QGraphicsView):
         self.setViewportUpdateMode(QGraphicsView.SmartViewportUpdate)
         self.setBackgroundBrush(QBrush(QColor(40, 42, 48)))
         self.setFocusPolicy(Qt.StrongFocus)
+        self.zoomed: Callable[[], None] | None = None  # called after every zoom change
 
     def wheelEvent(self, event) -> None:
         steps = event.angleDelta().y() / 120.0
@@ -250,6 +330,8 @@ class PhotoGraphicsView(QGraphicsView):
         current = self.transform().m11()
         factor = float(np.clip(current * factor, 0.02, 64.0)) / current
         self.scale(factor, factor)
+        if self.zoomed is not None:
+            self.zoomed()
 
     def zoom_level(self) -> float:
         return self.transform().m11()
@@ -266,6 +348,7 @@ class PhotoView(QWidget):
     lockToggled = Signal(int)
     resetRequested = Signal(int)
     roundChanged = Signal(int)
+    faceClicked = Signal(int)
 
     def __init__(self, wire_triangles: np.ndarray | None = None, parent: QWidget | None = None) -> None:
         super().__init__(parent)
@@ -282,7 +365,7 @@ class PhotoView(QWidget):
             act.setCheckable(True)
             act.setChecked(on)
             act.setObjectName(f"overlay-{name}")
-            act.setToolTip(f"Show the {text.lower()}")
+            act.setToolTip(OVERLAY_TIPS.get(name, f"Show the {text.lower()}"))
             act.toggled.connect(lambda checked, n=name: self.set_overlay_visible(n, checked))
             self.overlay_actions[name] = act
             if name in CONTOUR_OVERLAYS:
@@ -341,23 +424,28 @@ class PhotoView(QWidget):
         self.scene.addItem(self.residual_item)
         for it in (self.wire_item, self.hull_item, self.normals_item, self.residual_item):
             it.setAcceptedMouseButtons(Qt.NoButton)
-        self.contact_markers = MarkerSet(self.scene, "dot", COLORS["contact"], 3.0, 5, filled=True)
-        self.chosen_markers = MarkerSet(self.scene, "diamond", COLORS["chosen"], 4.0, 6)
+        # the contour markers sit above the landmark handles (z 20): turned on, they are seen
+        # (they take no mouse buttons, so the handles under them can still be dragged)
+        self.contact_markers = MarkerSet(self.scene, "dot", COLORS["contact"], 3.0, 24, filled=True)
+        self.chosen_markers = MarkerSet(self.scene, "diamond", COLORS["chosen"], 4.0, 25)
         self.fitted_markers = MarkerSet(self.scene, "cross", COLORS["fitted"], 3.5, 7)
         self.handles = [LandmarkHandle(self, i) for i in range(68)]
         for h in self.handles:
             h.setVisible(False)
             self.scene.addItem(h)
 
+        self.face_items: list[FaceBoxItem] = []
         self._photo_shape: tuple[int, int] | None = None
         self._landmarks: np.ndarray | None = None
         self._fit = None
         self._project: Callable[[np.ndarray], np.ndarray] | None = None
         self._wire_edges = WireframeEdges(wire_triangles) if wire_triangles is not None else None
         self._wire_xy: np.ndarray | None = None
+        self._wire_source: Callable[[], np.ndarray | None] | None = None
         self._wire_dirty = False
         self._round = -1
         self._drag_index: int | None = None
+        self.view.zoomed = self._update_marker_size
         for name in OVERLAYS:
             self.set_overlay_visible(name, self.overlay_actions[name].isChecked())
 
@@ -377,6 +465,7 @@ class PhotoView(QWidget):
             self.scene.setSceneRect(QRectF(-0.5, -0.5, w, h).adjusted(-w * 0.25, -h * 0.25, w * 0.25, h * 0.25))
             self.hint.setVisible(False)
         self.set_landmarks(None, None)
+        self.set_faces(None, None)
         self.set_fit(None, None)
         self.set_wireframe_points(None)
         self.zoom_to_fit()
@@ -385,6 +474,7 @@ class PhotoView(QWidget):
         if self._photo_shape is not None:
             h, w = self._photo_shape
             self.view.fitInView(QRectF(-0.5, -0.5, w, h), Qt.KeepAspectRatio)
+            self._update_marker_size()
 
     def zoom_to_face(self, landmarks: np.ndarray, margin: float = 0.45) -> None:
         """Zoom to the face: the landmarks' box (68,2) px grown by ``margin`` of its size on each side."""
@@ -394,6 +484,47 @@ class PhotoView(QWidget):
         c = (lo + hi) / 2.0
         half = size.max() * (0.5 + margin)
         self.view.fitInView(QRectF(c[0] - half, c[1] - half * 1.15, 2 * half, 2 * half), Qt.KeepAspectRatio)
+        self._update_marker_size()
+
+    def _update_marker_size(self) -> None:
+        """Scale the landmark handles (and the point markers) with the face's size on screen."""
+        if self._landmarks is None:
+            return
+        size = float(np.ptp(self._landmarks, axis=0).max())
+        r = round(handle_radius(size, self.view.zoom_level()), 2)
+        if r == getattr(self, "_marker_radius", None):
+            return
+        self._marker_radius = r
+        for h in self.handles:
+            h.set_radius(r)
+        factor = r / LandmarkHandle.RADIUS
+        for markers in (self.fitted_markers, self.contact_markers, self.chosen_markers):
+            markers.set_scale(factor)
+
+    def handle_radius(self) -> float:
+        """The landmark handles' current radius on screen (px)."""
+        return self.handles[0].radius
+
+    def set_faces(self, boxes, chosen: int | None) -> None:
+        """Every detected face's box (k,4) ``(x0, y0, x1, y1)`` px (edges) and the fitted one's index
+        (None: no box is highlighted); None or empty hides them."""
+        b = np.zeros((0, 4)) if boxes is None else np.asarray(boxes, np.float64).reshape(-1, 4)
+        while len(self.face_items) < len(b):
+            it = FaceBoxItem(self, len(self.face_items))
+            self.scene.addItem(it)
+            self.face_items.append(it)
+        on = self.overlay_actions["faces"].isChecked()
+        for k, it in enumerate(self.face_items):
+            if k < len(b):
+                x0, y0, x1, y1 = b[k]
+                it.setRect(QRectF(x0 - 0.5, y0 - 0.5, x1 - x0, y1 - y0))  # edges -> scene (centres at integers)
+                it.set_chosen(k == chosen, len(b))
+            it.setVisible(on and k < len(b))
+        self._face_count = len(b)
+
+    def face_boxes(self) -> list[tuple[QRectF, bool]]:
+        """The face boxes shown: (scene rect, chosen?) each (for tests and screenshots)."""
+        return [(it.rect(), it.chosen) for it in self.face_items[: getattr(self, "_face_count", 0)]]
 
     def set_landmarks(self, landmarks: np.ndarray | None, locked: np.ndarray | None) -> None:
         """The current landmarks (68,2) px and locks (68,) bool (None hides them)."""
@@ -407,6 +538,7 @@ class PhotoView(QWidget):
             if locked is not None:
                 h.set_locked(bool(locked[i]))
             h.setVisible(show)
+        self._update_marker_size()
         self._update_residuals()
 
     def set_locks(self, locked: np.ndarray) -> None:
@@ -471,15 +603,33 @@ class PhotoView(QWidget):
         else:
             self.chosen_markers.set_points(None)
 
+    def set_wireframe_source(self, source: Callable[[], np.ndarray | None] | None) -> None:
+        """Where the wireframe comes from: ``source() -> (N,2) px`` (or None) projects the displayed
+        mesh.  It is asked when the wireframe is drawn, so turning the overlay on always shows the
+        current mesh, even after edits made while it was hidden."""
+        self._wire_source = source
+        self.invalidate_wireframe()
+
     def set_wireframe_points(self, xy: np.ndarray | None) -> None:
-        """The projected displayed mesh (N,2) px, drawn as a wireframe of its front-facing edges."""
-        self._wire_xy = None if xy is None else np.asarray(xy, np.float64)
+        """Show fixed projected points (N,2) px as the wireframe (None: no wireframe)."""
+        pts = None if xy is None else np.asarray(xy, np.float64)
+        self.set_wireframe_source(None if pts is None else (lambda: pts))
+
+    def invalidate_wireframe(self) -> None:
+        """The displayed mesh changed: redraw the wireframe now when it is shown, else when it is
+        next turned on."""
         self._wire_dirty = True
-        if self.overlay_actions["wireframe"].isChecked() or xy is None:
+        if self.overlay_actions["wireframe"].isChecked():
             self._redraw_wireframe()
+
+    def wireframe_points(self) -> np.ndarray | None:
+        """The points (N,2) px the wireframe shows (None when it was never drawn or is empty)."""
+        return self._wire_xy
 
     def _redraw_wireframe(self) -> None:
         self._wire_dirty = False
+        xy = self._wire_source() if self._wire_source is not None else None
+        self._wire_xy = None if xy is None else np.asarray(xy, np.float64)
         if self._wire_xy is None or self._wire_edges is None or self._photo_shape is None:
             self.wire_item.setPixmap(QPixmap())
             return
@@ -497,7 +647,10 @@ class PhotoView(QWidget):
         if act.isChecked() != on:
             act.setChecked(on)  # re-enters through toggled
             return
-        if name == "landmarks":
+        if name == "faces":
+            for k, it in enumerate(self.face_items):
+                it.setVisible(on and k < getattr(self, "_face_count", 0))
+        elif name == "landmarks":
             for h in self.handles:
                 h.setVisible(on and self._landmarks is not None)
         elif name == "fitted":

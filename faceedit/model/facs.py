@@ -1,7 +1,8 @@
 """The FACS table of the ICT expression shapes, as data (``resources/facs.json``).
 
 - ``action_units``: ICT's README table "closest relation to FACS units" (AU code,
-  AU name, the shapes that make it), in the README's order;
+  AU name, the shapes that make it), in the README's order, each with ``effect``: what
+  the unit does in plain words (ours, for the editor's tooltips; optional);
 - ``regions``: every expression shape exactly once, grouped by face region
   (brows, eyes, cheeks, nose, mouth, jaw) in slider order, each with a display
   label and the code of the AU row listing it (None where ICT names none).
@@ -31,11 +32,17 @@ class ActionUnit:
     code: str
     name: str
     shapes: tuple[str, ...]
+    effect: str = ""  # what it does, e.g. "smile"
 
     @property
     def label(self) -> str:
         """e.g. "AU12 Lip corner puller"."""
         return f"{self.code} {self.name}"
+
+    @property
+    def description(self) -> str:
+        """e.g. "AU12 lip corner puller: smile" (without an effect: the label)."""
+        return f"{self.code} {self.name.lower()}: {self.effect}" if self.effect else self.label
 
 
 @dataclass(frozen=True)
@@ -125,7 +132,8 @@ def parse_facs(data: object, where: str = FACS_FILE) -> FacsTable:
         raise bad(f"format version {data.get('version')}, this FaceEdit reads {FORMAT_VERSION}")
     try:
         aus = tuple(
-            ActionUnit(str(a["code"]), str(a["name"]), tuple(str(s) for s in a["shapes"])) for a in data["action_units"]
+            ActionUnit(str(a["code"]), str(a["name"]), tuple(str(s) for s in a["shapes"]), str(a.get("effect") or ""))
+            for a in data["action_units"]
         )
         raw_regions = [(str(r["name"]), str(r["label"]), list(r["shapes"])) for r in data["regions"]]
         regions = []
