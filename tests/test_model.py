@@ -540,6 +540,9 @@ def test_facs_table_matches_readme_and_model(model, readme):
     assert facs.shape("jawLeft").au_label == "AU30 Jaw sideways (left)"
     assert facs.shape("mouthSmile_R").au_label == "AU12 Lip corner puller" and facs.shape("mouthSmile_R").side == "right"
     assert facs.shape("mouthClose").au is None and facs.shape("mouthClose").side is None
+    # every action unit says what it does, in words (the editor's slider tooltips)
+    assert all(len(a.effect) > 3 for a in facs.action_units)
+    assert facs.shape("mouthSmile_L").au.description == "AU12 lip corner puller: smile"
     assert {s.name for s in facs.region("brows").shapes} == {n for n in model.expression_names if n.startswith("brow")}
     assert {s.name for s in facs.region("jaw").shapes} == {n for n in model.expression_names if n.startswith("jaw")}
 

@@ -323,7 +323,7 @@ def test_assign_takes_over_another_session(model, photo, landmarks, fit):
     kinds = []
     b.changed.connect(lambda k, d: kinds.append(k))
     b.assign(a)
-    assert kinds[0] == S.IMAGE and set(kinds) == {S.IMAGE, S.LANDMARKS, S.LOCKS, S.METHOD, S.FIT, S.EXPRESSION}
+    assert kinds[0] == S.IMAGE and set(kinds) == {S.IMAGE, S.FACES, S.LANDMARKS, S.LOCKS, S.METHOD, S.FIT, S.EXPRESSION}
     assert b.fit is fit and b.cached_fit() is fit and b.overrides == {"jawOpen": 0.2}
     b.move_landmark(0, (0.0, 0.0))
     assert a.landmarks[0, 0] != 0.0 or landmarks[0, 0] == 0.0  # copies, not shared arrays

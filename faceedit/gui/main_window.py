@@ -422,9 +422,12 @@ class MainWindow(QMainWindow):
             legend.setText("Legend")
             legend.setObjectName("show-legend")
             legend.setToolTip("What the colours and markers on the photo mean")
-            self.photo_view.toolbar.addSeparator()
-            self.photo_view.toolbar.addAction(legend)
+            self.photo_view.toolbar.insertAction(self.photo_view.toolbar_anchor, legend)
             self.actions_by_name["legend"] = legend
+            if "fit" in self.docks:  # a tab beside the fit summary, brought to the front when asked for
+                self.tabifyDockWidget(self.docks["fit"], self.docks["legend"])
+                self.docks["fit"].raise_()
+                legend.triggered.connect(lambda on: on and self.docks["legend"].raise_())
         self._update_actions()
         self._update_title()
 
@@ -445,7 +448,7 @@ class MainWindow(QMainWindow):
             self.docks[spec.id] = dock
             self.panels_menu.addAction(dock.toggleViewAction())
         if "facs" in self.docks:
-            self.resizeDocks([self.docks["facs"]], [330], Qt.Horizontal)
+            self.resizeDocks([self.docks["facs"]], [360], Qt.Horizontal)
 
     # -- session -> views -----------------------------------------------------------------------
     def _on_session_changed(self, kind: str, detail) -> None:

@@ -379,6 +379,8 @@ class PhotoView(QWidget):
         contour_button.setMenu(contour_menu)
         contour_button.setPopupMode(QToolButton.InstantPopup)
         self.toolbar.addWidget(contour_button)
+        #: where the main window puts toolbar actions of its own (the legend), before the round selector
+        self.toolbar_anchor = self.toolbar.addSeparator()
         self.round_label = QLabel(" Round ")
         self.round_box = QSpinBox(self)
         self.round_box.setObjectName("round-selector")
