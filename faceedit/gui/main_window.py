@@ -76,6 +76,18 @@ def _is_demo_photo(path: Path) -> bool:
         return False
 
 
+def no_model_message(error: BaseException | None) -> str:
+    """What the no-model page says is missing, for a GUI user: where FaceEdit looks for the model
+    when none is installed (the error's own text tells a terminal user what to type), else the
+    error (e.g. a damaged model file)."""
+    from faceedit.errors import ModelNotInstalledError
+    from faceedit.paths import compiled_model_path
+
+    if error is None or isinstance(error, ModelNotInstalledError):
+        return f"No face model was found at {compiled_model_path()}."
+    return str(error)
+
+
 # -- built-in panels ----------------------------------------------------------------------------
 def _make_facs_panel(window: MainWindow) -> QWidget:
     from faceedit.gui.facs_panel import FacsPanel
@@ -250,8 +262,7 @@ class MainWindow(QMainWindow):
         if model is not None:
             self.set_model(model)
         else:
-            msg = str(model_error) if model_error is not None else "No face model was found."
-            self.no_model_page = NoModelPage(self, msg)
+            self.no_model_page = NoModelPage(self, no_model_message(model_error))
             self.stack.addWidget(self.no_model_page)
             self.stack.setCurrentWidget(self.no_model_page)
         self._update_actions()

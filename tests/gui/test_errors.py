@@ -157,7 +157,9 @@ def test_window_without_model_offers_to_import_one(qtbot, tmp_path, _config_home
     win.show()
     assert win.stack.currentWidget() is win.no_model_page
     assert win.no_model_page.button.isVisible() and "Import" in win.no_model_page.button.text()
-    assert "/nowhere/x.npz" in win.no_model_page.text.text()
+    from faceedit.paths import compiled_model_path
+
+    assert str(compiled_model_path()) in win.no_model_page.text.text()  # where it looked
     assert not win.actions_by_name["open"].isEnabled()
     # opening a photo without a model says what to do
     assert not win.open_path(tmp_path / "x.jpg")

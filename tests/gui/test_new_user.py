@@ -310,9 +310,13 @@ def test_facs_rows_align_in_a_grid_with_readable_labels(fitted_window, qtbot):
 
 # -- items 2 and 7: the no-model page, download, failed import -----------------------------------
 def _no_model_window(qtbot, target):
+    """The window as `faceedit` opens it without a model: with the store's own error."""
     from faceedit.gui.main_window import MainWindow
+    from faceedit.model import load_model
 
-    win = MainWindow(model=None, model_error=ModelNotInstalledError(f"no face model installed at {target}"))
+    with pytest.raises(ModelNotInstalledError) as info:
+        load_model(target)
+    win = MainWindow(model=None, model_error=info.value)
     rec = DialogRecorder()
     win.dialogs.responder = rec
     qtbot.addWidget(win)
@@ -321,7 +325,8 @@ def _no_model_window(qtbot, target):
     return win, rec
 
 
-def test_no_model_page_wraps_and_scrolls_at_a_small_window_size(qtbot, tmp_path, _config_home):
+def test_no_model_page_wraps_and_scrolls_at_a_small_window_size(qtbot, tmp_path, monkeypatch, _config_home):
+    monkeypatch.setenv("FACEEDIT_MODEL", str(tmp_path / "x.npz"))
     win, _ = _no_model_window(qtbot, tmp_path / "x.npz")
     page = win.no_model_page
     assert isinstance(page, QScrollArea) and page.widgetResizable()
@@ -342,6 +347,7 @@ def test_no_model_page_wraps_and_scrolls_at_a_small_window_size(qtbot, tmp_path,
             tl = b.mapTo(page.viewport(), b.rect().topLeft())
             assert vp.contains(tl), (size, b.text())
     assert "Download" in page.download_button.text() and "Import" in page.button.text()
+    assert f"No face model was found at {tmp_path / 'x.npz'}" in page.text.text()
     assert "faceedit model install" not in page.text.text()  # the command line only as the hint
     assert "faceedit model install" in page.hint.text()
     win.close()
@@ -439,9 +445,10 @@ def test_download_button_runs_the_install_with_progress_and_cancel(qtbot, tmp_pa
     win.close()
 
 
-def test_failed_model_import_says_so_in_the_status_bar(qtbot, tmp_path, _config_home):
+def test_failed_model_import_says_so_in_the_status_bar(qtbot, tmp_path, monkeypatch, _config_home):
     import zipfile
 
+    monkeypatch.setenv("FACEEDIT_MODEL", str(tmp_path / "x.npz"))
     # a FaceXModel folder whose identity file is damaged: the import gets that far, then fails
     src = tmp_path / "ict.zip"
     with zipfile.ZipFile(src, "w") as z:
