@@ -1011,5 +1011,22 @@ class MainWindow(QMainWindow):
         if self.mesh_view is not None:
             self.mesh_view.close_plotter()
 
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        if self.photo_view is not None and not getattr(self, "_split_done", False):
+            QTimer.singleShot(0, self._share_width)
+
+    def _share_width(self) -> None:
+        """Split the width between photo and 3D view once, at the first show: half each, but the
+        photo at least as wide as its toolbar (so no toggle hides behind the » extension) while
+        the 3D view keeps 40 %."""
+        self._split_done = True
+        total = sum(self.splitter.sizes())
+        if total <= 0:
+            return
+        need = self.photo_view.toolbar.sizeHint().width() + 4
+        photo = int(min(max(total / 2, need), total * 0.6))
+        self.splitter.setSizes([photo, total - photo])
+
     def sizeHint(self) -> QSize:
         return QSize(1500, 900)

@@ -240,6 +240,8 @@ def test_legend_from_the_toolbar_and_tooltips_on_toolbar_and_sliders(fitted_wind
     win = fitted_window
     legend = win.actions_by_name["legend"]
     assert legend in win.photo_view.toolbar.actions()
+    # at the window's start size the photo gets the width of its toolbar: the legend is not in the » menu
+    assert win.photo_view.toolbar.widgetForAction(legend).isVisible()
     dock = win.docks["legend"]
     assert not dock.isVisible()
     legend.trigger()
