@@ -367,6 +367,7 @@ class MainWindow(QMainWindow):
         fm.addSeparator()
         add(fm, "refit", "&Refit from Scratch", lambda: self.controller.refit(), "Ctrl+R")
         add(fm, "detect", "&Detect Landmarks Again", lambda: self.controller.detect())
+        add(fm, "next_face", "Fit the &Next Detected Face", self.fit_next_face, "N")
         add(fm, "cancel", "&Cancel", self.cancel_work, "Esc")
 
         hm = mb.addMenu("&Help")
@@ -577,8 +578,13 @@ class MainWindow(QMainWindow):
         self.cancel_button.setEnabled(busy)
         if not busy and self.controller.session.fit is not None:
             fit = self.controller.session.fit
+            s = self.controller.session
+            faces = ""
+            if len(s.faces) > 1 and s.face_index is not None:
+                faces = (f" — face {s.face_index + 1} of {len(s.faces)} "
+                         "(click another face's box, or Fit > Fit the Next Detected Face, to fit it)")
             self.status_label.setText(
-                f"Fitted ({fit.method}): mean residual {float(np.mean(fit.residuals)):.2f} px, {fit.fit_ms:.0f} ms")
+                f"Fitted ({fit.method}): mean residual {float(np.mean(fit.residuals)):.2f} px, {fit.fit_ms:.0f} ms{faces}")
 
     def _update_title(self, *_) -> None:
         name = "FaceEdit"
@@ -609,6 +615,7 @@ class MainWindow(QMainWindow):
             a[key].setEnabled(have_image)
         for key in ("export_landmarks", "zoom_face", "lock", "reset_selected", "reset_all"):
             a[key].setEnabled(have_lm)
+        a["next_face"].setEnabled(bool(have_lm and len(s.faces) > 1))
         for key in ("export_mesh", "reset_expression", "cam_pose", "refit"):
             a[key].setEnabled(have_fit)
         for key in ("zoom_fit", "textured", "smooth", "wireframe3d", "landmarks3d", "interior3d", "cam_front"):
@@ -834,6 +841,13 @@ class MainWindow(QMainWindow):
         s = self.controller.session
         if s.landmarks is not None:
             self.photo_view.zoom_to_face(s.landmarks)
+
+    def fit_next_face(self) -> None:
+        """Fit the next of the detected faces (in the detector's order, wrapping around)."""
+        s = self.controller.session
+        if len(s.faces) > 1:
+            current = -1 if s.face_index is None else s.face_index
+            self.controller.choose_face((current + 1) % len(s.faces))
 
     def camera_to_pose(self) -> None:
         fit = self.controller.session.fit

@@ -146,6 +146,15 @@ def test_several_faces_boxes_largest_first_click_picks_another_undo_and_project(
     win.actions_by_name["redo"].trigger()
     wait_settled(qtbot, win)
     assert s.face_index == other
+    assert f"face {other + 1} of {len(faces)}" in win.status_label.text()  # the status says there are more
+    # the keyboard way: Fit > Fit the Next Detected Face
+    assert win.actions_by_name["next_face"].isEnabled()
+    win.actions_by_name["next_face"].trigger()
+    wait_settled(qtbot, win)
+    assert s.face_index == (other + 1) % len(faces)
+    win.actions_by_name["undo"].trigger()
+    wait_settled(qtbot, win)
+    assert s.face_index == other
     # remembered in the project
     saved = ctrl.save_project(tmp_path / "two.faceedit")
     win2 = make_window()
