@@ -493,7 +493,7 @@ class PhotoView(QWidget):
         if self._landmarks is None:
             return
         size = float(np.ptp(self._landmarks, axis=0).max())
-        r = round(handle_radius(size, self.view.zoom_level()), 2)
+        r = round(handle_radius(size, self.view.zoom_level()) * 4) / 4  # quarter px: no churn while dragging
         if r == getattr(self, "_marker_radius", None):
             return
         self._marker_radius = r

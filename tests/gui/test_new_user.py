@@ -90,7 +90,7 @@ def test_landmark_handles_scale_with_face_size_and_zoom(make_window, qtbot, shar
     assert handle.boundingRect().width() <= 2 * r_fit + 2
     pv.view.zoom(4.0)
     assert pv.handle_radius() > r_fit  # zoomed in: bigger handles, up to the maximum
-    assert pv.handle_radius() == pytest.approx(handle_radius(face_px, pv.view.zoom_level()), abs=0.01)
+    assert pv.handle_radius() == pytest.approx(handle_radius(face_px, pv.view.zoom_level()), abs=0.125)  # quarter px
 
 
 # -- item 9: several faces: every box drawn, the largest fitted, a click picks another ----------
