@@ -68,14 +68,6 @@ def interior_triangles(model) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def largest_face_index(faces) -> int | None:
-    """Index of the largest face (by box area) of ``faces`` (DetectedFace or Face objects with
-    ``.box`` ``(x0, y0, x1, y1)`` px), None when there is none: the main subject of a photo
-    with several faces."""
-    areas = [(f.box[2] - f.box[0]) * (f.box[3] - f.box[1]) for f in faces]
-    return int(np.argmax(areas)) if areas else None
-
-
 def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
     """Index of the face whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
     from faceedit.landmarks.detect import box_iou
@@ -103,6 +95,7 @@ class EditorController(QObject):
     busyChanged = Signal(bool)
     progress = Signal(str, float)          # status text, fraction (-1: unknown)
     failed = Signal(object, str)           # exception, what was being done ("open the photo")
+    warned = Signal(str, str)              # title, text: a warning for the user (e.g. imported landmarks)
     textureChanged = Signal(object)        # TextureResult or None
     imageOpened = Signal(object)           # Path or None
     projectPathChanged = Signal(object)    # Path or None
@@ -138,6 +131,11 @@ class EditorController(QObject):
         self.session.changed.connect(self._on_session_changed)
 
     # -- state ----------------------------------------------------------------------------
+    @property
+    def face_boxes(self) -> list:
+        """(x0, y0, x1, y1) px of every face the detection found in the photo (the session's)."""
+        return [f.box for f in self.session.faces]
+
     @property
     def busy(self) -> bool:
         return any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
@@ -239,7 +237,9 @@ class EditorController(QObject):
         if keep_choice and s.face_index is not None and s.face_index < len(s.faces):
             index = matching_face_index(faces, s.faces[s.face_index].box)
         if index is None:
-            index = largest_face_index(faces)
+            from faceedit.landmarks.detect import main_face
+
+            index = main_face(faces)  # the main subject: the largest face
         s.set_faces(faces, index)
         s.set_detected(faces[index].landmarks)
         self.inputs_changed()
@@ -550,18 +550,26 @@ class EditorController(QObject):
             self.undo_stack.push(C.SetMethodCommand(self, s.method, method))
 
     def import_landmarks(self, path: str | Path) -> bool:
-        """Read a .pts file for the current photo (undoable when landmarks exist)."""
+        """Read a .pts file for the current photo (undoable when landmarks exist).  Points that
+        do not belong to the photo are refused (none inside it) or imported with a ``warned``
+        message (some outside, a face box the detector disagrees with)."""
         from faceedit.io.landmark_files import read_landmarks
+        from faceedit.landmarks.validate import check_landmarks
 
-        try:
-            lm = np.asarray(read_landmarks(path), np.float64).reshape(68, 2)
-        except Exception as exc:  # noqa: BLE001 - reported
-            self.failed.emit(exc, f"import the landmarks {Path(path).name}")
-            return False
         s = self.session
         if s.image is None:
             self.failed.emit(FaceEditError("Open a photo first; the landmarks belong to a photo."), "import landmarks")
             return False
+        h, w = s.image.shape[:2]
+        try:
+            lm = np.asarray(read_landmarks(path), np.float64).reshape(68, 2)
+            warnings = check_landmarks(lm, (w, h), self.face_boxes, source=str(path),
+                                       photo=f"the photo {Path(s.image_path).name}" if s.image_path else "the photo")
+        except Exception as exc:  # noqa: BLE001 - reported
+            self.failed.emit(exc, f"import the landmarks {Path(path).name}")
+            return False
+        if warnings:
+            self.warned.emit("Landmarks may not belong to this photo", "\n\n".join(warnings))
         if self._open_task is not None:
             self._open_task.cancel()
         if s.landmarks is None:
@@ -601,5 +609,5 @@ class EditorController(QObject):
         return False
 
 
-__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "largest_face_index",
-           "matching_face_index", "skin_triangles"]
+__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "matching_face_index",
+           "skin_triangles"]

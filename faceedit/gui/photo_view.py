@@ -94,21 +94,22 @@ OVERLAY_TIPS = {
     "chosen": "Contour fitting: the mesh vertices chosen as the jawline landmarks in that round.",
 }
 
-#: landmark handle radius on screen (px): a fraction of the face's size on screen, within these bounds
-HANDLE_FACE_FRACTION = 1.0 / 45.0
+#: landmark handle radius on screen (px): the overlays' marker size for the face on screen
+#: (``render.overlay.marker_size``), within these bounds (grabbable, never covering a close-up)
 HANDLE_RADIUS_MIN = 1.5
 HANDLE_RADIUS_MAX = 5.0
 
 
 def handle_radius(face_size_px: float, zoom: float) -> float:
-    """Screen radius (px) of a landmark handle for a face ``face_size_px`` image px across, shown at
-    ``zoom`` screen px per image px: ``HANDLE_FACE_FRACTION`` of the face's on-screen size, clipped
-    to [``HANDLE_RADIUS_MIN``, ``HANDLE_RADIUS_MAX``] (a small face is not covered by its markers,
-    a large one keeps grabbable handles)."""
-    size = float(face_size_px) * float(zoom)
-    if not np.isfinite(size) or size <= 0:
+    """Screen radius (px) of a landmark handle for a face ``face_size_px`` image px across
+    (``render.overlay.face_size``), shown at ``zoom`` screen px per image px: the same rule as the
+    CLI overlays (``render.overlay.marker_size``), clipped to [``HANDLE_RADIUS_MIN``,
+    ``HANDLE_RADIUS_MAX``], so a small face is not covered by its handles."""
+    from faceedit.render.overlay import marker_size
+
+    if not (np.isfinite(face_size_px) and face_size_px > 0 and np.isfinite(zoom) and zoom > 0):
         return HANDLE_RADIUS_MAX
-    return float(np.clip(size * HANDLE_FACE_FRACTION, HANDLE_RADIUS_MIN, HANDLE_RADIUS_MAX))
+    return marker_size(float(face_size_px), float(zoom), HANDLE_RADIUS_MIN, HANDLE_RADIUS_MAX).radius
 
 
 def _cosmetic_pen(color: QColor, width: float = 1.5) -> QPen:
@@ -492,7 +493,9 @@ class PhotoView(QWidget):
         """Scale the landmark handles (and the point markers) with the face's size on screen."""
         if self._landmarks is None:
             return
-        size = float(np.ptp(self._landmarks, axis=0).max())
+        from faceedit.render.overlay import face_size
+
+        size = face_size(self._landmarks)
         r = round(handle_radius(size, self.view.zoom_level()) * 4) / 4  # quarter px: no churn while dragging
         if r == getattr(self, "_marker_radius", None):
             return

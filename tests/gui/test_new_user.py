@@ -64,9 +64,11 @@ def test_contact_and_chosen_markers_are_seen_above_the_landmark_handles(fitted_w
 
 # -- item 11: landmark handles scale with the face's size on screen ------------------------------
 def test_landmark_handles_scale_with_face_size_and_zoom(make_window, qtbot, shared, tmp_path):
-    from faceedit.gui.photo_view import HANDLE_RADIUS_MAX, handle_radius
+    from faceedit.gui.photo_view import HANDLE_RADIUS_MAX, HANDLE_RADIUS_MIN, handle_radius
+    from faceedit.render.overlay import MARKER_RADIUS_PER_FACE
 
-    assert handle_radius(30, 1.0) < handle_radius(120, 1.0) < handle_radius(120, 2.0) == HANDLE_RADIUS_MAX
+    assert HANDLE_RADIUS_MIN == handle_radius(30, 1.0) < handle_radius(250, 1.0) < handle_radius(400, 1.0)
+    assert handle_radius(400, 2.0) == HANDLE_RADIUS_MAX
     # a small face in a large photo: the fixture's face shrunk to ~1/4, pasted into a grey canvas
     src = Image.open(shared_file(shared, "data", "fixtures", "lfpw_image_0010.jpg")).convert("RGB")
     small = src.resize((src.width // 4, src.height // 4), Image.LANCZOS)
@@ -83,12 +85,12 @@ def test_landmark_handles_scale_with_face_size_and_zoom(make_window, qtbot, shar
     pv.zoom_to_fit()
     r_fit = pv.handle_radius()
     on_screen = face_px * pv.view.zoom_level()
-    # the 68 handles together cover well under the face: each is at most 1/45 of it
-    assert r_fit <= max(1.5, on_screen / 45.0) + 1e-6
+    # the 68 handles together cover well under the face: each is the overlays' share of it
+    assert r_fit <= max(HANDLE_RADIUS_MIN, on_screen * MARKER_RADIUS_PER_FACE) + 0.125
     assert r_fit < 4.0  # smaller than the old fixed 4 px
     handle = pv.handles[30]
     assert handle.boundingRect().width() <= 2 * r_fit + 2
-    pv.view.zoom(4.0)
+    pv.view.zoom(16.0)
     assert pv.handle_radius() > r_fit  # zoomed in: bigger handles, up to the maximum
     assert pv.handle_radius() == pytest.approx(handle_radius(face_px, pv.view.zoom_level()), abs=0.125)  # quarter px
 
