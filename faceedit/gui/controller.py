@@ -126,6 +126,7 @@ class EditorController(QObject):
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
         self.project_warnings: list[str] = []
+        self.detect_level: int | None = None  # the last detector upsample level run on this photo
         self._cold_pending = False
         self._user_cancel = False
         self.session.changed.connect(self._on_session_changed)
@@ -185,6 +186,7 @@ class EditorController(QObject):
         self.project_path = None
         self.projectPathChanged.emit(None)
         self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
+        self.detect_level = None
         self.imageOpened.emit(path)
         if landmarks is not None:
             self.session.set_detected(landmarks)
@@ -208,11 +210,14 @@ class EditorController(QObject):
             report("Finding the face…", -1.0)
             det = detect_landmarks(rgb)
             found = det.faces if det.faces else (det.face,)
-            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in found]
+            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in found], det.upsample_tried
 
-        def done(faces):
+        def done(result):
+            faces, tried = result
             self._open_task = None
             same_photo = self.session.image is rgb
+            if same_photo:
+                self.detect_level = max(tried)
             if same_photo and (self.session.input_revision == image_revision or self.session.landmarks is None):
                 self.apply_detection(faces)
             self._notify_busy()
@@ -226,6 +231,53 @@ class EditorController(QObject):
 
         self._open_task = self.runner.start(Task(work, "detection"), done, failed, self.progress.emit)
         self._notify_busy()
+
+    #: the highest detector upsample level "Find More Faces" goes to (level 2 on a 1024 px photo
+    #: takes seconds; level 3 is an 8k x 8k search)
+    MAX_FIND_LEVEL = 2
+
+    def can_find_more_faces(self) -> bool:
+        s = self.session
+        return s.image is not None and s.landmarks is not None and (self.detect_level or 0) < self.MAX_FIND_LEVEL
+
+    def find_more_faces(self) -> bool:
+        """Search the photo again at the next detector upsample level (background; slower, finds
+        smaller and harder faces, and more false ones) and add the faces not found before to
+        ``session.faces``.  The face being edited and its landmarks stay as they are; the new boxes
+        can be clicked.  False when there is nothing to do (no landmarks, highest level reached)."""
+        if not self.can_find_more_faces() or self._open_task is not None:
+            return False
+        s = self.session
+        rgb = s.image
+        level = (self.detect_level or 0) + 1
+
+        def work(report, should_cancel):
+            from faceedit.landmarks.detect import detect_faces
+
+            report(f"Looking for more faces (detector upsample level {level}, slower)…", -1.0)
+            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in detect_faces(rgb, upsample=level)]
+
+        def done(found):
+            self._open_task = None
+            cur = self.session
+            if cur.image is rgb:
+                self.detect_level = level
+                known = list(cur.faces)
+                new = [f for f in found if matching_face_index(known, f.box) is None]
+                cur.set_faces(known + new, cur.face_index)
+                self.progress.emit(f"{len(new)} more face{'s' if len(new) != 1 else ''} found at upsample level {level}"
+                                   + (": click a box to fit that face." if new else "."), 1.0)
+            self._notify_busy()
+
+        def failed(exc):
+            self._open_task = None
+            if not isinstance(exc, Cancelled):
+                self.failed.emit(exc, "look for more faces in the photo")
+            self._notify_busy()
+
+        self._open_task = self.runner.start(Task(work, "face search"), done, failed, self.progress.emit)
+        self._notify_busy()
+        return True
 
     def apply_detection(self, faces, keep_choice: bool = True) -> None:
         """Take detected faces (a list of DetectedFace, at least one) for the photo shown: with
@@ -265,6 +317,7 @@ class EditorController(QObject):
             return False
         self.undo_stack.clear()
         self.session.assign(loaded)
+        self.detect_level = None
         self.project_path = path
         self.projectPathChanged.emit(path)
         self.imageOpened.emit(self.session.image_path)

@@ -368,6 +368,7 @@ class MainWindow(QMainWindow):
         add(fm, "refit", "&Refit from Scratch", lambda: self.controller.refit(), "Ctrl+R")
         add(fm, "detect", "&Detect Landmarks Again", lambda: self.controller.detect())
         add(fm, "next_face", "Fit the &Next Detected Face", self.fit_next_face, "N")
+        add(fm, "more_faces", "&Find More Faces (Slower Search)", lambda: self.controller.find_more_faces())
         add(fm, "cancel", "&Cancel", self.cancel_work, "Esc")
 
         hm = mb.addMenu("&Help")
@@ -617,6 +618,7 @@ class MainWindow(QMainWindow):
         for key in ("export_landmarks", "zoom_face", "lock", "reset_selected", "reset_all"):
             a[key].setEnabled(have_lm)
         a["next_face"].setEnabled(bool(have_lm and len(s.faces) > 1))
+        a["more_faces"].setEnabled(bool(have_model and self.controller.can_find_more_faces()))
         for key in ("export_mesh", "reset_expression", "cam_pose", "refit"):
             a[key].setEnabled(have_fit)
         for key in ("zoom_fit", "textured", "smooth", "wireframe3d", "landmarks3d", "interior3d", "cam_front"):

@@ -171,6 +171,41 @@ def test_several_faces_boxes_largest_first_click_picks_another_undo_and_project(
     assert normalized_error(s2.landmarks, reference) < 0.08
 
 
+def test_find_more_faces_then_a_click_fits_the_annotated_face(make_window, qtbot, shared):
+    """breakingbad end to end: the detector's first level finds only the smaller face; Fit > Find
+    More Faces searches deeper and adds the others as boxes without touching the landmarks; a
+    click on the largest box fits the annotated face."""
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.landmarks import normalized_error
+
+    photo = shared_file(shared, "data", "fixtures", "breakingbad.jpg")
+    reference = read_landmarks(shared_file(shared, "data", "fixtures", "breakingbad.pts"))
+    win = make_window()
+    ctrl = win.controller
+    s = ctrl.session
+    assert win.open_path(photo)
+    wait_settled(qtbot, win, 90000)
+    assert len(s.faces) == 1 and normalized_error(s.landmarks, reference) > 1.0  # the other person
+    before = s.landmarks.copy()
+    act = win.actions_by_name["more_faces"]
+    assert act.isEnabled()
+    act.trigger()
+    qtbot.waitUntil(lambda: len(s.faces) >= 3 and not ctrl.busy, timeout=90000)
+    assert s.face_index == 0 and np.array_equal(s.landmarks, before)  # nothing edited changed
+    assert len(win.photo_view.face_boxes()) == len(s.faces)
+    largest = int(np.argmax([f.area for f in s.faces]))
+    assert largest != 0
+    win.photo_view.zoom_to_fit()
+    QApplication.processEvents()
+    at = win.photo_view.view.mapFromScene(win.photo_view.face_items[largest].rect().center())
+    qtbot.mouseClick(win.photo_view.view.viewport(), Qt.LeftButton, pos=at)
+    wait_settled(qtbot, win, 90000)
+    assert s.face_index == largest
+    err = normalized_error(s.landmarks, reference)
+    assert err < 0.08, err
+    assert float(np.mean(s.fit.residuals)) < 6.0
+
+
 # -- item 12: unsaved changes: Save / Discard / Cancel; where Save As proposes to save ----------
 def test_quit_with_unsaved_changes_offers_save_discard_cancel(make_window, qtbot, shared, tmp_path, monkeypatch):
     from PySide6.QtWidgets import QFileDialog
