@@ -15,8 +15,8 @@ State (N_LM = 68 landmarks, K = number of expression shapes):
 - ``fit``: the current ``faceedit.fit.FitResult`` (or None);
 - ``overrides`` {expression name: weight}: sliders the user set; every other
   shape keeps the fitted weight.  :meth:`Session.expression` combines them;
-- ``faces``: every face the detector found (:class:`DetectedFace`: box, score,
-  landmarks) and ``face_index`` the one whose landmarks are edited (None when the
+- ``faces``: every face the detector found (``faceedit.landmarks.detect.Face``: box,
+  score, landmarks) and ``face_index`` the one whose landmarks are edited (None when the
   landmarks came from a file or there was no detection).
 
 Project files (``.faceedit``) are described in docs/FILE_FORMATS.md; the
@@ -43,6 +43,7 @@ import numpy as np
 from faceedit import __version__
 from faceedit.errors import FaceEditError
 from faceedit.io.atomic import atomic_write
+from faceedit.landmarks.detect import Face
 
 N_LANDMARKS = 68
 METHODS = ("adaptive", "fixed", "candidates")
@@ -104,38 +105,21 @@ def landmarks_key(landmarks: np.ndarray, method: str) -> bytes:
     return method.encode() + b":" + q.tobytes()
 
 
-@dataclass(frozen=True, eq=False)
-class DetectedFace:
-    """One face the detector found: ``box`` ``(x0, y0, x1, y1)`` px (pixel edges), detector
-    ``score`` (NaN when unknown), ``landmarks`` (68,2) float64 px the predictor gave in that box."""
+def face_to_dict(face: Face) -> dict:
+    """A detected face (``landmarks.detect.Face``) as project JSON: box, score (null when NaN), landmarks."""
+    score = float(face.score)
+    return {"box": [float(v) for v in face.box], "score": score if np.isfinite(score) else None,
+            "landmarks": np.asarray(face.landmarks, np.float64).tolist()}
 
-    box: tuple[float, float, float, float]
-    score: float
-    landmarks: np.ndarray
 
-    @classmethod
-    def make(cls, box: Any, score: Any, landmarks: Any) -> DetectedFace:
-        b = tuple(float(v) for v in box)
-        if len(b) != 4 or not all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
-            raise ValueError(f"a face box is four finite numbers (x0, y0, x1, y1) with x1 > x0, y1 > y0; got {box!r}")
-        s = float("nan") if score is None else float(score)
-        return cls(b, s, as_landmarks(landmarks, "face landmarks"))  # type: ignore[arg-type]
-
-    @property
-    def width(self) -> float:
-        return self.box[2] - self.box[0]
-
-    @property
-    def height(self) -> float:
-        return self.box[3] - self.box[1]
-
-    @property
-    def area(self) -> float:
-        return self.width * self.height
-
-    def to_dict(self) -> dict:
-        return {"box": [float(v) for v in self.box], "score": None if not np.isfinite(self.score) else float(self.score),
-                "landmarks": self.landmarks.tolist()}
+def face_from_dict(doc: Any) -> Face:
+    """The inverse of :func:`face_to_dict`; ValueError/TypeError/KeyError name what is malformed."""
+    box = tuple(float(v) for v in doc["box"])
+    if len(box) != 4 or not all(np.isfinite(box)) or box[2] <= box[0] or box[3] <= box[1]:
+        raise ValueError(f"a face box is four finite numbers (x0, y0, x1, y1) with x1 > x0, y1 > y0; got {doc['box']!r}")
+    score = doc.get("score")
+    return Face(box, float("nan") if score is None else float(score), as_landmarks(doc["landmarks"], "face landmarks"),
+                None, "saved")
 
 
 @dataclass
@@ -171,7 +155,7 @@ class Session:
         self.method = "adaptive"
         self.fit = None
         self.overrides: dict[str, float] = {}
-        self.faces: tuple[DetectedFace, ...] = ()
+        self.faces: tuple[Face, ...] = ()
         self.face_index: int | None = None
         self.input_revision = 0  # bumps whenever the fit inputs (landmarks, method) change
         self._fit_cache: OrderedDict[bytes, Any] = OrderedDict()
@@ -259,7 +243,7 @@ class Session:
         self.changed.emit(LANDMARKS, None)
 
     def set_faces(self, faces: Any, index: int | None) -> None:
-        """The detected faces (a sequence of :class:`DetectedFace`) and the index of the one edited
+        """The detected faces (a sequence of ``landmarks.detect.Face``) and the index of the one edited
         (None: none of them); the landmarks are the caller's business (``set_detected``)."""
         faces = tuple(faces)
         if index is not None and not 0 <= int(index) < len(faces):
@@ -431,7 +415,7 @@ def project_manifest(session: Session, project_path: Path, embed_image: bool) ->
         "fit": fit,
         "expression_names": list(session.expression_names),
         "weights": {k: float(v) for k, v in sorted(session.overrides.items())},
-        "faces": [f.to_dict() for f in session.faces],
+        "faces": [face_to_dict(f) for f in session.faces],
         "face": session.face_index,
     }
 
@@ -594,7 +578,7 @@ def load_project(
             faces = manifest.get("faces") or []
             if not isinstance(faces, list):
                 raise ValueError("faces must be a list")
-            session.faces = tuple(DetectedFace.make(f["box"], f.get("score"), f["landmarks"]) for f in faces)
+            session.faces = tuple(face_from_dict(f) for f in faces)
             index = manifest.get("face")
             if index is not None:
                 if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(session.faces):

@@ -273,8 +273,9 @@ def test_version_1_projects_still_open_without_faces(model, photo, landmarks, tm
 def test_detected_faces_and_the_chosen_one_round_trip(model, photo, landmarks, tmp_path):
     s = new_session(model, photo, landmarks)
     other = landmarks + np.array([40.0, 5.0])
-    faces = (S.DetectedFace.make((10, 20, 110, 120), 0.5, landmarks),
-             S.DetectedFace.make((60, 30, 200, 170), None, other))
+    from faceedit.landmarks.detect import Face
+
+    faces = (Face((10, 20, 110, 120), 0.5, landmarks), Face((60, 30, 200, 170), float("nan"), other, None, "box"))
     s.set_faces(faces, 1)
     path = save_project(s, tmp_path / "faces.faceedit")
     s2, _ = load_project(path, model.expression_names)

@@ -31,7 +31,6 @@ from faceedit.session import (
     FIT,
     IMAGE,
     METHOD,
-    DetectedFace,
     Session,
     load_project,
     save_project,
@@ -69,7 +68,7 @@ def interior_triangles(model) -> np.ndarray:
 
 
 def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
-    """Index of the face whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
+    """Index of the face (``.box``) of ``faces`` whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
     from faceedit.landmarks.detect import box_iou
 
     ious = [box_iou(tuple(f.box), tuple(box)) for f in faces]
@@ -210,7 +209,7 @@ class EditorController(QObject):
             report("Finding the face…", -1.0)
             det = detect_landmarks(rgb)
             found = det.faces if det.faces else (det.face,)
-            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in found], det.upsample_tried
+            return list(found), det.upsample_tried
 
         def done(result):
             faces, tried = result
@@ -255,7 +254,7 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_faces
 
             report(f"Looking for more faces (detector upsample level {level}, slower)…", -1.0)
-            return [DetectedFace.make(f.box, f.score, f.landmarks) for f in detect_faces(rgb, upsample=level)]
+            return detect_faces(rgb, upsample=level)
 
         def done(found):
             self._open_task = None
@@ -280,7 +279,7 @@ class EditorController(QObject):
         return True
 
     def apply_detection(self, faces, keep_choice: bool = True) -> None:
-        """Take detected faces (a list of DetectedFace, at least one) for the photo shown: with
+        """Take detected faces (``landmarks.detect.Face`` objects, at least one) for the photo shown: with
         ``keep_choice`` the one edited before when a box matches it, else the largest; unlocked
         landmarks move to it.  Not an undo step (like the first detection)."""
         s = self.session

@@ -96,30 +96,35 @@ def test_landmark_handles_scale_with_face_size_and_zoom(make_window, qtbot, shar
 
 
 # -- item 9: several faces: every box drawn, the largest fitted, a click picks another ----------
-def test_several_faces_boxes_largest_first_click_picks_another_undo_and_project(make_window, qtbot, shared, tmp_path):
-    from faceedit.io.images import load_image
+def _area(face) -> float:
+    return face.width * face.height
+
+
+def _open_breakingbad(make_window, qtbot, shared):
+    """A window with the two-person fixture detected and fitted -> (window, its annotated points)."""
     from faceedit.io.landmark_files import read_landmarks
+
+    win = make_window()
+    assert win.open_path(shared_file(shared, "data", "fixtures", "breakingbad.jpg"))
+    wait_settled(qtbot, win, 90000)
+    return win, read_landmarks(shared_file(shared, "data", "fixtures", "breakingbad.pts"))
+
+
+def test_several_faces_boxes_largest_first_click_picks_another_undo_and_project(make_window, qtbot, shared, tmp_path):
     from faceedit.landmarks import normalized_error
     from faceedit.landmarks.detect import detect_faces
-    from faceedit.session import DetectedFace
 
-    photo = shared_file(shared, "data", "fixtures", "breakingbad.jpg")
-    reference = read_landmarks(shared_file(shared, "data", "fixtures", "breakingbad.pts"))
-    win = make_window()
+    win, reference = _open_breakingbad(make_window, qtbot, shared)
     ctrl = win.controller
     s = ctrl.session
-    assert win.open_path(photo)
-    wait_settled(qtbot, win, 90000)
     # the editor's rule on what the detector gave: the largest face is edited
-    assert s.faces and s.face_index == int(np.argmax([f.area for f in s.faces]))
+    assert s.faces and s.face_index == int(np.argmax([_area(f) for f in s.faces]))
     # the faces found at upsample level 1 (both people and a false face), given to the editor
-    rgb = load_image(photo).rgb
-    found = detect_faces(rgb, upsample=1)
-    assert len(found) >= 2
-    faces = [DetectedFace.make(f.box, f.score, f.landmarks) for f in found]
+    faces = detect_faces(s.image, upsample=1)
+    assert len(faces) >= 2
     ctrl.apply_detection(faces, keep_choice=False)
     wait_settled(qtbot, win, 90000)
-    largest = int(np.argmax([f.area for f in faces]))
+    largest = int(np.argmax([_area(f) for f in faces]))
     assert s.face_index == largest and int(np.argmax([f.score for f in faces])) != largest
     err = normalized_error(s.landmarks, reference)
     assert err < 0.08, err  # the annotated (larger) face, not the higher-scoring smaller one
@@ -175,16 +180,11 @@ def test_find_more_faces_then_a_click_fits_the_annotated_face(make_window, qtbot
     """breakingbad end to end: the detector's first level finds only the smaller face; Fit > Find
     More Faces searches deeper and adds the others as boxes without touching the landmarks; a
     click on the largest box fits the annotated face."""
-    from faceedit.io.landmark_files import read_landmarks
     from faceedit.landmarks import normalized_error
 
-    photo = shared_file(shared, "data", "fixtures", "breakingbad.jpg")
-    reference = read_landmarks(shared_file(shared, "data", "fixtures", "breakingbad.pts"))
-    win = make_window()
+    win, reference = _open_breakingbad(make_window, qtbot, shared)
     ctrl = win.controller
     s = ctrl.session
-    assert win.open_path(photo)
-    wait_settled(qtbot, win, 90000)
     assert len(s.faces) == 1 and normalized_error(s.landmarks, reference) > 1.0  # the other person
     before = s.landmarks.copy()
     act = win.actions_by_name["more_faces"]
@@ -193,7 +193,7 @@ def test_find_more_faces_then_a_click_fits_the_annotated_face(make_window, qtbot
     qtbot.waitUntil(lambda: len(s.faces) >= 3 and not ctrl.busy, timeout=90000)
     assert s.face_index == 0 and np.array_equal(s.landmarks, before)  # nothing edited changed
     assert len(win.photo_view.face_boxes()) == len(s.faces)
-    largest = int(np.argmax([f.area for f in s.faces]))
+    largest = int(np.argmax([_area(f) for f in s.faces]))
     assert largest != 0
     win.photo_view.zoom_to_fit()
     QApplication.processEvents()
