@@ -67,6 +67,16 @@ def interior_triangles(model) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
+def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
+    """Index of the face (``.box``) of ``faces`` whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
+    from faceedit.landmarks.detect import box_iou
+
+    ious = [box_iou(tuple(f.box), tuple(box)) for f in faces]
+    if not ious or max(ious) < min_iou:
+        return None
+    return int(np.argmax(ious))
+
+
 class TextureResult:
     """A photo projection for one fit: ``texture`` (ProjectedTexture of the skin, tiles 0-1) and
     ``interior_colors`` (N,3) uint8 per-vertex colours for the eyes and mouth."""
@@ -117,12 +127,17 @@ class EditorController(QObject):
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
         self.project_warnings: list[str] = []
-        self.face_boxes: list = []  # (x0, y0, x1, y1) px of every face the last detection found
+        self.detect_level: int | None = None  # the last detector upsample level run on this photo
         self._cold_pending = False
         self._user_cancel = False
         self.session.changed.connect(self._on_session_changed)
 
     # -- state ----------------------------------------------------------------------------
+    @property
+    def face_boxes(self) -> list:
+        """(x0, y0, x1, y1) px of every face the detection found in the photo (the session's)."""
+        return [f.box for f in self.session.faces]
+
     @property
     def busy(self) -> bool:
         return any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
@@ -172,7 +187,7 @@ class EditorController(QObject):
         self.project_path = None
         self.projectPathChanged.emit(None)
         self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
-        self.face_boxes = []
+        self.detect_level = None
         self.imageOpened.emit(path)
         if landmarks is not None:
             self.session.set_detected(landmarks)
@@ -182,9 +197,10 @@ class EditorController(QObject):
         return True
 
     def detect(self) -> None:
-        """Find the face in the photo (background; refined landmarks, ``detect_variants``): the
-        landmarks still at the previous detection move to the new one, locked landmarks and the
-        ones the user moved stay (``Session.set_detected``), also when moved during the detection."""
+        """Find the faces in the photo (background; refined landmarks, ``detect_variants``) and edit
+        the main one (the largest, or on a new detection of the same photo the one edited before): the
+        landmarks still at the previous detection move to the new one, locked landmarks and the ones
+        the user moved stay (``Session.set_detected``), also when moved during the detection."""
         s = self.session
         if s.image is None:
             return
@@ -192,18 +208,21 @@ class EditorController(QObject):
         variants = self.detect_variants
 
         def work(report, should_cancel):
-            from faceedit.landmarks.detect import detect_landmarks
+            from faceedit.landmarks.detect import detect_landmarks, refine_face
 
             report("Finding the face…", -1.0)
-            return detect_landmarks(rgb, variants=variants)
+            det = detect_landmarks(rgb, variants=variants)
+            found = det.faces if det.faces else (det.face,)
+            # every face refined alike, so a click on another box gets landmarks as good as the first
+            found = [f if f.variants == det.variants else refine_face(rgb, f, variants) for f in found]
+            return found, det.upsample_tried
 
-        def done(face):
+        def done(result):
+            faces, tried = result
             self._open_task = None
-            lm = np.asarray(face.landmarks, np.float64)
             if self.session.image is rgb:
-                self.face_boxes = [f.box for f in face.faces]
-                self.session.set_detected(lm)
-                self.inputs_changed()
+                self.detect_level = max(tried)
+                self.apply_detection(faces)
             self._notify_busy()
 
         def failed(exc):
@@ -216,6 +235,80 @@ class EditorController(QObject):
         self._open_task = self.runner.start(Task(work, "detection"), done, failed, self.progress.emit)
         self._notify_busy()
 
+    #: the highest detector upsample level "Find More Faces" goes to (level 2 on a 1024 px photo
+    #: takes seconds; level 3 is an 8k x 8k search)
+    MAX_FIND_LEVEL = 2
+
+    def can_find_more_faces(self) -> bool:
+        s = self.session
+        return s.image is not None and s.landmarks is not None and (self.detect_level or 0) < self.MAX_FIND_LEVEL
+
+    def find_more_faces(self) -> bool:
+        """Search the photo again at the next detector upsample level (background; slower, finds
+        smaller and harder faces, and more false ones) and add the faces not found before to
+        ``session.faces``.  The face being edited and its landmarks stay as they are; the new boxes
+        can be clicked.  False when there is nothing to do (no landmarks, highest level reached)."""
+        if not self.can_find_more_faces() or self._open_task is not None:
+            return False
+        s = self.session
+        rgb = s.image
+        level = (self.detect_level or 0) + 1
+
+        def work(report, should_cancel):
+            from faceedit.landmarks.detect import detect_faces
+
+            report(f"Looking for more faces (detector upsample level {level}, slower)…", -1.0)
+            return detect_faces(rgb, upsample=level)
+
+        def done(found):
+            self._open_task = None
+            cur = self.session
+            if cur.image is rgb:
+                self.detect_level = level
+                known = list(cur.faces)
+                new = [f for f in found if matching_face_index(known, f.box) is None]
+                cur.set_faces(known + new, cur.face_index)
+                self.progress.emit(f"{len(new)} more face{'s' if len(new) != 1 else ''} found at upsample level {level}"
+                                   + (": click a box to fit that face." if new else "."), 1.0)
+            self._notify_busy()
+
+        def failed(exc):
+            self._open_task = None
+            if not isinstance(exc, Cancelled):
+                self.failed.emit(exc, "look for more faces in the photo")
+            self._notify_busy()
+
+        self._open_task = self.runner.start(Task(work, "face search"), done, failed, self.progress.emit)
+        self._notify_busy()
+        return True
+
+    def apply_detection(self, faces, keep_choice: bool = True) -> None:
+        """Take detected faces (``landmarks.detect.Face`` objects, at least one) for the photo shown: with
+        ``keep_choice`` the one edited before when a box matches it, else the largest; unlocked
+        landmarks move to it.  Not an undo step (like the first detection)."""
+        s = self.session
+        faces = list(faces)
+        index = None
+        if keep_choice and s.face_index is not None and s.face_index < len(s.faces):
+            index = matching_face_index(faces, s.faces[s.face_index].box)
+        if index is None:
+            from faceedit.landmarks.detect import main_face
+
+            index = main_face(faces)  # the main subject: the largest face
+        s.set_faces(faces, index)
+        s.set_detected(faces[index].landmarks)
+        self.inputs_changed()
+
+    def choose_face(self, index: int) -> None:
+        """Fit another of the detected faces (one undo step); nothing when it is the current one."""
+        s = self.session
+        index = int(index)
+        if s.landmarks is None or not 0 <= index < len(s.faces) or index == s.face_index:
+            return
+        if self._open_task is not None:
+            self._open_task.cancel()
+        self.undo_stack.push(C.ChooseFaceCommand(self, index))
+
     def open_project(self, path: str | Path) -> bool:
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
         path = Path(path)
@@ -227,7 +320,7 @@ class EditorController(QObject):
             return False
         self.undo_stack.clear()
         self.session.assign(loaded)
-        self.face_boxes = []
+        self.detect_level = None
         self.project_path = path
         self.projectPathChanged.emit(path)
         self.imageOpened.emit(self.session.image_path)
@@ -572,4 +665,5 @@ class EditorController(QObject):
         return False
 
 
-__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "skin_triangles"]
+__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "matching_face_index",
+           "skin_triangles"]
