@@ -32,3 +32,7 @@ class FitError(FaceEditError):
 
 class Cancelled(FaceEditError):
     """Long work was cancelled by the user (the ``should_cancel`` callback said so)."""
+
+
+class FrontalizeError(FaceEditError):
+    """A fit cannot be frontalized (another model's fit, another image's fit, a pose too far turned)."""

@@ -26,6 +26,7 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
+from faceedit.render.atlas import interior_triangles, skin_triangles
 from faceedit.session import (
     EXPRESSION,
     FIT,
@@ -37,34 +38,6 @@ from faceedit.session import (
 )
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
-
-
-def skin_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks)."""
-    m = model.vertex_masks
-    skin = m["face"] | m["head_neck"]
-    return np.flatnonzero(skin[model.triangles].all(1))
-
-
-def interior_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue,
-    mouth socket).  The back of each eyeball (facing away from +z by more than ~107 degrees in
-    the neutral mesh, never seen through the eyelids even when the eyes turn) is left out: it
-    costs render time and is always hidden."""
-    m = model.vertex_masks
-    tris = model.triangles
-    mouth = np.zeros(model.n_vertices, bool)
-    for name in ("teeth", "gums_tongue", "mouth_socket"):
-        if name in m:
-            mouth |= m[name]
-    keep = mouth[tris].all(1)
-    v = np.asarray(model.neutral, np.float64)
-    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    for name in ("eyeball_left", "eyeball_right"):
-        if name in m:
-            keep |= m[name][tris].all(1) & (facing > -0.3)
-    return np.flatnonzero(keep)
 
 
 class TextureResult:

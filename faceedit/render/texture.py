@@ -138,8 +138,11 @@ def _nearest_on_triangle(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np
 
 
 def depth_buffer(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Nearest depth per pixel (H,W) float64 of the projected triangles (-inf where empty)."""
-    return rasterize(xy, triangles, shape, depth)[2]
+    """Nearest depth per pixel (H,W) float64 of the projected triangles (-inf where empty)
+    (the vectorized :func:`faceedit.render.raster.rasterize_fast`, faster than :func:`rasterize`)."""
+    from faceedit.render.raster import rasterize_fast
+
+    return rasterize_fast(xy, triangles, shape, depth, want_bary=False)[2]
 
 
 def _visible_points(xy: np.ndarray, z: np.ndarray, zbuf: np.ndarray, tol: float) -> np.ndarray:
@@ -204,7 +207,8 @@ class TextureLayout:
     ``triangles`` (F,3) vertex ids of the textured triangles; ``first``, ``count``: the run of UV
     tiles the texture covers side by side; ``shape`` (H, W) = (tile_size, tile_size * count);
     ``texel_index`` (M,) flat indices of the covered texels, ``texel_triangle`` (M,) their row in
-    ``triangles`` and ``texel_bary`` (M,3) float32 their barycentric weights.
+    ``triangles`` and ``texel_bary`` (M,3) float32 their barycentric weights; ``corner_px``
+    (F,3,2) float64 where each triangle corner lies in the texture (texel px, x right, y down).
     """
 
     triangles: np.ndarray
@@ -214,6 +218,7 @@ class TextureLayout:
     texel_index: np.ndarray
     texel_triangle: np.ndarray
     texel_bary: np.ndarray
+    corner_px: np.ndarray | None = None
 
     @property
     def texel_corners(self) -> np.ndarray:
@@ -245,7 +250,7 @@ class TextureLayout:
         idx = np.flatnonzero(flat >= 0)
         return cls(triangles=tris, first=int(first_tile), count=int(tile_count), shape=(th, tw),
                    texel_index=idx, texel_triangle=flat[idx].astype(np.int64),
-                   texel_bary=bary.reshape(-1, 3)[idx])
+                   texel_bary=bary.reshape(-1, 3)[idx], corner_px=tpts.reshape(-1, 3, 2))
 
     def strip_uv(self, uv: np.ndarray) -> np.ndarray:
         """Model UVs (T,2) (tiled u) -> UVs (T,2) in [0,1] of this layout's texture image."""
@@ -260,15 +265,18 @@ class ProjectedTexture:
     """A UV texture made from the photo.
 
     ``image`` (H, W, 3) uint8 with the layout's tiles side by side; ``visible`` (H, W) bool:
-    texels the photo saw; ``covered`` (H, W) bool: texels inside some triangle.  Texels the
-    photo did not see are filled from the nearest seen ones (so seams and hidden parts take
-    plausible colours).
+    texels the photo saw; ``covered`` (H, W) bool: texels inside some triangle;
+    ``confidence`` (H, W) float32 in [0, 1]: how well the photo saw each texel (0 where not
+    visible, falling off toward grazing angles, see :func:`grazing_confidence`).  Unless made
+    with ``fill=False``, texels the photo did not see are filled from the nearest seen ones (so
+    seams and hidden parts take plausible colours).
     """
 
     image: np.ndarray
     visible: np.ndarray
     covered: np.ndarray
     layout: TextureLayout
+    confidence: np.ndarray | None = None
 
     def strip_uv(self, uv: np.ndarray) -> np.ndarray:
         return self.layout.strip_uv(uv)
@@ -280,15 +288,32 @@ class ProjectedTexture:
         return float((self.visible & self.covered).sum()) / c if c else 0.0
 
 
-def project_texture(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
-                    occluders: np.ndarray | None = None, tol_cm: float = 0.3,
-                    fill: bool = True) -> ProjectedTexture:
+# grazing-angle fall-off of the texture confidence: cos(angle to the camera) at which it is 0 and 1
+GRAZING_COS = (0.10, 0.55)
+
+
+def grazing_confidence(cos_angle: np.ndarray, lo: float = GRAZING_COS[0], hi: float = GRAZING_COS[1]) -> np.ndarray:
+    """Confidence (same shape) float32 in [0,1] from the cosine between a surface normal and the
+    direction to the camera: 0 at or below ``lo`` (grazing), 1 at or above ``hi``, smoothstep
+    between (a texel seen at a grazing angle is stretched over few photo pixels)."""
+    x = np.clip((np.asarray(cos_angle, np.float32) - lo) / (hi - lo), 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
+                            occluders: np.ndarray | None = None, tol_cm: float = 0.3) -> ProjectedTexture:
     """Project ``photo`` (H,W,3) uint8 onto the mesh ``vertices`` (N,3) cm seen with ``pose`` and
-    unwrap it into the UV texture described by ``layout``.
+    unwrap it into the UV texture of ``layout``, with per-texel visibility and confidence.
 
     ``occluders`` (F',3): triangles that can hide others in the photo (default the layout's).
-    A texel is seen when its triangle faces the camera and nothing is nearer than ``tol_cm``.
+    A texel is visible when its triangle faces the camera, it lies inside the photo and no
+    occluder is nearer than ``tol_cm`` (z-buffer of the occluders that face the camera, drawn by
+    :func:`faceedit.render.raster.rasterize_fast`).  Its confidence is
+    :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
+    stay black (``image``), see :func:`project_texture` for a filled texture.
     """
+    from faceedit.render.raster import rasterize_fast
+
     photo = np.ascontiguousarray(photo)
     tris = layout.triangles
     th, tw = layout.shape
@@ -299,21 +324,36 @@ def project_texture(photo: np.ndarray, vertices: np.ndarray, pose, layout: Textu
     b = layout.texel_bary
     txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
     tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
-    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
-    zbuf = depth_buffer(xy, z, occ, photo.shape[:2])
     r = np.asarray(pose.rotation, dtype=np.float64)
-    facing_tri = (face_normals(vertices, tris) @ r.T)[:, 2] > 0
-    vis = facing_tri[layout.texel_triangle] & _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale))
+    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
+    occ_front = occ[(face_normals(vertices, occ) @ r[2])>= 0.0]  # a closed surface's back faces are never nearest
+    zbuf = rasterize_fast(xy, occ_front, photo.shape[:2], z, want_bary=False)[2]
+    fn = face_normals(vertices, tris)
+    cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
+    cos_t = cos_tri[layout.texel_triangle]
+    vis = (cos_t > 0) & _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale))
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
+    confidence = np.zeros((th, tw), np.float32)
     covered.reshape(-1)[layout.texel_index] = True
     seen = layout.texel_index[vis]
     image.reshape(-1, 3)[seen] = _sample(photo, txy[vis])
     visible.reshape(-1)[seen] = True
+    confidence.reshape(-1)[seen] = grazing_confidence(cos_t[vis])
+    return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
+
+
+def project_texture(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
+                    occluders: np.ndarray | None = None, tol_cm: float = 0.3,
+                    fill: bool = True) -> ProjectedTexture:
+    """:func:`texture_with_confidence`, then (``fill``) texels the photo did not see take the
+    colour of the nearest seen ones.  (``faceedit.render.fill.symmetric_fill`` fills from the
+    mirror side instead.)"""
+    tex = texture_with_confidence(photo, vertices, pose, layout, occluders, tol_cm)
     if fill:
-        _fill_from_visible(image, visible)
-    return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout)
+        _fill_from_visible(tex.image, tex.visible)
+    return tex
 
 
 def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) -> None:

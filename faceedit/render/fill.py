@@ -1,0 +1,109 @@
+"""Symmetric fill of a projected texture: texels the photo saw badly take their mirror texel's
+colour, Poisson-blended into the seen texture; texels neither side saw are filled smoothly.
+
+No Qt.  Input: a :class:`~faceedit.render.texture.ProjectedTexture` with ``confidence`` and the
+atlas's mirror map (:func:`faceedit.render.atlas.mirror_map`).  A texel uses its mirror when
+its own confidence is below ``keep`` and the mirror's is higher by ``margin``.  The mirror
+colours keep their gradients but take the seen side's colour at the seam (gradient-domain
+blend, :func:`faceedit.render.poisson.poisson_blend`), so a skin-tone or lighting difference
+between the two halves fades across the filled area instead of showing as a half-face.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from faceedit.render.poisson import poisson_blend
+
+PHOTO, MIRROR, SMOOTH = 0, 1, 2  # FilledTexture.source codes
+KEEP = 0.5     # own confidence at or above which a texel keeps its photo colour
+MARGIN = 0.1   # the mirror must be this much more confident to replace a texel
+
+
+@dataclass
+class FilledTexture:
+    """``image`` (H,W,3) uint8 the filled texture; ``source`` (H,W) uint8 where each texel came
+    from (PHOTO, MIRROR, SMOOTH; 255 outside the covered texels); ``confidence`` (H,W) float32
+    of the photo; ``covered`` (H,W) bool; ``layout`` the texture's layout (or atlas)."""
+
+    image: np.ndarray
+    source: np.ndarray
+    confidence: np.ndarray
+    covered: np.ndarray
+    layout: object
+
+    def strip_uv(self, uv: np.ndarray) -> np.ndarray:
+        return self.layout.strip_uv(uv)
+
+    @property
+    def visible(self) -> np.ndarray:
+        return self.source == PHOTO
+
+    def fraction(self, code: int) -> float:
+        """Share of covered texels whose colour came from ``code``."""
+        c = int(self.covered.sum())
+        return float((self.source == code).sum()) / c if c else 0.0
+
+
+def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Look up every texel's mirror texel: ``image`` (H,W,C) and ``weight`` (H,W) float at the
+    ``mirror`` (H,W,2) px positions (bilinear, normalised by ``weight`` so unseen texels do not
+    bleed in) -> (colours (H,W,C) float32, mirror weight (H,W) float32; 0 where no mirror)."""
+    import cv2
+
+    mx = np.ascontiguousarray(mirror[:, :, 0])
+    my = np.ascontiguousarray(mirror[:, :, 1])
+    none = mx < 0
+    mx = np.where(none, -10.0, mx).astype(np.float32)
+    my = np.where(none, -10.0, my).astype(np.float32)
+    wgt = np.asarray(weight, np.float32)
+    stack = np.concatenate([np.asarray(image, np.float32) * (wgt > 0)[:, :, None], (wgt > 0)[:, :, None].astype(np.float32),
+                            wgt[:, :, None]], axis=2)
+    out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    c = image.shape[2]
+    den = out[:, :, c]
+    colours = out[:, :, :c] / np.maximum(den, 1e-6)[:, :, None]
+    mw = np.where(den > 0.5, out[:, :, c + 1] / np.maximum(den, 1e-6), 0.0).astype(np.float32)
+    return colours, mw
+
+
+def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: float = MARGIN,
+                   blend: bool = True, factor: int | None = None) -> FilledTexture:
+    """Fill ``texture`` (ProjectedTexture with ``confidence``) from the mirror side.
+
+    ``mirror`` (H,W,2) the mirror texel of each texel (atlas px, -1 where none).  ``blend``:
+    Poisson-blend the mirror colours into the seen ones (False: paste them, for comparison).
+    ``factor``: coarsening of the Poisson correction (default: texture height / 128).
+    """
+    from faceedit.render.texture import _fill_from_visible
+
+    img = texture.image.astype(np.float32)
+    conf = texture.confidence if texture.confidence is not None else texture.visible.astype(np.float32)
+    covered = texture.covered
+    mcol, mconf = sample_mirror(img, conf, mirror)
+    use_mirror = covered & (conf < keep) & (mconf > conf + margin)
+    seen = covered & (conf > 0) & ~use_mirror
+    smooth = covered & ~seen & ~use_mirror
+    source = np.full(covered.shape, 255, np.uint8)
+    source[seen] = PHOTO
+    source[use_mirror] = MIRROR
+    source[smooth] = SMOOTH
+    # the guidance: the mirror colours wherever the mirror was seen (so the seam condition
+    # compares the photo with the mirror colour on the seen side), the photo where only it was,
+    # and a smooth fill from both where neither was
+    has_mirror = mconf > 0
+    guide = np.where(has_mirror[:, :, None], mcol, img)
+    guide8 = np.clip(guide + 0.5, 0, 255).astype(np.uint8)
+    _fill_from_visible(guide8, has_mirror | (covered & (conf > 0)))  # also pads beyond the charts
+    guide = np.where((has_mirror | (covered & (conf > 0)))[:, :, None], guide, guide8.astype(np.float32))
+    region = use_mirror | smooth
+    if blend and region.any() and seen.any():
+        f = factor if factor is not None else max(1, covered.shape[0] // 128)
+        out = poisson_blend(img, guide, region, covered, f)
+    else:
+        out = np.where(region[:, :, None], guide, img)
+    image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    image[~covered] = guide8[~covered]
+    return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=texture.layout)

@@ -1,0 +1,258 @@
+"""Frontalization (Hong et al. 2020, Sec. 2.1.2): the fitted face rendered with its rotation
+set to identity, the side the photo did not see filled from the mirror side and
+Poisson-blended, at a canonical place and size (eyes at fixed positions) or at the photo's own
+scale, on a transparent or a warped-photo background.
+
+No Qt.  Steps, each its own function: :func:`faceedit.render.texture.texture_with_confidence`
+(photo -> atlas texture, visibility, confidence), :func:`faceedit.render.fill.symmetric_fill`
+(mirror fill + Poisson blend), :func:`frontal_pose`, :func:`faceedit.render.renderer.render_textured`,
+:func:`faceedit.render.background.warp_background`, :func:`composite`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from faceedit.errors import FrontalizeError
+
+MAX_YAW = 75.0        # beyond this the hidden half is too large to fill: an error
+WARN_YAW = 60.0       # beyond this: a warning in FrontalResult.warnings
+EYE_Y = 0.42          # canonical eye line, fraction of the output height
+EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
+BACKGROUNDS = ("none", "photo")
+FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
+
+LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
+RIGHT_EYE = slice(36, 42)
+
+
+@dataclass
+class FrontalResult:
+    """What :func:`frontalize` made.
+
+    ``image``: (size,size,4) uint8 RGBA for background "none" (alpha from coverage) or
+    (size,size,3) uint8 RGB for "photo" ((H,W,...) of the photo when ``canonical`` is False).
+    ``coverage`` (h,w) bool pixels the face covers; ``filled`` (h,w) bool covered pixels whose
+    colour came from the mirror side or the smooth fill (not from the photo); ``visible``
+    (h,w) bool covered pixels the photo saw directly; ``confidence`` (h,w) float32 the photo's
+    confidence at each pixel; ``triangle`` (h,w) int32 model triangle row or -1; ``depth`` (h,w)
+    px; ``pose`` the frontal :class:`~faceedit.fit.Pose` used; ``texture`` the filled
+    :class:`~faceedit.render.fill.FilledTexture` (atlas); ``timings`` {step: ms};
+    ``warnings`` [str].
+    """
+
+    image: np.ndarray
+    coverage: np.ndarray
+    filled: np.ndarray
+    visible: np.ndarray
+    confidence: np.ndarray
+    triangle: np.ndarray
+    depth: np.ndarray
+    pose: object
+    texture: object
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def coverage_fraction(self) -> float:
+        return float(self.coverage.mean())
+
+    @property
+    def filled_fraction(self) -> float:
+        """Share of the face's pixels that came from the mirror or the smooth fill."""
+        n = int(self.coverage.sum())
+        return float(self.filled.sum()) / n if n else 0.0
+
+
+@dataclass
+class FrontalParts:
+    """Per-model data of the frontalization (built once): the atlas, which atlas triangles are
+    drawn frontal (``draw`` (F,) bool: face, eyes, mouth; the head/neck is only an occluder),
+    the face ``outline`` (K,) vertex ids that anchor the background mesh."""
+
+    atlas: object
+    draw: np.ndarray
+    outline: np.ndarray
+
+
+_PARTS: dict[int, tuple[weakref.ref, FrontalParts]] = {}
+_LOCK = threading.Lock()
+
+
+def frontal_parts(model) -> FrontalParts:
+    """The model's :class:`FrontalParts` (cached per model object; ~0.5 s the first time)."""
+    from faceedit.render.atlas import atlas_for
+    from faceedit.render.background import outline_loop
+
+    with _LOCK:
+        hit = _PARTS.get(id(model))
+        if hit is not None and hit[0]() is model:
+            return hit[1]
+    atlas = atlas_for(model)
+    face = model.vertex_masks["face"]
+    skin = atlas.part_slice("skin")
+    draw = np.ones(atlas.triangles.shape[0], bool)
+    draw[skin] = face[atlas.triangles[skin]].all(1)
+    outline = outline_loop(atlas.triangles[skin][draw[skin]])
+    parts = FrontalParts(atlas=atlas, draw=draw, outline=outline)
+    with _LOCK:
+        key = id(model)
+        _PARTS[key] = (weakref.ref(model, lambda _r, key=key: _PARTS.pop(key, None)), parts)
+    return parts
+
+
+def check_inputs(photo: np.ndarray, model, fit, size: int, background: str) -> list[str]:
+    """Raise FrontalizeError for input that cannot be frontalized; return warnings."""
+    photo = np.asarray(photo)
+    if photo.ndim != 3 or photo.shape[2] != 3 or photo.dtype != np.uint8:
+        raise FrontalizeError(f"the photo must be an RGB image (H, W, 3) of bytes, got {photo.shape} {photo.dtype}")
+    if background not in BACKGROUNDS:
+        raise FrontalizeError(f"unknown background {background!r}: use one of {', '.join(BACKGROUNDS)}")
+    if not (32 <= int(size) <= 4096):
+        raise FrontalizeError(f"the output size must be 32 to 4096 px, got {size}")
+    if (np.asarray(fit.identity).shape[0] != model.n_identity
+            or tuple(fit.expression_names) != tuple(model.expression_names)):
+        raise FrontalizeError(
+            f"the fit was made with another face model ({np.asarray(fit.identity).shape[0]} identity and "
+            f"{len(fit.expression_names)} expression weights; the installed model has {model.n_identity} and "
+            f"{model.n_expression}): fit the photo again with this model")
+    h, w = photo.shape[:2]
+    lm = np.asarray(fit.target_landmarks, np.float64)
+    tol = 0.05 * max(h, w)
+    inside = (lm[:, 0] >= -tol) & (lm[:, 0] <= w - 1 + tol) & (lm[:, 1] >= -tol) & (lm[:, 1] <= h - 1 + tol)
+    if inside.mean() < 0.9:
+        raise FrontalizeError(
+            f"the fit's landmarks lie outside this {w}x{h} px photo: the fit was made on an image of another "
+            "size (or another photo); fit this photo again")
+    yaw = float(fit.pose.yaw)
+    if abs(yaw) > MAX_YAW:
+        raise FrontalizeError(
+            f"the face is turned {abs(yaw):.0f} degrees (yaw {yaw:+.0f}); frontalization fills the hidden half "
+            f"only up to {MAX_YAW:.0f} degrees")
+    warnings = []
+    if abs(yaw) > WARN_YAW:
+        warnings.append(f"the face is turned {abs(yaw):.0f} degrees: most of its far half is filled from the mirror side")
+    return warnings
+
+
+def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool):
+    """The frontal :class:`~faceedit.fit.Pose` (rotation identity) for the mesh ``vertices``
+    (N,3) cm: canonical — eye centres at ``EYE_Y * size`` height, ``EYE_DISTANCE * size``
+    apart, centred in a size x size image; otherwise the fit's scale with the eyes' midpoint
+    where the fit put it in the photo."""
+    from faceedit.fit import Pose
+
+    lmv = np.asarray(fit.landmark_vertices, np.int64)
+    eyes = np.stack([vertices[lmv[RIGHT_EYE]].mean(0), vertices[lmv[LEFT_EYE]].mean(0)])  # 2,3 cm
+    mid = eyes.mean(0)
+    if canonical:
+        dist = float(np.linalg.norm(eyes[1, :2] - eyes[0, :2]))
+        scale = EYE_DISTANCE * size / max(dist, 1e-6)
+        target = np.array([0.5 * size, EYE_Y * size])
+    else:
+        scale = float(fit.pose.scale)
+        target = np.asarray(fit.landmarks_2d, np.float64)[list(range(36, 48))].mean(0)
+    translation = target - scale * np.array([mid[0], -mid[1]])
+    return Pose(scale=scale, rotation=np.eye(3), translation=translation)
+
+
+def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
+              feather_px: float = FEATHER_PX) -> np.ndarray:
+    """The rendered ``face`` (H,W,3) uint8 over ``background`` (H,W,3) uint8 -> RGB, the
+    coverage edge feathered over ``feather_px`` inside the face; without background -> RGBA
+    (H,W,4) with alpha = coverage."""
+    import cv2
+
+    if background is None:
+        return np.dstack([face, coverage.astype(np.uint8) * 255])
+    dist = cv2.distanceTransform(coverage.astype(np.uint8), cv2.DIST_L2, 3)
+    a = np.clip(dist / max(feather_px, 1e-6), 0.0, 1.0)[:, :, None]
+    out = face.astype(np.float32) * a + background.astype(np.float32) * (1.0 - a)
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
+               background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
+               fill: bool = True, blend: bool = True, should_cancel=None) -> FrontalResult:
+    """Render the fitted face frontal.
+
+    ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
+    ``neutral``: expression weights 0 (else the fit's, or ``expression`` (K,) when given, e.g.
+    the editor's slider values).  ``size``: output px (canonical).  ``background``: "none"
+    (RGBA, alpha from coverage) or "photo" (the photo around the face warped to follow the head).
+    ``canonical``: eyes at fixed positions in a size x size image; False: the photo's own frame
+    and scale.  ``fill``/``blend``: symmetric fill and its Poisson blend (off: for comparison).
+    ``should_cancel()``: polled between steps (raises Cancelled).
+    Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
+    """
+    from faceedit.errors import Cancelled
+    from faceedit.render.background import warp_background
+    from faceedit.render.fill import PHOTO, symmetric_fill
+    from faceedit.render.renderer import lookup, render_textured
+    from faceedit.render.texture import camera_points, face_normals, texture_with_confidence
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    def step(name):
+        nonlocal t0
+        t = time.perf_counter()
+        timings[name] = (t - t0) * 1000.0
+        t0 = t
+        if should_cancel is not None and should_cancel():
+            raise Cancelled("frontalization cancelled")
+
+    photo = np.asarray(photo)
+    warnings = check_inputs(photo, model, fit, size, background)
+    parts = frontal_parts(model)
+    atlas = parts.atlas
+    v_fit = model.vertices(fit.identity, fit.expression if expression is None else expression)
+    step("prepare")
+    tex = texture_with_confidence(photo, v_fit, fit.pose, atlas)
+    step("texture")
+    filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
+    step("fill")
+    v_out = model.vertices(fit.identity, np.zeros(model.n_expression)) if neutral else v_fit
+    pose = frontal_pose(model, v_out, fit, size, canonical)
+    shape = (size, size) if canonical else photo.shape[:2]
+    xy, z = camera_points(v_out, pose)
+    fn = face_normals(v_out, atlas.triangles)
+    cull = ~parts.draw | (fn[:, 2] <= 0)
+    r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, shape, cull=cull)
+    step("render")
+    src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
+    conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
+    is_filled = r.coverage & (src_code != PHOTO)
+    if background == "photo":
+        ol = parts.outline
+        src = camera_points(v_fit[ol], fit.pose)[0]
+        dst = xy[ol]
+        back = warp_background(photo, src, dst, shape)
+        image = composite(r.image, r.coverage, back)
+    else:
+        image = composite(r.image, r.coverage, None)
+    step("composite")
+    tri = np.where(r.triangle >= 0, atlas.rows[np.maximum(r.triangle, 0)], -1).astype(np.int32)
+    return FrontalResult(image=image, coverage=r.coverage, filled=is_filled, visible=r.coverage & (src_code == PHOTO),
+                         confidence=conf, triangle=tri, depth=r.depth, pose=pose, texture=filled,
+                         timings=timings, warnings=warnings)
+
+
+def _unfilled(tex):
+    """The projected texture as a FilledTexture without any fill (unseen texels black)."""
+    from faceedit.render.fill import PHOTO, SMOOTH, FilledTexture
+
+    source = np.full(tex.covered.shape, 255, np.uint8)
+    source[tex.covered] = SMOOTH
+    source[tex.covered & tex.visible] = PHOTO
+    conf = tex.confidence if tex.confidence is not None else tex.visible.astype(np.float32)
+    return FilledTexture(image=tex.image, source=source, confidence=conf, covered=tex.covered, layout=tex.layout)
+
+
+__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "FrontalResult", "composite", "frontal_pose",
+           "frontalize", "frontal_parts", "check_inputs"]

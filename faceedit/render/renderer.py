@@ -1,0 +1,93 @@
+"""The renderer: a textured mesh drawn at any pose and scale into an image of any size.
+
+No Qt.  The one way the product turns a fit into pixels (frontalization, and later expression
+synthesis and wrinkles).  Rasterization by :func:`faceedit.render.raster.rasterize_fast` (the
+vectorized rasterizer: chosen by measurement over the OpenCV painter's loop and VTK off-screen,
+see docs/BENCHMARKS.md), texture lookup by ``cv2.remap`` (bilinear).  Only the bounding box of
+the projected mesh (``box``) is scanned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from faceedit.render.raster import rasterize_fast
+
+
+@dataclass
+class Render:
+    """``image`` (H,W,3) uint8 colour (0 where empty); ``coverage`` (H,W) bool; ``triangle``
+    (H,W) int32 row of the drawn triangle list or -1; ``depth`` (H,W) float64 px, larger is
+    nearer (-inf where empty); ``texel`` (H,W,2) float32 texture px each pixel shows (-1 where
+    empty); ``box`` (x0, y0, x1, y1) the scanned pixels."""
+
+    image: np.ndarray
+    coverage: np.ndarray
+    triangle: np.ndarray
+    depth: np.ndarray
+    texel: np.ndarray
+    box: tuple[int, int, int, int]
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """(H,W) uint8 coverage as alpha (255 covered)."""
+        return self.coverage.astype(np.uint8) * 255
+
+
+def bounding_box(xy: np.ndarray, shape: tuple[int, int], margin: int = 1) -> tuple[int, int, int, int]:
+    """Pixel box (x0, y0, x1, y1) around points (N,2) px, clipped to ``shape`` (H, W)."""
+    h, w = shape
+    if xy.shape[0] == 0:
+        return (0, 0, 0, 0)
+    lo = np.floor(xy.min(0)).astype(int) - margin
+    hi = np.ceil(xy.max(0)).astype(int) + margin + 1
+    return (max(0, lo[0]), max(0, lo[1]), min(w, hi[0]), min(h, hi[1]))
+
+
+def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
+                    texture: np.ndarray, shape: tuple[int, int], cull: np.ndarray | None = None) -> Render:
+    """Draw ``triangles`` (F,3) of the projected points ``xy`` (V,2) px with ``depth`` (V,)
+    (larger is nearer), textured from ``texture`` (Ht,Wt,C) uint8 whose texel position of each
+    triangle corner is ``corner_px`` (F,3,2), into an image of ``shape`` (H, W).
+    ``cull`` (F,) bool: triangles to leave out (e.g. facing away)."""
+    import cv2
+
+    h, w = int(shape[0]), int(shape[1])
+    tris = np.asarray(triangles, np.int64)
+    keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
+    used = np.unique(tris[keep])
+    box = bounding_box(np.asarray(xy)[used], (h, w))
+    tri_k, bary, zbuf = rasterize_fast(xy, tris[keep], (h, w), depth, box=box)
+    cov = tri_k >= 0
+    tri = np.full((h, w), -1, np.int32)
+    tri[cov] = keep[tri_k[cov]]
+    texel = np.full((h, w, 2), -1.0, np.float32)
+    t = tri[cov]
+    b = bary[cov]
+    cp = np.asarray(corner_px, np.float32)[t]  # n,3,2
+    texel[cov] = (cp * b[:, :, None]).sum(1)
+    image = np.zeros((h, w, texture.shape[2]), np.uint8)
+    x0, y0, x1, y1 = box
+    if x1 > x0 and y1 > y0:
+        sub = texel[y0:y1, x0:x1]
+        looked = cv2.remap(np.ascontiguousarray(texture), np.ascontiguousarray(sub[:, :, 0]),
+                           np.ascontiguousarray(sub[:, :, 1]), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if looked.ndim == 2:
+            looked = looked[:, :, None]
+        blk = image[y0:y1, x0:x1]
+        c = cov[y0:y1, x0:x1]
+        blk[c] = looked[c]
+    return Render(image=image, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+
+
+def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) -> np.ndarray:
+    """Per-pixel values of a texture-shaped array ``values`` (Ht,Wt[,C]) at ``texel`` (H,W,2)
+    px (nearest texel), ``fill`` where not ``coverage`` -> (H,W[,C])."""
+    h, w = coverage.shape
+    out = np.full((h, w) + values.shape[2:], fill, values.dtype)
+    tx = np.clip(np.rint(texel[coverage, 0]).astype(np.int64), 0, values.shape[1] - 1)
+    ty = np.clip(np.rint(texel[coverage, 1]).astype(np.int64), 0, values.shape[0] - 1)
+    out[coverage] = values[ty, tx]
+    return out
