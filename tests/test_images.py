@@ -395,3 +395,12 @@ def test_16bit_pgm(tmp_path):
     assert cv2.imwrite(str(path), _to16(grey))
     img = load_image(path)
     np.testing.assert_array_equal(img.rgb[:, :, 1], grey)
+
+
+def test_save_rgba_png_keeps_alpha(tmp_path):
+    rgba = np.zeros((40, 50, 4), np.uint8)
+    rgba[10:20, 5:30] = (200, 100, 50, 255)
+    path = save_image(tmp_path / "a.png", rgba)
+    with Image.open(path) as im:
+        assert im.mode == "RGBA"
+        np.testing.assert_array_equal(np.asarray(im), rgba)

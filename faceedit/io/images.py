@@ -313,20 +313,23 @@ def image_format_for(path: str | os.PathLike) -> str:
 
 
 def save_image(path: str | os.PathLike, rgb: np.ndarray, quality: int = 95) -> Path:
-    """Write ``rgb`` (``(H, W, 3)`` or grey ``(H, W)``, uint8) to ``path`` atomically.
+    """Write ``rgb`` (``(H, W, 3)``, RGBA ``(H, W, 4)`` or grey ``(H, W)``, uint8) to ``path`` atomically.
 
     The format follows the extension (``SAVE_FORMATS``); ``quality`` is for JPEG/WebP.
+    RGBA needs a format with alpha (PNG, TIFF, WebP).
     The folder must exist.  Raises ImageError for an unknown extension, a missing
     folder, a wrong array, or a write failure (the old file, if any, is kept).
     """
     path = Path(path).expanduser()
     fmt = image_format_for(path)
     arr = np.asarray(rgb)
-    if arr.dtype != np.uint8 or not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] == 3)):
+    if arr.dtype != np.uint8 or not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
         raise ImageError(
-            f"cannot save {path}: expected a (H, W, 3) or (H, W) uint8 array, got "
+            f"cannot save {path}: expected a (H, W, 3), (H, W, 4) or (H, W) uint8 array, got "
             f"{arr.shape} {arr.dtype}"
         )
+    if arr.ndim == 3 and arr.shape[2] == 4 and fmt not in ("PNG", "TIFF", "WEBP"):
+        raise ImageError(f"cannot save {path}: a {fmt} file has no transparency; write a .png (or .tif, .webp)")
     if arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ImageError(f"cannot save {path}: the image is empty ({arr.shape})")
     folder = path.parent

@@ -115,9 +115,11 @@ class Atlas:
         return image[y:y + h, x:x + w]
 
 
-def build_atlas(model, skin_tile: int = 512, eye_tile: int = 128, mouth_tile: int = 128) -> Atlas:
+def build_atlas(model, skin_tile: int = 512, eye_tile: int = 128, mouth_tile: int = 128,
+                skin_tiles: int = 2) -> Atlas:
     """Unwrap skin, eyeballs and mouth interior of ``model`` into one atlas and compute its
-    mirror map (see :class:`Atlas`)."""
+    mirror map (see :class:`Atlas`).  ``skin_tiles``: 2 = face and head/neck (UV tiles 0-1,
+    the editor's 3D view and exports), 1 = the face only (tile 0: what a frontal render shows)."""
     tris, tuv, uv = model.triangles, model.triangle_uvs, np.asarray(model.uv_coords, np.float64)
     n_uv = uv.shape[0]
     # the right eyeball's UVs moved one tile to the right, so both eyeballs unwrap side by side
@@ -132,13 +134,13 @@ def build_atlas(model, skin_tile: int = 512, eye_tile: int = 128, mouth_tile: in
     mouth = np.flatnonzero(mouth_mask[tris].all(1))
     skin = skin_triangles(model)
     specs = [
-        ("skin", skin, uv, tuv[skin], 0, 2, skin_tile, (0, 0)),
+        ("skin", skin, uv, tuv[skin], 0, skin_tiles, skin_tile, (0, 0)),
         ("eyes", np.concatenate([eye_l, eye_r]), uv2,
          np.concatenate([tuv[eye_l], tuv[eye_r] + n_uv]), 0, 2, eye_tile, (0, skin_tile)),
         ("mouth", mouth, uv, tuv[mouth], 2, 2, mouth_tile, (2 * eye_tile, skin_tile)),
     ]
     parts, t_all, rows_all, cpx_all, idx_all, ttri_all, bary_all = [], [], [], [], [], [], []
-    width = 2 * skin_tile
+    width = skin_tiles * skin_tile
     height = skin_tile + max(eye_tile, mouth_tile)
     if 2 * eye_tile + 2 * mouth_tile > width:
         raise ValueError("eye and mouth tiles do not fit under the skin tiles")
@@ -233,17 +235,18 @@ def mirror_map(atlas: Atlas, symmetry: np.ndarray) -> np.ndarray:
     return out.reshape(h, w, 2)
 
 
-_CACHE: dict[int, tuple[weakref.ref, Atlas]] = {}
+_CACHE: dict[tuple, tuple[weakref.ref, Atlas]] = {}
 _LOCK = threading.Lock()
 
 
-def atlas_for(model) -> Atlas:
-    """The model's default atlas, built once per model object (thread-safe)."""
+def atlas_for(model, **options) -> Atlas:
+    """``build_atlas(model, **options)``, built once per model object and options (thread-safe)."""
+    opts = tuple(sorted(options.items()))
     with _LOCK:
-        hit = _CACHE.get(id(model))
+        hit = _CACHE.get((id(model), opts))
         if hit is not None and hit[0]() is model:
             return hit[1]
-        a = build_atlas(model)
-        key = id(model)
+        a = build_atlas(model, **options)
+        key = (id(model), opts)
         _CACHE[key] = (weakref.ref(model, lambda _r, key=key: _CACHE.pop(key, None)), a)
         return a

@@ -73,15 +73,21 @@ def warp_background(photo: np.ndarray, src: np.ndarray, dst: np.ndarray, shape: 
     s_all = np.concatenate([src, border_src])
     # the output corners must be inside the triangulation: they are anchors themselves
     tri = Delaunay(d_all).simplices
-    tid, bary, _ = rasterize_fast(d_all, tri, (ho, wo))
+    # the map is continuous and piecewise affine: computed on a grid ``step`` px apart, then
+    # interpolated (exact inside the triangles, within a pixel along their edges)
+    step = 4
+    gh, gw = -(-ho // step) + 1, -(-wo // step) + 1
+    tid, bary, _ = rasterize_fast(d_all / step, tri, (gh, gw))
     hole = tid < 0
-    if hole.any():  # pixels exactly on the hull edge the rasterizer rounded away
+    if hole.any():  # grid points outside the hull (beyond the last row/column): nearest inside
         from scipy import ndimage
 
         idx = ndimage.distance_transform_edt(hole, return_distances=False, return_indices=True)
         tid = tid[idx[0], idx[1]]
         bary = bary[idx[0], idx[1]]
-    corners = s_all[tri[tid]]  # Ho,Wo,3,2
-    smap = (corners * bary[:, :, :, None]).sum(2).astype(np.float32)
+    corners = s_all[tri[tid]]  # gh,gw,3,2
+    grid = (corners * bary[:, :, :, None]).sum(2).astype(np.float32)
+    smap = cv2.resize(grid, ((gw - 1) * step + 1, (gh - 1) * step + 1), interpolation=cv2.INTER_LINEAR)
+    smap = np.ascontiguousarray(smap[:ho, :wo])
     return cv2.remap(np.ascontiguousarray(photo), smap[:, :, 0], smap[:, :, 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REFLECT)

@@ -25,6 +25,7 @@ WARN_YAW = 60.0       # beyond this: a warning in FrontalResult.warnings
 EYE_Y = 0.42          # canonical eye line, fraction of the output height
 EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
 BACKGROUNDS = ("none", "photo")
+SKIN_TILE = 512       # texture px of the face's UV tile (a 512 px output shows the face ~1 texel/px)
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
 LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
@@ -93,7 +94,7 @@ def frontal_parts(model) -> FrontalParts:
         hit = _PARTS.get(id(model))
         if hit is not None and hit[0]() is model:
             return hit[1]
-    atlas = atlas_for(model)
+    atlas = atlas_for(model, skin_tiles=1, skin_tile=SKIN_TILE)
     face = model.vertex_masks["face"]
     skin = atlas.part_slice("skin")
     draw = np.ones(atlas.triangles.shape[0], bool)

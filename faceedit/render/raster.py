@@ -2,10 +2,11 @@
 
 Same contract as :func:`faceedit.render.texture.rasterize` (the OpenCV painter's loop): pixel
 centres at integer coordinates, ``points`` (V,2) px (x, y), ``depth`` (V,) larger is nearer.
-Triangles are grouped by the size of their bounding box (s = 2, 4, 8, 16 px, then the rest) and
-each group tests an s x s grid of candidate pixels per triangle by broadcasting the triangle's
-affine edge and depth functions, so there is no per-triangle Python loop; the depth test is one
-``np.maximum.at`` over the covered pixels (no sort).  Ties between equal depths go to the later
+Scanline spans, all triangles at once: one entry per (triangle, pixel row) whose span
+``[x_left, x_right]`` comes from the three affine edge functions, then one entry per covered
+pixel (so the work is proportional to rows + fragments, with no per-triangle Python loop and no
+candidate pixels outside the triangles); the depth test is one ``np.maximum.at`` over the
+fragments (no sort).  Ties between equal depths go to the later
 triangle.  Measured against the painter's loop and VTK in ``benchmarks/bench_frontalize.py``
 (docs/BENCHMARKS.md).
 """
@@ -13,9 +14,6 @@ triangle.  Measured against the painter's loop and VTK in ``benchmarks/bench_fro
 from __future__ import annotations
 
 import numpy as np
-
-_CLASSES = (2, 4, 8, 16)   # bounding-box sizes handled by broadcasting
-_BATCH = 1 << 20           # candidates per batch in the general path (bounds the memory)
 
 
 def _affine(p: np.ndarray, z: np.ndarray):
@@ -66,71 +64,59 @@ def rasterize_fast(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, 
         zc = np.repeat(np.arange(tris.shape[0], dtype=np.float64)[:, None], 3, 1)
     else:
         zc = np.asarray(depth, np.float64)[tris]
-    x0 = np.maximum(np.ceil(p[:, :, 0].min(1)), bx0).astype(np.int64)
-    x1 = np.minimum(np.floor(p[:, :, 0].max(1)), bx1 - 1).astype(np.int64)
-    y0 = np.maximum(np.ceil(p[:, :, 1].min(1)), by0).astype(np.int64)
-    y1 = np.minimum(np.floor(p[:, :, 1].max(1)), by1 - 1).astype(np.int64)
-    bw = x1 - x0 + 1
-    bh = y1 - y0 + 1
+    px_, py_ = p[:, :, 0], p[:, :, 1]
+    y0 = np.maximum(np.ceil(py_.min(1)), by0).astype(np.int64)
+    y1 = np.minimum(np.floor(py_.max(1)), by1 - 1).astype(np.int64)
+    xmin = np.maximum(np.ceil(px_.min(1)), bx0)
+    xmax = np.minimum(np.floor(px_.max(1)), bx1 - 1)
     (a1, c1, d1), (a2, c2, d2), (az, cz, dz), det = _affine(p, zc)
-    ok = (bw > 0) & (bh > 0) & (np.abs(det) > 1e-12)
-    size = np.maximum(bw, bh)
-    frags = []  # (triangle, pixel, depth, b1, b2)
-    lower = 0
-    for s in _CLASSES:
-        sel = np.flatnonzero(ok & (size > lower) & (size <= s))
-        lower = s
-        if sel.size == 0:
-            continue
-        oy, ox = np.divmod(np.arange(s * s), s)
-        # in batches of triangles so a class never holds more than ~_BATCH candidates
-        step = max(1, _BATCH // (s * s))
-        for a in range(0, sel.size, step):
-            k = sel[a:a + step]
-            X = (x0[k][:, None] + ox[None, :]).astype(np.float64)
-            Y = (y0[k][:, None] + oy[None, :]).astype(np.float64)
-            B1 = a1[k][:, None] * X + c1[k][:, None] * Y + d1[k][:, None]
-            B2 = a2[k][:, None] * X + c2[k][:, None] * Y + d2[k][:, None]
-            eps = -1e-9
-            m = (B1 >= eps) & (B2 >= eps) & (B1 + B2 <= 1.0 - eps)
-            m &= (ox[None, :] < bw[k][:, None]) & (oy[None, :] < bh[k][:, None])
-            r, q = np.nonzero(m)
-            t = k[r]
-            Xm, Ym = X[r, q], Y[r, q]
-            z = az[t] * Xm + cz[t] * Ym + dz[t]
-            pix = (Ym.astype(np.int64) * w + Xm.astype(np.int64))
-            frags.append((t, pix, z, B1[r, q], B2[r, q]))
-    big = np.flatnonzero(ok & (size > lower))
-    if big.size:  # the few large triangles: every pixel of the bounding box, in batches
-        n = bw[big] * bh[big]
-        ends = np.cumsum(n)
-        a = 0
-        while a < big.size:
-            b = max(a + 1, int(np.searchsorted(ends, (ends[a - 1] if a else 0) + _BATCH, side="right")))
-            k, nk = big[a:b], n[a:b]
-            t = np.repeat(k, nk)
-            local = np.arange(int(nk.sum()), dtype=np.int64) - np.repeat(np.cumsum(nk) - nk, nk)
-            Y = (y0[t] + local // bw[t]).astype(np.float64)
-            X = (x0[t] + local % bw[t]).astype(np.float64)
-            B1 = a1[t] * X + c1[t] * Y + d1[t]
-            B2 = a2[t] * X + c2[t] * Y + d2[t]
-            eps = -1e-9
-            m = (B1 >= eps) & (B2 >= eps) & (B1 + B2 <= 1.0 - eps)
-            t, X, Y, B1, B2 = t[m], X[m], Y[m], B1[m], B2[m]
-            z = az[t] * X + cz[t] * Y + dz[t]
-            frags.append((t, Y.astype(np.int64) * w + X.astype(np.int64), z, B1, B2))
-            a = b
-    for t, pix, z, _, _ in frags:
-        np.maximum.at(zbuf, pix, z)
-    for t, pix, z, b1, b2 in frags:
-        win = z >= zbuf[pix]
-        pw = pix[win]
-        tri_img[pw] = t[win]
-        if bary_img is not None:
-            b1w, b2w = b1[win], b2[win]
-            bary_img[pw, 0] = 1.0 - b1w - b2w
-            bary_img[pw, 1] = b1w
-            bary_img[pw, 2] = b2w
+    ok = np.flatnonzero((y1 >= y0) & (xmax >= xmin) & (np.abs(det) > 1e-12))
+    if ok.size == 0:
+        return result()
+    # the three edge functions b1, b2, b0 = 1 - b1 - b2, each a*x + c*y + d >= 0
+    A = np.stack([a1, a2, -(a1 + a2)], 1)[ok]
+    C = np.stack([c1, c2, -(c1 + c2)], 1)[ok]
+    D = np.stack([d1, d2, 1.0 - (d1 + d2)], 1)[ok]
+    nrow = (y1 - y0 + 1)[ok]
+    # one entry per (triangle, row)
+    t = np.repeat(np.arange(ok.size), nrow)
+    y = (np.repeat(y0[ok] - np.cumsum(nrow) + nrow, nrow) + np.arange(t.size)).astype(np.float64)
+    eps = 1e-9
+    At, Ct, Dt = A[t], C[t], D[t]
+    rhs = -(Ct * y[:, None] + Dt)  # a*x >= rhs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = rhs / At
+    lo = np.where(At > eps, bound, -np.inf).max(1)
+    hi = np.where(At < -eps, bound, np.inf).min(1)
+    flat = np.abs(At) <= eps  # edge parallel to x: the row is in or out as a whole
+    out_row = (flat & (rhs > 1e-9)).any(1)
+    xl = np.maximum(np.ceil(lo - 1e-9), xmin[ok][t])
+    xr = np.minimum(np.floor(hi + 1e-9), xmax[ok][t])
+    n = np.where(out_row, 0, xr - xl + 1).astype(np.int64)
+    n = np.maximum(n, 0)
+    if n.sum() == 0:
+        return result()
+    keep = n > 0
+    t, y, xl, n = t[keep], y[keep], xl[keep], n[keep]
+    # one entry per fragment
+    ft = np.repeat(t, n)
+    fx = np.repeat(xl - np.cumsum(n) + n, n) + np.arange(ft.size)
+    fy = np.repeat(y, n)
+    tri_rows = ok[ft]
+    z = az[tri_rows] * fx + cz[tri_rows] * fy + dz[tri_rows]
+    pix = fy.astype(np.int64) * w + fx.astype(np.int64)
+    np.maximum.at(zbuf, pix, z)
+    win = z >= zbuf[pix]
+    pw = pix[win]
+    tw = tri_rows[win]
+    tri_img[pw] = tw
+    if bary_img is not None:
+        fxw, fyw = fx[win], fy[win]
+        b1 = a1[tw] * fxw + c1[tw] * fyw + d1[tw]
+        b2 = a2[tw] * fxw + c2[tw] * fyw + d2[tw]
+        bary_img[pw, 0] = 1.0 - b1 - b2
+        bary_img[pw, 1] = b1
+        bary_img[pw, 2] = b2
     return result()
 
 

@@ -301,14 +301,17 @@ def grazing_confidence(cos_angle: np.ndarray, lo: float = GRAZING_COS[0], hi: fl
 
 
 def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
-                            occluders: np.ndarray | None = None, tol_cm: float = 0.3) -> ProjectedTexture:
+                            occluders: np.ndarray | None = None, tol_cm: float = 0.3,
+                            zbuffer_px_per_cm: float | None = 8.0) -> ProjectedTexture:
     """Project ``photo`` (H,W,3) uint8 onto the mesh ``vertices`` (N,3) cm seen with ``pose`` and
     unwrap it into the UV texture of ``layout``, with per-texel visibility and confidence.
 
     ``occluders`` (F',3): triangles that can hide others in the photo (default the layout's).
     A texel is visible when its triangle faces the camera, it lies inside the photo and no
     occluder is nearer than ``tol_cm`` (z-buffer of the occluders that face the camera, drawn by
-    :func:`faceedit.render.raster.rasterize_fast`).  Its confidence is
+    :func:`faceedit.render.raster.rasterize_fast`; when the photo shows the face larger than
+    ``zbuffer_px_per_cm``, the z-buffer is drawn that much smaller and dilated by a pixel, so an
+    occluder's edge hides rather than shows what is behind it; None: full resolution).  Its confidence is
     :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
     stay black (``image``), see :func:`project_texture` for a filled texture.
     """
@@ -327,11 +330,19 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     r = np.asarray(pose.rotation, dtype=np.float64)
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
     occ_front = occ[(face_normals(vertices, occ) @ r[2])>= 0.0]  # a closed surface's back faces are never nearest
-    zbuf = rasterize_fast(xy, occ_front, photo.shape[:2], z, want_bary=False)[2]
+    f = 1.0
+    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
+        f = zbuffer_px_per_cm / float(pose.scale)
+    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
+    zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
+    if f < 1.0:
+        import cv2
+
+        zbuf = cv2.dilate(np.maximum(zbuf, -1e30).astype(np.float32), np.ones((3, 3), np.uint8)).astype(np.float64)
     fn = face_normals(vertices, tris)
     cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
     cos_t = cos_tri[layout.texel_triangle]
-    vis = (cos_t > 0) & _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale))
+    vis = (cos_t > 0) & _visible_points(txy * f, tz * f, zbuf, tol_cm * float(pose.scale) * f)
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
