@@ -355,7 +355,8 @@ def test_save_replaces_atomically_and_keeps_the_old_file_on_failure(tmp_path, mo
     [
         ("out.xyz", np.zeros((50, 50, 3), np.uint8)),
         ("out.png", np.zeros((50, 50, 3), np.float32)),
-        ("out.png", np.zeros((50, 50, 4), np.uint8)),
+        ("out.jpg", np.zeros((50, 50, 4), np.uint8)),  # RGBA needs a format with alpha
+        ("out.png", np.zeros((50, 50, 5), np.uint8)),
     ],
 )
 def test_save_refuses_bad_input(tmp_path, name, array):
