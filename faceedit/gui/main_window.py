@@ -35,6 +35,7 @@ from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
 from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
 from faceedit.gui.recent import RecentFiles
+import faceedit.gui.result_view  # noqa: E402,F401  (registers the frontal result dock and File > Export > Frontal Image)
 from faceedit.session import (
     EXPRESSION,
     FIT,

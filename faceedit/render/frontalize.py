@@ -39,7 +39,9 @@ class FrontalResult:
     ``image``: (size,size,4) uint8 RGBA for background "none" (alpha from coverage) or
     (size,size,3) uint8 RGB for "photo" ((H,W,...) of the photo when ``canonical`` is False).
     ``coverage`` (h,w) bool pixels the face covers; ``filled`` (h,w) bool covered pixels whose
-    colour came from the mirror side or the smooth fill (not from the photo); ``visible``
+    colour came from the mirror side or the smooth fill (not from the photo); ``source`` (h,w)
+    uint8 where each pixel's colour came from (``faceedit.render.fill`` PHOTO, MIRROR, SMOOTH;
+    255 outside the face); ``visible``
     (h,w) bool covered pixels the photo saw directly; ``confidence`` (h,w) float32 the photo's
     confidence at each pixel; ``triangle`` (h,w) int32 model triangle row or -1; ``depth`` (h,w)
     px; ``pose`` the frontal :class:`~faceedit.fit.Pose` used; ``texture`` the filled
@@ -50,6 +52,7 @@ class FrontalResult:
     image: np.ndarray
     coverage: np.ndarray
     filled: np.ndarray
+    source: np.ndarray
     visible: np.ndarray
     confidence: np.ndarray
     triangle: np.ndarray
@@ -179,7 +182,7 @@ def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | N
 
 def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
                background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
-               fill: bool = True, blend: bool = True, should_cancel=None) -> FrontalResult:
+               fill: bool = True, blend: bool = True, texture=None, should_cancel=None) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -188,6 +191,8 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     (RGBA, alpha from coverage) or "photo" (the photo around the face warped to follow the head).
     ``canonical``: eyes at fixed positions in a size x size image; False: the photo's own frame
     and scale.  ``fill``/``blend``: symmetric fill and its Poisson blend (off: for comparison).
+    ``texture``: the ``FrontalResult.texture`` of an earlier call with the same photo and fit
+    (skips the texture and fill steps: a slider change or another option re-renders only).
     ``should_cancel()``: polled between steps (raises Cancelled).
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     """
@@ -212,13 +217,21 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     warnings = check_inputs(photo, model, fit, size, background)
     parts = frontal_parts(model)
     atlas = parts.atlas
-    v_fit = model.vertices(fit.identity, fit.expression if expression is None else expression)
+    v_fit = model.vertices(fit.identity, fit.expression)  # the geometry the photo shows
     step("prepare")
-    tex = texture_with_confidence(photo, v_fit, fit.pose, atlas)
-    step("texture")
-    filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
-    step("fill")
-    v_out = model.vertices(fit.identity, np.zeros(model.n_expression)) if neutral else v_fit
+    if texture is not None and texture.layout is atlas:
+        filled = texture
+    else:
+        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas)
+        step("texture")
+        filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
+        step("fill")
+    if neutral:
+        v_out = model.vertices(fit.identity, np.zeros(model.n_expression))
+    elif expression is not None:
+        v_out = model.vertices(fit.identity, np.asarray(expression, np.float64))
+    else:
+        v_out = v_fit
     pose = frontal_pose(model, v_out, fit, size, canonical)
     shape = (size, size) if canonical else photo.shape[:2]
     xy, z = camera_points(v_out, pose)
@@ -239,7 +252,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
         image = composite(r.image, r.coverage, None)
     step("composite")
     tri = np.where(r.triangle >= 0, atlas.rows[np.maximum(r.triangle, 0)], -1).astype(np.int32)
-    return FrontalResult(image=image, coverage=r.coverage, filled=is_filled, visible=r.coverage & (src_code == PHOTO),
+    return FrontalResult(image=image, coverage=r.coverage, filled=is_filled, source=src_code, visible=r.coverage & (src_code == PHOTO),
                          confidence=conf, triangle=tri, depth=r.depth, pose=pose, texture=filled,
                          timings=timings, warnings=warnings)
 

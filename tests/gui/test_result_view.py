@@ -1,0 +1,77 @@
+"""The frontal result dock: it shows a frontalized face (checked on its pixels), follows fits and
+sliders, toggles neutral geometry, background and the filled-texels overlay, and exports."""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image
+
+
+def _label_pixels(view) -> np.ndarray:
+    """The pixels the result view's image label displays -> (h,w,3) uint8."""
+    from PySide6.QtGui import QImage
+
+    img = view.image_label.pixmap().toImage().convertToFormat(QImage.Format_RGB888)
+    w, h, bpl = img.width(), img.height(), img.bytesPerLine()
+    return np.frombuffer(img.constBits(), np.uint8, bpl * h).reshape(h, bpl)[:, : 3 * w].reshape(h, w, 3).copy()
+
+
+def _wait_result(qtbot, view, previous=None):
+    qtbot.waitUntil(lambda: not view.busy and view.result is not None and view.result is not previous, timeout=60000)
+    return view.result
+
+
+def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_window, qtbot, tmp_path):
+    win = fitted_window
+    view = win.result_view
+    assert "frontal" in win.docks and win.docks["frontal"].isVisible()
+    r = _wait_result(qtbot, view)
+    assert r.image.shape == (512, 512, 4) and np.allclose(r.pose.rotation, np.eye(3))
+    px = _label_pixels(view)
+    h, w = px.shape[:2]
+    assert min(h, w) >= 200
+    # the corners show the transparency checkerboard (two greys), the centre a textured face
+    corner = px[: h // 10, : w // 10].reshape(-1, 3).astype(int)
+    assert set(np.unique(corner)) <= set(range(150, 211))
+    centre = px[int(0.35 * h):int(0.65 * h), int(0.35 * w):int(0.65 * w)].astype(float)
+    assert centre.std() > 12  # eyes, nose, mouth: not a flat patch
+    assert np.abs(centre[..., 0] - centre[..., 2]).mean() > 5  # skin colour, not the grey board
+    # the shown pixels are the engine's image, scaled
+    small = np.asarray(Image.fromarray(r.image[:, :, :3]).resize((w, h), Image.BILINEAR)).astype(float)
+    face = np.asarray(Image.fromarray(r.coverage.astype(np.uint8) * 255).resize((w, h))) > 250
+    assert np.abs(small[face] - px[face]).mean() < 12
+
+    # filled-texels overlay: red where the mirror side gave the colour
+    view.show_box.setCurrentIndex(view.show_box.findData("filled"))
+    over = _label_pixels(view).astype(int)
+    red = (over[..., 0] > over[..., 1] + 60) & (over[..., 0] > over[..., 2] + 60)
+    assert red.mean() > 0.5 * r.filled_fraction * r.coverage_fraction
+    view.show_box.setCurrentIndex(view.show_box.findData("result"))
+
+    # neutral geometry and the photo background: new images, photo around the face
+    view.neutral_box.setChecked(True)
+    r2 = _wait_result(qtbot, view, r)
+    assert not np.array_equal(r2.image, r.image)
+    view.background_box.setCurrentIndex(view.background_box.findData("photo"))
+    r3 = _wait_result(qtbot, view, r2)
+    assert r3.image.shape == (512, 512, 3)
+    px3 = _label_pixels(view)
+    corner3 = px3[: h // 10, : w // 10].astype(float)
+    assert np.abs(corner3 - px[: h // 10, : w // 10]).mean() > 10  # no longer the checkerboard
+
+    # a slider change re-renders (the texture is reused: no texture step)
+    view.neutral_box.setChecked(False)
+    r4 = _wait_result(qtbot, view, r3)
+    win.controller.set_weight("jawOpen", 0.8)
+    r5 = _wait_result(qtbot, view, r4)
+    assert "texture" not in r5.timings
+    assert not np.array_equal(r5.coverage, r4.coverage)
+
+    # File > Export > Frontal Image
+    act = win.actions_by_name["export_frontal"]
+    assert any(getattr(m, "title", lambda: "")() == "&Export" for m in act.associatedObjects())
+    out = view.export_to(tmp_path / "front.png")
+    with Image.open(out) as im:
+        assert im.size == (512, 512)
+    view.background_box.setCurrentIndex(view.background_box.findData("none"))
+    _wait_result(qtbot, view, r5)
