@@ -316,14 +316,16 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (built once, thread-safe)."""
-        from faceedit.render.texture import TextureLayout
+        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas, built once)."""
+        return self.texture_atlas().part("skin").layout
+
+    def texture_atlas(self):
+        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (built once, thread-safe)."""
+        from faceedit.render.atlas import atlas_for
 
         with self._layout_lock:
             if self._layout is None:
-                m = self.model
-                self._layout = TextureLayout.build(m.triangles[self._skin], m.uv_coords, m.triangle_uvs[self._skin],
-                                                   first_tile=0, tile_count=2, tile_size=self.TEXTURE_TILE)
+                self._layout = atlas_for(self.model, skin_tiles=2, skin_tile=self.TEXTURE_TILE)
             return self._layout
 
     def _ensure_texture(self) -> None:
@@ -345,14 +347,13 @@ class EditorController(QObject):
         skin = model.triangles[self._skin]
 
         def work(report, should_cancel):
-            from faceedit.render.texture import project_texture, vertex_colors
+            from faceedit.render.fill import filled_skin_and_interior
 
             report("Projecting the photo onto the mesh…", -1.0)
-            layout = self.texture_layout()
+            atlas = self.texture_atlas()
             v = model.vertices(fit.identity, fit.expression)
             occluders = np.concatenate([skin, interior])
-            tex = project_texture(photo, v, fit.pose, layout, occluders=occluders)
-            colors, _ = vertex_colors(photo, v, interior, fit.pose, occluders=occluders)
+            tex, colors = filled_skin_and_interior(photo, v, fit.pose, atlas, interior, occluders)
             return TextureResult(fit, tex, colors)
 
         def done(result):

@@ -107,3 +107,30 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     image[~covered] = guide8[~covered]
     return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=texture.layout)
+
+
+def filled_skin_and_interior(photo: np.ndarray, vertices: np.ndarray, pose, atlas, interior: np.ndarray,
+                             occluders: np.ndarray | None = None):
+    """What the editor's 3D view and the mesh exports show: the photo projected onto the atlas
+    (``faceedit.render.atlas``, skin tiles 0-1), symmetrically filled and Poisson-blended ->
+    (skin ``ProjectedTexture`` (the atlas's skin part, filled), per-vertex colours (N,3) uint8 of
+    the ``interior`` triangles (F',3): eyeballs and teeth/gums from the filled atlas, the rest
+    (mouth socket) from the photo)."""
+    from faceedit.render.texture import ProjectedTexture, texture_with_confidence, vertex_colors
+
+    tex = texture_with_confidence(photo, vertices, pose, atlas, occluders=occluders)
+    filled = symmetric_fill(tex, atlas.mirror)
+    skin = atlas.part("skin")
+    crop = lambda a: np.ascontiguousarray(atlas.crop(a, "skin"))  # noqa: E731
+    skin_tex = ProjectedTexture(image=crop(filled.image), visible=crop(filled.source == PHOTO),
+                                covered=crop(filled.covered), layout=skin.layout, confidence=crop(filled.confidence))
+    colors, _ = vertex_colors(photo, vertices, interior, pose, occluders=occluders)
+    h, w = atlas.shape
+    for name in ("eyes", "mouth"):
+        sl = atlas.part_slice(name)
+        ids = atlas.triangles[sl].reshape(-1)
+        px = np.rint(atlas.corner_px[sl].reshape(-1, 2)).astype(np.int64)
+        px[:, 0] = np.clip(px[:, 0], 0, w - 1)
+        px[:, 1] = np.clip(px[:, 1], 0, h - 1)
+        colors[ids] = filled.image[px[:, 1], px[:, 0]]
+    return skin_tex, colors
