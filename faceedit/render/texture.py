@@ -310,8 +310,9 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     A texel is visible when its triangle faces the camera, it lies inside the photo and no
     occluder is nearer than ``tol_cm`` (z-buffer of the occluders that face the camera, drawn by
     :func:`faceedit.render.raster.rasterize_fast`; when the photo shows the face larger than
-    ``zbuffer_px_per_cm``, the z-buffer is drawn that much smaller and dilated by a pixel, so an
-    occluder's edge hides rather than shows what is behind it; None: full resolution).  Its confidence is
+    ``zbuffer_px_per_cm``, the z-buffer is drawn at that scale (the visible texels then agree
+    with a full-resolution z-buffer to ~1%, see tests/test_frontalize_synthetic.py); None: full
+    resolution).  Its confidence is
     :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
     stay black (``image``), see :func:`project_texture` for a filled texture.
     """
@@ -335,10 +336,6 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
         f = zbuffer_px_per_cm / float(pose.scale)
     zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
-    if f < 1.0:
-        import cv2
-
-        zbuf = cv2.dilate(np.maximum(zbuf, -1e30).astype(np.float32), np.ones((3, 3), np.uint8)).astype(np.float64)
     fn = face_normals(vertices, tris)
     cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
     cos_t = cos_tri[layout.texel_triangle]

@@ -1,0 +1,170 @@
+"""The steps of frontalization, each alone: rasterizer, Poisson blend (hand-checkable cases),
+mirror map and symmetric fill (a texture with a known left/right pattern), the reduced
+z-buffer, and the synthetic round trip (model drawn with a known texture at yaw 45, frontalized,
+compared with its frontal render)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from datapaths import shared_path
+
+
+# -- rasterizer -------------------------------------------------------------------------------
+def test_rasterizer_fills_a_square_and_the_nearest_triangle_wins():
+    from faceedit.render.raster import rasterize_fast
+
+    pts = np.array([[2.0, 2.0], [12.0, 2.0], [12.0, 12.0], [2.0, 12.0],   # square 2..12
+                    [0.0, 0.0], [8.0, 0.0], [0.0, 8.0]])                  # a triangle over its corner
+    tris = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    depth = np.array([0.0, 0, 0, 0, 5.0, 5.0, 5.0])
+    tri, bary, z = rasterize_fast(pts, tris, (16, 16), depth)
+    square = tri[2:13, 2:13]
+    covered_by_square = np.isin(square, [0, 1]) | (square == 2)
+    assert covered_by_square.all()                     # 11 x 11 pixel centres, no holes on the diagonal
+    assert tri[3, 3] == 2 and z[3, 3] == 5.0           # the nearer triangle hides the square there
+    assert tri[10, 10] in (0, 1) and z[10, 10] == 0.0
+    assert (tri[13:, :] == -1).all() and (tri[:, 13:] == -1).all()
+    np.testing.assert_allclose(bary[tri >= 0].sum(1), 1.0, atol=1e-5)
+    # the barycentrics reproduce the pixel position
+    yy, xx = np.nonzero(tri >= 0)
+    p = (pts[tris[tri[yy, xx]]] * bary[yy, xx][:, :, None]).sum(1)
+    np.testing.assert_allclose(p, np.stack([xx, yy], 1), atol=1e-4)
+    # a crop box leaves the rest empty
+    tri_box = rasterize_fast(pts, tris, (16, 16), depth, box=(5, 5, 9, 9))[0]
+    assert (tri_box[5:9, 5:9] >= 0).all() and (tri_box >= 0).sum() == 16
+
+
+def test_rasterizer_agrees_with_the_painters_loop_on_the_face(model):
+    from faceedit.fit import Pose
+    from faceedit.render.raster import rasterize_fast
+    from faceedit.render.texture import camera_points, rasterize
+
+    pose = Pose.from_angles(25.0, 5.0, 0.0, 12.0, np.array([200.0, 220.0]))
+    xy, z = camera_points(model.neutral, pose)
+    tris = model.triangles[model.vertex_masks["face"][model.triangles].all(1)]
+    a = rasterize(xy, tris, (420, 400), z)
+    b = rasterize_fast(xy, tris, (420, 400), z)
+    ca, cb = a[0] >= 0, b[0] >= 0
+    # OpenCV also paints pixels whose centre lies just outside an edge (1/16 px): ~1% at the outline
+    assert (ca ^ cb).sum() < 0.02 * ca.sum()
+    both = ca & cb
+    assert np.median(np.abs(a[2][both] - b[2][both])) < 0.05
+
+
+# -- Poisson ----------------------------------------------------------------------------------
+def test_poisson_blend_keeps_gradients_and_meets_the_border():
+    from faceedit.render.poisson import poisson_blend
+
+    h, w = 40, 50
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    region = np.zeros((h, w), bool)
+    region[10:30, 12:40] = True
+    # source = target + 30 everywhere: the blend removes the offset exactly
+    target = (20 + 2 * xx + yy)[:, :, None]
+    out = poisson_blend(target, target + 30.0, region)
+    np.testing.assert_allclose(out, target, atol=1e-2)
+    # a flat source in a linear target: the result is the linear ramp (harmonic) inside
+    out = poisson_blend(target, np.zeros_like(target), region)
+    np.testing.assert_allclose(out[region], target[region], atol=1e-2)
+    # a source with detail (a checkerboard away from the border) keeps it on top of the target
+    detail = np.zeros((h, w, 1), np.float32)
+    detail[15:25, 18:34, 0] = 5 * ((xx[15:25, 18:34] // 3 + yy[15:25, 18:34] // 3) % 2)
+    out = poisson_blend(target, 100 + detail, region)
+    np.testing.assert_allclose(out, target + detail, atol=1e-2)
+    # pixels outside the domain are a free border: a constant target on the left edge only
+    # (the right half of the image does not exist) -> the region takes that constant
+    domain = np.ones((h, w), bool)
+    domain[:, 40:] = False
+    flat = np.full((h, w, 1), 50.0, np.float32)
+    wide = np.zeros((h, w), bool)
+    wide[5:35, 10:40] = True
+    out = poisson_blend(flat, np.zeros_like(flat), wide, domain)
+    np.testing.assert_allclose(out[wide], 50.0, atol=1e-2)
+    # solved on a 4x coarser grid: close to the exact solution
+    detail = (5 * ((xx // 3 + yy // 3) % 2))[:, :, None]
+    coarse = poisson_blend(target, 100 + detail, region, factor=4)
+    exact = poisson_blend(target, 100 + detail, region, factor=1)
+    assert np.abs(coarse - exact)[region].mean() < 0.5
+
+
+# -- mirror map and symmetric fill --------------------------------------------------------------
+def _coded_symmetric_texture(model):
+    """Each texel coloured by (|x|, y, z) of its point on the neutral mesh: left/right symmetric."""
+    from faceedit.render.frontalize import frontal_parts
+
+    atlas = frontal_parts(model).atlas
+    v = np.asarray(model.neutral, np.float64)
+    p = (v[atlas.texel_corners] * atlas.texel_bary[:, :, None]).sum(1)
+    h, w = atlas.shape
+    tex = np.zeros((h * w, 3), np.float32)
+    tex[atlas.texel_index] = np.stack([np.abs(p[:, 0]) * 25, (p[:, 1] + 12) * 8, (p[:, 2] + 8) * 10], 1)
+    return atlas, np.clip(tex, 0, 255).astype(np.uint8).reshape(h, w, 3)
+
+
+def test_symmetric_fill_copies_the_mirror_texel(model):
+    from faceedit.evaluation.frontal_synthetic import render_photo
+    from faceedit.fit import Pose
+    from faceedit.render.fill import MIRROR, PHOTO, symmetric_fill
+    from faceedit.render.texture import texture_with_confidence
+
+    atlas, truth = _coded_symmetric_texture(model)
+    pose = Pose.from_angles(50.0, 0.0, 0.0, 14.0, np.array([250.0, 250.0]))
+    photo = render_photo(model, truth, model.neutral, pose, (500, 500))
+    tex = texture_with_confidence(photo, model.neutral, pose, atlas)
+    filled = symmetric_fill(tex, atlas.mirror)
+    mirror = filled.source == MIRROR
+    assert 0.2 < filled.fraction(MIRROR) < 0.6
+    err = np.abs(filled.image.astype(int) - truth.astype(int))
+    assert np.median(err[mirror]) <= 3 and np.percentile(err[mirror], 90) <= 12
+    assert np.median(err[filled.source == PHOTO]) <= 2
+    # the filled texels are on the subject's right (x < 0: turned away at yaw +50)
+    v = np.asarray(model.neutral, np.float64)
+    p = (v[atlas.texel_corners] * atlas.texel_bary[:, :, None]).sum(1)
+    is_mirror = mirror.reshape(-1)[atlas.texel_index]
+    assert np.mean(p[is_mirror, 0] < 0) > 0.9
+
+
+def test_reduced_zbuffer_sees_what_the_full_one_sees(model):
+    from faceedit.evaluation.frontal_synthetic import render_photo
+    from faceedit.fit import Pose
+    from faceedit.render.texture import texture_with_confidence
+
+    atlas, truth = _coded_symmetric_texture(model)
+    pose = Pose.from_angles(30.0, 0.0, 0.0, 20.0, np.array([300.0, 300.0]))
+    photo = render_photo(model, truth, model.neutral, pose, (600, 600))
+    full = texture_with_confidence(photo, model.neutral, pose, atlas, zbuffer_px_per_cm=None)
+    small = texture_with_confidence(photo, model.neutral, pose, atlas, zbuffer_px_per_cm=8.0)
+    assert abs(full.visible_fraction - small.visible_fraction) < 0.02
+    assert (full.visible ^ small.visible).sum() < 0.03 * full.visible.sum()
+
+
+# -- synthetic round trip ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def takeo_texture(model):
+    from faceedit.evaluation.frontal_synthetic import known_texture
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+
+    img = shared_path("data", "fixtures", "takeo.jpg")
+    fit = fit_face(model, read_landmarks(img.with_suffix(".pts")))
+    return known_texture(model, load_image(img).rgb, fit), fit
+
+
+def test_synthetic_round_trip_fill_wins_on_the_hidden_half(model, takeo_texture):
+    from faceedit.evaluation.frontal_synthetic import round_trip, symmetrized
+
+    tex, fit = takeo_texture
+    sym = round_trip(model, symmetrized(model, tex), 45.0, identity=fit.identity, size=192, photo_px=320)
+    assert sym.unseen_fraction > 0.25
+    h = sym.hidden_half
+    assert h["symmetric"] > h["nearest"] + 6 and h["symmetric"] > h["none"] + 10
+    # the two sides lit differently: the Poisson blend hides it, pasting does not
+    lit = round_trip(model, symmetrized(model, tex, lighting=0.25), 45.0, identity=fit.identity, size=192,
+                     photo_px=320)
+    assert lit.hidden_half["symmetric"] > lit.hidden_half["mirror_paste"] + 2
+    assert lit.hidden_half["symmetric"] > lit.hidden_half["nearest"] + 3
+    # the seen half is reproduced
+    assert sym.face["symmetric"] > 24
