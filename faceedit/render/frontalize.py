@@ -77,11 +77,16 @@ class FrontalResult:
 class FrontalParts:
     """Per-model data of the frontalization (built once): the atlas, which atlas triangles are
     drawn frontal (``draw`` (F,) bool: face, eyes, mouth; the head/neck is only an occluder),
-    the face ``outline`` (K,) vertex ids that anchor the background mesh."""
+    the face ``outline`` (K,) vertex ids that anchor the background mesh, the ``occluders``
+    (F',3) of the photo's z-buffer (skin and eyes: the mouth interior hides no skin), the
+    ``eyes`` and ``mouth`` rows of the atlas triangles."""
 
     atlas: object
     draw: np.ndarray
     outline: np.ndarray
+    occluders: np.ndarray | None = None
+    eyes: slice | None = None
+    mouth: slice | None = None
 
 
 _PARTS: dict[int, tuple[weakref.ref, FrontalParts]] = {}
@@ -103,7 +108,9 @@ def frontal_parts(model) -> FrontalParts:
     draw = np.ones(atlas.triangles.shape[0], bool)
     draw[skin] = face[atlas.triangles[skin]].all(1)
     outline = outline_loop(atlas.triangles[skin][draw[skin]])
-    parts = FrontalParts(atlas=atlas, draw=draw, outline=outline)
+    occ = np.concatenate([atlas.triangles[skin], atlas.triangles[atlas.part_slice("eyes")]])
+    parts = FrontalParts(atlas=atlas, draw=draw, outline=outline, occluders=occ,
+                         eyes=atlas.part_slice("eyes"), mouth=atlas.part_slice("mouth"))
     with _LOCK:
         key = id(model)
         _PARTS[key] = (weakref.ref(model, lambda _r, key=key: _PARTS.pop(key, None)), parts)
@@ -165,6 +172,28 @@ def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool):
     return Pose(scale=scale, rotation=np.eye(3), translation=translation)
 
 
+def hidden_interior(parts: FrontalParts, xy: np.ndarray, landmark_vertices: np.ndarray, margin: float = 0.25) -> np.ndarray:
+    """(F,) bool: eyeball and mouth-interior triangles that cannot show in a render whose points
+    are ``xy`` (N,2) px: outside the eye openings' / inner lips' bounding boxes (iBUG 36-47 /
+    60-67 of the projected ``landmark_vertices`` (68,)), grown by ``margin`` of their size.
+    (Only the part seen through the eyelids and lips is drawn: a large saving, the interior has
+    more triangles than the face.)"""
+    f = parts.atlas.triangles.shape[0]
+    out = np.zeros(f, bool)
+    lm = xy[landmark_vertices]
+    for sl, groups in ((parts.eyes, (slice(36, 42), slice(42, 48))), (parts.mouth, (slice(60, 68),))):
+        if sl is None:
+            continue
+        c = xy[parts.atlas.triangles[sl]].mean(1)
+        inside = np.zeros(c.shape[0], bool)
+        for g in groups:
+            lo, hi = lm[g].min(0), lm[g].max(0)
+            pad = margin * (hi - lo) + 2.0
+            inside |= np.all((c >= lo - pad) & (c <= hi + pad), axis=1)
+        out[sl] = ~inside
+    return out
+
+
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
               feather_px: float = FEATHER_PX) -> np.ndarray:
     """The rendered ``face`` (H,W,3) uint8 over ``background`` (H,W,3) uint8 -> RGB, the
@@ -222,7 +251,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     if texture is not None and texture.layout is atlas:
         filled = texture
     else:
-        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas)
+        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
         step("texture")
         filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
         step("fill")
@@ -236,7 +265,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     shape = (size, size) if canonical else photo.shape[:2]
     xy, z = camera_points(v_out, pose)
     fn = face_normals(v_out, atlas.triangles)
-    cull = ~parts.draw | (fn[:, 2] <= 0)
+    cull = ~parts.draw | (fn[:, 2] <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, shape, cull=cull)
     step("render")
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
