@@ -322,31 +322,33 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     tris = layout.triangles
     th, tw = layout.shape
     xy, z = camera_points(vertices, pose)
-    xy32 = xy.astype(np.float32)
-    z32 = z.astype(np.float32)
-    corners = layout.texel_corners  # M,3
-    b = layout.texel_bary
-    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
-    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
     r = np.asarray(pose.rotation, dtype=np.float64)
-    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
-    occ_front = occ[(face_normals(vertices, occ) @ r[2])>= 0.0]  # a closed surface's back faces are never nearest
-    f = 1.0
-    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
-        f = zbuffer_px_per_cm / float(pose.scale)
-    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
-    zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
     fn = face_normals(vertices, tris)
     cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
     cos_t = cos_tri[layout.texel_triangle]
-    vis = (cos_t > 0) & _visible_points(txy * f, tz * f, zbuf, tol_cm * float(pose.scale) * f)
+    facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
+    f = 1.0
+    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
+        f = zbuffer_px_per_cm / float(pose.scale)
+    xy32 = (xy * f).astype(np.float32)
+    z32 = (z * f).astype(np.float32)
+    corners = layout.texel_corners[facing]  # M',3
+    b = layout.texel_bary[facing]
+    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
+    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
+    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
+    occ_front = occ[(face_normals(vertices, occ) @ r[2]) >= 0.0]  # a closed surface's back faces are never nearest
+    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
+    zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
+    ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
+    vis = facing[ok]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
     covered.reshape(-1)[layout.texel_index] = True
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, txy[vis])
+    image.reshape(-1, 3)[seen] = _sample(photo, txy[ok] / f)
     visible.reshape(-1)[seen] = True
     confidence.reshape(-1)[seen] = grazing_confidence(cos_t[vis])
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
