@@ -93,9 +93,10 @@ def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, do
         sh, sw = -(-bh // f), -(-bw // f)
         ph, pw = sh * f - bh, sw * f - bw
 
-        def blocks(a):
-            a = np.pad(a, ((0, ph), (0, pw)) + ((0, 0),) * (a.ndim - 2))
-            return a.reshape(sh, f, sw, f, *a.shape[2:]).mean(axis=(1, 3))
+        def blocks(a):  # block means (exact: the padded size is a multiple of f)
+            a = np.pad(a.astype(np.float32), ((0, ph), (0, pw)) + ((0, 0),) * (a.ndim - 2))
+            out = cv2.resize(a, (sw, sh), interpolation=cv2.INTER_AREA)
+            return out if out.ndim == a.ndim else out[:, :, None]
 
         kf = blocks(kn.astype(np.float32))
         rf = blocks(reg.astype(np.float32))
