@@ -141,6 +141,9 @@ class ResultView(QWidget):
 
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
+            if self._task is not None:
+                self._task.cancel()  # its result is for the old photo
+            self._pending = False
             self._texture = None
             self.result = None
             self.image_label.setPixmap(QPixmap())
@@ -149,14 +152,14 @@ class ResultView(QWidget):
             self.request()
 
     def request(self) -> None:
-        """Compute the frontal image for the current fit and sliders (off the UI thread; a
-        running computation is cancelled and restarted with the newest inputs)."""
+        """Compute the frontal image for the current fit and sliders off the UI thread.  While one
+        runs, newer requests collapse into one that starts with the newest inputs when it ends
+        (so during a landmark drag the view keeps showing results instead of cancelling each)."""
         s = self.session
         if s.fit is None or s.image is None:
             return
         if self._task is not None:
             self._pending = True
-            self._task.cancel()
             return
         self._start()
 
@@ -178,15 +181,16 @@ class ResultView(QWidget):
         def done(out):
             self._task = None
             fit_used, r = out
-            self._texture = (fit_used, r.texture)
-            if self._pending:
-                self._pending = False
-                self._start()
+            if self.session.image is not photo:
                 return
+            self._texture = (fit_used, r.texture)
             self.result = r
             self.error = None
             self._show()
             self.resultChanged.emit(r)
+            if self._pending:
+                self._pending = False
+                self._start()
 
         def failed(exc):
             self._task = None
@@ -194,7 +198,7 @@ class ResultView(QWidget):
                 self._pending = False
                 self._start()
                 return
-            if isinstance(exc, Cancelled):
+            if isinstance(exc, Cancelled) or self.session.image is not photo:
                 return
             self.result = None
             self.error = str(exc) if isinstance(exc, FaceEditError) else f"frontalization failed: {exc}"
