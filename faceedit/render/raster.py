@@ -73,45 +73,56 @@ def rasterize_fast(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, 
     ok = np.flatnonzero((y1 >= y0) & (xmax >= xmin) & (np.abs(det) > 1e-12))
     if ok.size == 0:
         return result()
-    # the three edge functions b1, b2, b0 = 1 - b1 - b2, each a*x + c*y + d >= 0
-    A = np.stack([a1, a2, -(a1 + a2)], 1)[ok]
-    C = np.stack([c1, c2, -(c1 + c2)], 1)[ok]
-    D = np.stack([d1, d2, 1.0 - (d1 + d2)], 1)[ok]
+    # the three edge functions b1, b2, b0 = 1 - b1 - b2, each a*x + c*y + d >= 0 (one 1-D array
+    # per coefficient: reductions over a short last axis are slow in numpy)
+    edges = ((a1[ok], c1[ok], d1[ok]), (a2[ok], c2[ok], d2[ok]),
+             (-(a1[ok] + a2[ok]), -(c1[ok] + c2[ok]), 1.0 - (d1[ok] + d2[ok])))
     nrow = (y1 - y0 + 1)[ok]
     # one entry per (triangle, row)
     t = np.repeat(np.arange(ok.size), nrow)
     y = (np.repeat(y0[ok] - np.cumsum(nrow) + nrow, nrow) + np.arange(t.size)).astype(np.float64)
     eps = 1e-9
-    At, Ct, Dt = A[t], C[t], D[t]
-    rhs = -(Ct * y[:, None] + Dt)  # a*x >= rhs
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = rhs / At
-    lo = np.where(At > eps, bound, -np.inf).max(1)
-    hi = np.where(At < -eps, bound, np.inf).min(1)
-    flat = np.abs(At) <= eps  # edge parallel to x: the row is in or out as a whole
-    out_row = (flat & (rhs > 1e-9)).any(1)
-    xl = np.maximum(np.ceil(lo - 1e-9), xmin[ok][t])
-    xr = np.minimum(np.floor(hi + 1e-9), xmax[ok][t])
+    lo = xmin[ok][t] - 1e-9
+    hi = xmax[ok][t] + 1e-9
+    out_row = np.zeros(t.size, bool)
+    for ea, ec, ed in edges:
+        at = ea[t]
+        rhs = -(ec[t] * y + ed[t])  # a*x >= rhs
+        pos, neg = at > eps, at < -eps
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rhs / at
+        lo = np.where(pos, np.maximum(lo, bound), lo)
+        hi = np.where(neg, np.minimum(hi, bound), hi)
+        out_row |= ~pos & ~neg & (rhs > 1e-9)  # edge parallel to x: the row is in or out as a whole
+    xl = np.ceil(lo - 1e-9)
+    xr = np.floor(hi + 1e-9)
     n = np.where(out_row, 0, xr - xl + 1).astype(np.int64)
     n = np.maximum(n, 0)
     if n.sum() == 0:
         return result()
     keep = n > 0
-    t, y, xl, n = t[keep], y[keep], xl[keep], n[keep]
-    # one entry per fragment
-    ft = np.repeat(t, n)
-    fx = np.repeat(xl - np.cumsum(n) + n, n) + np.arange(ft.size)
-    fy = np.repeat(y, n)
-    tri_rows = ok[ft]
-    z = az[tri_rows] * fx + cz[tri_rows] * fy + dz[tri_rows]
-    pix = fy.astype(np.int64) * w + fx.astype(np.int64)
+    # one entry per fragment: its row and its offset along the row's span
+    rows = np.flatnonzero(keep)
+    n = n[rows]
+    t, y, xl = t[rows], y[rows], xl[rows]
+    tri_rows = ok[t]
+    az_r = az[tri_rows]
+    z0 = az_r * xl + cz[tri_rows] * y + dz[tri_rows]
+    pix0 = y.astype(np.int64) * w + xl.astype(np.int64)
+    total = int(n.sum())
+    rowid = np.repeat(np.arange(rows.size, dtype=np.int32), n)
+    off = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+    pix = pix0[rowid] + off
+    z = z0[rowid] + az_r[rowid] * off
     np.maximum.at(zbuf, pix, z)
-    win = z >= zbuf[pix]
+    win = np.flatnonzero(z >= zbuf[pix])
     pw = pix[win]
-    tw = tri_rows[win]
+    rw = rowid[win]
+    tw = tri_rows[rw]
     tri_img[pw] = tw
     if bary_img is not None:
-        fxw, fyw = fx[win], fy[win]
+        fxw = xl[rw] + off[win]
+        fyw = y[rw]
         b1 = a1[tw] * fxw + c1[tw] * fyw + d1[tw]
         b2 = a2[tw] * fxw + c2[tw] * fyw + d2[tw]
         bary_img[pw, 0] = 1.0 - b1 - b2
