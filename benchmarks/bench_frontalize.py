@@ -4,6 +4,7 @@
     ... bench_frontalize.py raster      # painter's loop vs vectorized rasterizer vs VTK off-screen
     ... bench_frontalize.py poisson     # poisson_blend (exact and coarse) vs cv2.seamlessClone
     ... bench_frontalize.py psnr        # synthetic round trip at yaw 30 and 45, with and without fill
+    xvfb-run -a -s "-screen 0 1600x1000x24" ... bench_frontalize.py editor   # the result view's latency
 
 speed: fit each photo (fixtures + the first HELEN test faces, annotated landmarks), then time
 frontalize() at 512 px (background none) after the fit: median wall and CPU ms per step and in
@@ -193,19 +194,76 @@ def cmd_psnr(args) -> int:
     return 0
 
 
+def cmd_editor(args) -> int:
+    """The editor's frontal result view: a landmark drop -> refit -> the new frontal image shown;
+    a slider move -> the re-rendered frontal image shown (under Xvfb)."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
+    from PySide6.QtCore import QCoreApplication
+
+    from faceedit.gui.app import make_app
+    from faceedit.gui.main_window import MainWindow
+    from faceedit.model import load_model
+
+    make_app()
+    win = MainWindow(model=load_model())
+    win.dialogs.responder = lambda kind, title, text: True
+    win.resize(1500, 900)
+    win.show()
+    photo = SHARED / "data" / "fixtures" / "lfpw_image_0010.jpg"
+    win.open_path(photo)
+    ctrl, view = win.controller, win.result_view
+    ctrl.wait_settled(120)
+    shown: list = []
+    view.resultChanged.connect(lambda r: shown.append(time.perf_counter()))
+
+    def wait_shown(t, timeout=30.0):
+        while not shown and time.perf_counter() - t < timeout:
+            QCoreApplication.processEvents()
+            time.sleep(0.0005)
+        while view.busy and time.perf_counter() - t < timeout:  # a newer request may follow
+            QCoreApplication.processEvents()
+        return (shown[-1] - t) * 1000 if shown else float("nan")
+
+    rng = np.random.default_rng(0)
+    drop_ms, slider_ms = [], []
+    s = ctrl.session
+    for k in range(args.repeats):
+        ctrl.wait_settled(60)
+        while view.busy:
+            QCoreApplication.processEvents()
+        i = [8, 4, 12, 33, 48][k % 5]
+        shown.clear()
+        t = time.perf_counter()
+        ctrl.begin_drag(i)
+        ctrl.end_drag(i, s.landmarks[i] + rng.uniform(-4, 4, 2))
+        ctrl.wait_settled(60)
+        drop_ms.append(wait_shown(t))
+        shown.clear()
+        t = time.perf_counter()
+        ctrl.set_weight("jawOpen", float(rng.uniform(0.1, 0.6)))
+        ctrl.end_weight_drag()
+        slider_ms.append(wait_shown(t))
+    print(f"landmark drop -> frontal image shown: median {statistics.median(drop_ms):.0f} ms "
+          f"(n={len(drop_ms)}, max {max(drop_ms):.0f}); slider move -> shown: median {statistics.median(slider_ms):.0f} ms")
+    print(f"target <= 150 ms after a fit: {'met' if statistics.median(drop_ms) <= 150 else 'MISSED'}")
+    win.close()
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("speed")
     s.add_argument("--limit", type=int, default=24)
     s.add_argument("--repeats", type=int, default=5)
-    for name in ("raster", "poisson"):
+    for name in ("raster", "poisson", "editor"):
         p = sub.add_parser(name)
         p.add_argument("--repeats", type=int, default=5)
     p = sub.add_parser("psnr")
     p.add_argument("--size", type=int, default=256)
     args = ap.parse_args(argv)
-    return {"speed": cmd_speed, "raster": cmd_raster, "poisson": cmd_poisson, "psnr": cmd_psnr}[args.cmd](args)
+    return {"speed": cmd_speed, "raster": cmd_raster, "poisson": cmd_poisson, "psnr": cmd_psnr,
+            "editor": cmd_editor}[args.cmd](args)
 
 
 if __name__ == "__main__":

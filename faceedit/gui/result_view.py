@@ -13,6 +13,7 @@ frontalization shows whether the fit, the visibility or the fill went wrong.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +74,7 @@ class ResultView(QWidget):
     resultChanged = Signal(object)
 
     SIZE = 512
+    RESTART_S = 0.15  # a newer request cancels a computation younger than this (else it waits for it)
 
     def __init__(self, window) -> None:
         super().__init__()
@@ -86,6 +88,7 @@ class ResultView(QWidget):
         self._task: Task | None = None
         self._pending = False
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
+        self._started = 0.0
         lay = QVBoxLayout(self)
         opts = QHBoxLayout()
         self.neutral_box = QCheckBox("Neutral geometry")
@@ -160,6 +163,8 @@ class ResultView(QWidget):
             return
         if self._task is not None:
             self._pending = True
+            if time.perf_counter() - self._started < self.RESTART_S:
+                self._task.cancel()  # it has barely begun: restart with the newest inputs now
             return
         self._start()
 
@@ -207,6 +212,7 @@ class ResultView(QWidget):
             self.info.setText("")
             self.resultChanged.emit(None)
 
+        self._started = time.perf_counter()
         self._task = self.controller.runner.start(Task(work, "frontalize"), done, failed)
 
     @property
