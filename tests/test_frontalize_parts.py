@@ -168,3 +168,62 @@ def test_synthetic_round_trip_fill_wins_on_the_hidden_half(model, takeo_texture)
     assert lit.hidden_half["symmetric"] > lit.hidden_half["nearest"] + 3
     # the seen half is reproduced
     assert sym.face["symmetric"] > 24
+
+
+def test_editor_texture_is_filled_and_the_eyes_are_not_milky(model):
+    """What the 3D view and the mesh exports show (fill.filled_skin_and_interior) on a turned face."""
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.render.atlas import atlas_for, interior_triangles, skin_triangles
+    from faceedit.render.fill import filled_skin_and_interior
+    from faceedit.render.texture import project_texture
+
+    img = shared_path("data", "fixtures", "breakingbad.jpg")
+    rgb = load_image(img).rgb
+    fit = fit_face(model, read_landmarks(img.with_suffix(".pts")))
+    atlas = atlas_for(model, skin_tiles=2, skin_tile=256)
+    v = model.vertices(fit.identity, fit.expression)
+    interior = model.triangles[interior_triangles(model)]
+    occ = np.concatenate([model.triangles[skin_triangles(model)], interior])
+    tex, colors = filled_skin_and_interior(rgb, v, fit.pose, atlas, interior, occ)
+    assert tex.image.shape == (256, 512, 3) and tex.covered.any()
+    assert 0.2 < tex.visible_fraction < 0.9
+    # the hidden side is filled from the mirror, not from the nearest seen colour: it keeps detail
+    old = project_texture(rgb, v, fit.pose, atlas.part("skin").layout, occluders=occ)
+    import cv2
+
+    hidden = cv2.erode((tex.covered & ~tex.visible).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+
+    def detail(img):  # mean |Laplacian| of the grey texture over the hidden texels
+        return np.abs(cv2.Laplacian(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32), cv2.CV_32F))[hidden].mean()
+
+    assert detail(tex.image) > 1.5 * detail(old.image)
+    # eyes: the part seen through the eyelids shows dark iris and light whites, not one milky colour
+    # (the ICT iris sits behind the cornea, which is what the photo sees and what is drawn)
+    m = model.vertex_masks
+    from faceedit.render.atlas import eyeball_front
+
+    tris = model.triangles[eyeball_front(model, "eyeball_left") | eyeball_front(model, "eyeball_right")]
+    front = np.unique(tris[(np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
+                            @ fit.pose.rotation[2]) > 0])
+    lm = model.landmark_vertices
+    # eyeball vertices inside the eye openings' boxes in the photo
+    from faceedit.render.texture import camera_points
+
+    xy = camera_points(v, fit.pose)[0]
+    inside = np.zeros(len(v), bool)
+    for g in (slice(36, 42), slice(42, 48)):
+        lo, hi = xy[lm[g]].min(0), xy[lm[g]].max(0)
+        inside |= np.all((xy >= lo) & (xy <= hi), axis=1)
+    shown = front[inside[front]]
+    from faceedit.render.texture import vertex_colors
+
+    _, vis = vertex_colors(rgb, v, interior, fit.pose, occluders=occ)
+    grey = colors[shown].mean(1)
+    assert shown.size > 50 and np.percentile(grey, 90) - np.percentile(grey, 10) > 40
+    # the ones the photo did not see (the far eye behind the nose) come from the other eye,
+    # not one mean colour (the milky eyes the per-vertex photo colours gave)
+    unseen = shown[~vis[shown]]
+    g = colors[unseen].mean(1)
+    assert unseen.size > 20 and np.percentile(g, 90) - np.percentile(g, 10) > 40
