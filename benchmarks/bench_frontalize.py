@@ -52,13 +52,15 @@ def _timed(fn, repeats: int):
 def cmd_speed(args) -> int:
     from faceedit.fit import fit_face, prepare
     from faceedit.model import load_model
-    from faceedit.render.frontalize import frontal_parts, frontalize
+    from faceedit.render.frontalize import canonical_face_px, frontal_parts, frontalize, skin_tile_for
 
     model = load_model()
     prepare(model)
     t = time.perf_counter()
-    frontal_parts(model)
-    print(f"frontal_parts(model) (atlas + mirror map, once per model): {1000 * (time.perf_counter() - t):.0f} ms")
+    tile = skin_tile_for(canonical_face_px(512))
+    frontal_parts(model, tile)
+    print(f"frontal_parts(model, {tile}) (atlas + mirror map, once per model and tile): "
+          f"{1000 * (time.perf_counter() - t):.0f} ms")
     totals, cpus, renders, steps = [], [], [], {}
     for path, rgb, lm in _photos(args.limit):
         fit = fit_face(model, lm)
@@ -86,12 +88,12 @@ def cmd_speed(args) -> int:
 def cmd_raster(args) -> int:
     from faceedit.fit import fit_face
     from faceedit.model import load_model
-    from faceedit.render.frontalize import frontal_parts, frontal_pose
+    from faceedit.render.frontalize import canonical_face_px, frontal_parts, frontal_pose, skin_tile_for
     from faceedit.render.raster import rasterize_fast
     from faceedit.render.texture import camera_points, face_normals, rasterize
 
     model = load_model()
-    parts = frontal_parts(model)
+    parts = frontal_parts(model, skin_tile_for(canonical_face_px(512)))
     atlas = parts.atlas
     path, rgb, lm = next(_photos(1))
     fit = fit_face(model, lm)
@@ -180,9 +182,10 @@ def cmd_psnr(args) -> int:
     model = load_model()
     img = SHARED / "data" / "fixtures" / "takeo.jpg"
     fit = fit_face(model, read_landmarks(img.with_suffix(".pts")))
-    base = known_texture(model, load_image(img).rgb, fit)
-    textures = (("takeo texture as photographed", base), ("symmetrized", symmetrized(model, base)),
-                ("symmetrized, sides lit +-25%", symmetrized(model, base, lighting=0.25)))
+    size = args.size
+    base = known_texture(model, load_image(img).rgb, fit, size=size)
+    textures = (("takeo texture as photographed", base), ("symmetrized", symmetrized(model, base, size=size)),
+                ("symmetrized, sides lit +-25%", symmetrized(model, base, lighting=0.25, size=size)))
     print("PSNR dB (face region / hidden half / pixels the photo did not see); methods: " + ", ".join(METHODS))
     print("| texture | yaw | unseen | " + " | ".join(METHODS) + " |")
     print("|---|---|---|" + "---|" * len(METHODS))

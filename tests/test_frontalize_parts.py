@@ -92,9 +92,9 @@ def test_poisson_blend_keeps_gradients_and_meets_the_border():
 # -- mirror map and symmetric fill --------------------------------------------------------------
 def _coded_symmetric_texture(model):
     """Each texel coloured by (|x|, y, z) of its point on the neutral mesh: left/right symmetric."""
-    from faceedit.render.frontalize import frontal_parts
+    from faceedit.evaluation.frontal_synthetic import frontal_parts_for
 
-    atlas = frontal_parts(model).atlas
+    atlas = frontal_parts_for(model, 256).atlas
     v = np.asarray(model.neutral, np.float64)
     p = (v[atlas.texel_corners] * atlas.texel_bary[:, :, None]).sum(1)
     h, w = atlas.shape

@@ -51,15 +51,23 @@ def true_fit(model, identity: np.ndarray, expression: np.ndarray, pose):
                      residuals=np.zeros(68), energy=0.0)
 
 
+def frontal_parts_for(model, size: int):
+    """The FrontalParts ``frontalize`` uses for a canonical output of ``size`` px."""
+    from faceedit.render.frontalize import canonical_face_px, frontal_parts, skin_tile_for
+
+    return frontal_parts(model, skin_tile_for(canonical_face_px(size)))
+
+
 def render_photo(model, texture: np.ndarray, vertices: np.ndarray, pose, shape: tuple[int, int],
-                 background: int = 128) -> np.ndarray:
-    """The textured frontal atlas parts of the mesh ``vertices`` (N,3) seen with ``pose``, on a
-    flat grey background -> (H,W,3) uint8."""
-    from faceedit.render.frontalize import frontal_parts
+                 background: int = 128, size: int = 256) -> np.ndarray:
+    """The textured frontal atlas parts (the atlas of a ``size`` px frontalization) of the mesh
+    ``vertices`` (N,3) seen with ``pose``, on a flat grey background -> (H,W,3) uint8."""
     from faceedit.render.renderer import render_textured
     from faceedit.render.texture import camera_points, face_normals
 
-    parts = frontal_parts(model)
+    parts = frontal_parts_for(model, size)
+    if texture.shape[:2] != parts.atlas.shape:
+        raise ValueError(f"the texture is {texture.shape[:2]}, the atlas of a {size} px frontalization is {parts.atlas.shape}")
     atlas = parts.atlas
     xy, z = camera_points(vertices, pose)
     fn = face_normals(vertices, atlas.triangles) @ np.asarray(pose.rotation)[2]
@@ -78,13 +86,13 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
     compare with the frontal render of the same textured model."""
     from faceedit.fit import Pose
     from faceedit.render.fill import PHOTO, FilledTexture, symmetric_fill
-    from faceedit.render.frontalize import frontal_parts, frontal_pose, frontalize
+    from faceedit.render.frontalize import frontal_pose, frontalize
     from faceedit.render.texture import _fill_from_visible, texture_with_confidence
 
     identity = np.zeros(model.n_identity) if identity is None else identity
     expression = np.zeros(model.n_expression) if expression is None else expression
     v = model.vertices(identity, expression)
-    atlas = frontal_parts(model).atlas
+    atlas = frontal_parts_for(model, size).atlas
     # the photo: face about 55% of its width, turned by yaw
     scale = 0.55 * photo_px / 16.0
     centre = np.array([photo_px / 2.0, photo_px / 2.0])
@@ -94,11 +102,11 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
 
     t = centre - camera_points(mid[None], pose)[0][0]
     pose = Pose.from_angles(float(yaw), 0.0, 0.0, scale, t)
-    photo = render_photo(model, texture, v, pose, (photo_px, photo_px))
+    photo = render_photo(model, texture, v, pose, (photo_px, photo_px), size=size)
     fit = true_fit(model, identity, expression, pose)
     # the reference: the frontal render of the same textured model, at the pose frontalize uses
     fpose = frontal_pose(model, v, fit, size, True)
-    reference = render_photo(model, texture, v, fpose, (size, size), background=0)
+    reference = render_photo(model, texture, v, fpose, (size, size), background=0, size=size)
     tex = texture_with_confidence(photo, v, pose, atlas)
     variants = {}
     for method in METHODS:
@@ -133,28 +141,26 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
     return out
 
 
-def known_texture(model, photo: np.ndarray, fit) -> np.ndarray:
-    """A realistic known texture: the frontal atlas texture of a (near-frontal) photo and its
-    fit, symmetrically filled -> atlas-shaped (H,W,3) uint8."""
+def known_texture(model, photo: np.ndarray, fit, size: int = 256) -> np.ndarray:
+    """A realistic known texture: the frontal atlas texture (of a ``size`` px frontalization) of a
+    (near-frontal) photo and its fit, symmetrically filled -> atlas-shaped (H,W,3) uint8."""
     from faceedit.render.fill import symmetric_fill
-    from faceedit.render.frontalize import frontal_parts
     from faceedit.render.texture import texture_with_confidence
 
-    atlas = frontal_parts(model).atlas
+    atlas = frontal_parts_for(model, size).atlas
     v = model.vertices(fit.identity, fit.expression)
     return symmetric_fill(texture_with_confidence(photo, v, fit.pose, atlas), atlas.mirror).image
 
 
-def symmetrized(model, texture: np.ndarray, lighting: float = 0.0) -> np.ndarray:
+def symmetrized(model, texture: np.ndarray, lighting: float = 0.0, size: int = 256) -> np.ndarray:
     """``texture`` (atlas-shaped (H,W,3) uint8) made left-right symmetric (the mean of each texel
     and its mirror texel), then lit ``1 + lighting * clip(x / 8 cm, -1, 1)`` (x of the texel's
     point on the neutral mesh: one side brighter) -> (H,W,3) uint8.  A face that is symmetric
     up to the lighting: what the symmetric fill assumes, with the lighting difference the
     Poisson blend must hide."""
     from faceedit.render.fill import sample_mirror
-    from faceedit.render.frontalize import frontal_parts
 
-    atlas = frontal_parts(model).atlas
+    atlas = frontal_parts_for(model, size).atlas
     h, w = atlas.shape
     t = texture.astype(np.float32)
     covered = np.zeros(h * w, np.float32)

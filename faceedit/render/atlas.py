@@ -140,10 +140,8 @@ def build_atlas(model, skin_tile: int = 512, eye_tile: int = 128, mouth_tile: in
         ("mouth", mouth, uv, tuv[mouth], 2, 2, mouth_tile, (2 * eye_tile, skin_tile)),
     ]
     parts, t_all, rows_all, cpx_all, idx_all, ttri_all, bary_all = [], [], [], [], [], [], []
-    width = skin_tiles * skin_tile
+    width = max(skin_tiles * skin_tile, 2 * eye_tile + 2 * mouth_tile)
     height = skin_tile + max(eye_tile, mouth_tile)
-    if 2 * eye_tile + 2 * mouth_tile > width:
-        raise ValueError("eye and mouth tiles do not fit under the skin tiles")
     base = 0
     for name, rows, uvs, tuvs, first, count, size, (ox, oy) in specs:
         lay = TextureLayout.build(tris[rows], uvs, tuvs, first_tile=first, tile_count=count, tile_size=size)

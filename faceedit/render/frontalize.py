@@ -25,7 +25,7 @@ WARN_YAW = 60.0       # beyond this: a warning in FrontalResult.warnings
 EYE_Y = 0.42          # canonical eye line, fraction of the output height
 EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
 BACKGROUNDS = ("none", "photo")
-SKIN_TILE = 512       # texture px of the face's UV tile (a 512 px output shows the face ~1 texel/px)
+SKIN_TILE = 384       # default texture px of the face's UV tile (see skin_tile_for)
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
 LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
@@ -89,20 +89,34 @@ class FrontalParts:
     mouth: slice | None = None
 
 
-_PARTS: dict[int, tuple[weakref.ref, FrontalParts]] = {}
+_PARTS: dict[tuple[int, int], tuple[weakref.ref, FrontalParts]] = {}
 _LOCK = threading.Lock()
 
 
-def frontal_parts(model) -> FrontalParts:
-    """The model's :class:`FrontalParts` (cached per model object; ~0.5 s the first time)."""
+def skin_tile_for(face_px: float) -> int:
+    """The face tile's texture size for a face drawn ``face_px`` wide: about one texel per output
+    pixel across the face (measured: 384 for a 512 px canonical output is 40 dB from 512 and ~20%
+    faster), a multiple of 64 in 256..1024."""
+    return int(np.clip(64 * round(1.15 * float(face_px) / 64), 256, 1024))
+
+
+def canonical_face_px(size: int) -> float:
+    """Width of the face (ear to ear ~2.6 eye distances) in a canonical output of ``size`` px."""
+    return 2.6 * EYE_DISTANCE * size
+
+
+def frontal_parts(model, skin_tile: int = SKIN_TILE) -> FrontalParts:
+    """The model's :class:`FrontalParts` for a face tile of ``skin_tile`` px (cached per model
+    object and tile size; ~0.5 s the first time)."""
     from faceedit.render.atlas import atlas_for
     from faceedit.render.background import outline_loop
 
+    key = (id(model), int(skin_tile))
     with _LOCK:
-        hit = _PARTS.get(id(model))
+        hit = _PARTS.get(key)
         if hit is not None and hit[0]() is model:
             return hit[1]
-    atlas = atlas_for(model, skin_tiles=1, skin_tile=SKIN_TILE)
+    atlas = atlas_for(model, skin_tiles=1, skin_tile=int(skin_tile))
     face = model.vertex_masks["face"]
     skin = atlas.part_slice("skin")
     draw = np.ones(atlas.triangles.shape[0], bool)
@@ -112,7 +126,6 @@ def frontal_parts(model) -> FrontalParts:
     parts = FrontalParts(atlas=atlas, draw=draw, outline=outline, occluders=occ,
                          eyes=atlas.part_slice("eyes"), mouth=atlas.part_slice("mouth"))
     with _LOCK:
-        key = id(model)
         _PARTS[key] = (weakref.ref(model, lambda _r, key=key: _PARTS.pop(key, None)), parts)
     return parts
 
@@ -244,7 +257,8 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
 
     photo = np.asarray(photo)
     warnings = check_inputs(photo, model, fit, size, background)
-    parts = frontal_parts(model)
+    face_px = canonical_face_px(size) if canonical else 16.0 * float(fit.pose.scale)
+    parts = frontal_parts(model, skin_tile_for(face_px))
     atlas = parts.atlas
     v_fit = model.vertices(fit.identity, fit.expression)  # the geometry the photo shows
     step("prepare")
@@ -298,4 +312,4 @@ def _unfilled(tex):
 
 
 __all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "FrontalResult", "composite", "frontal_pose",
-           "frontalize", "frontal_parts", "check_inputs"]
+           "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]
