@@ -69,7 +69,8 @@ def cmd_speed(args) -> int:
         totals += wall
         cpus += cpu
         for k, v in r.timings.items():
-            steps.setdefault(k, []).append(v)
+            if k != "atlas":
+                steps.setdefault(k, []).append(v)
         expr = fit.expression.copy()
         expr[0] = min(1.0, expr[0] + 0.3)
         _, rwall, _ = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)

@@ -88,8 +88,8 @@ def run(args: argparse.Namespace) -> int:
     save_image(args.out, result.image)
     for w in warnings + result.warnings:
         print(f"faceedit: warning: {args.image}: {w}")
-    t = result.timings
+    atlas = result.timings.get("atlas", 0.0)
     print(f"{args.image}: yaw {fit.pose.yaw:+.1f} deg -> {args.out} ({result.image.shape[1]}x{result.image.shape[0]} px, "
-          f"{100 * result.filled_fraction:.0f}% of the face filled from the mirror side, "
-          f"{sum(t.values()):.0f} ms)")
+          f"{100 * result.filled_fraction:.0f}% of the face filled from the mirror side, {result.work_ms:.0f} ms"
+          + (f" + {atlas:.0f} ms to build the texture atlas once" if atlas >= 50 else "") + ")")
     return 0

@@ -230,7 +230,7 @@ class ResultView(QWidget):
         pm = QPixmap.fromImage(qimg)
         side = max(64, min(self.image_label.width(), self.image_label.height()))
         self.image_label.setPixmap(pm.scaled(side, side, Qt.KeepAspectRatio, Qt.SmoothTransformation))
-        ms = sum(r.timings.values())
+        ms = r.work_ms
         text = f"{100 * r.filled_fraction:.0f}% of the face from the mirror side · {ms:.0f} ms"
         if r.warnings:
             text += " · " + "; ".join(r.warnings)

@@ -63,6 +63,11 @@ class FrontalResult:
     warnings: list[str] = field(default_factory=list)
 
     @property
+    def work_ms(self) -> float:
+        """Milliseconds of this frontalization, without the one-time atlas build."""
+        return float(sum(v for k, v in self.timings.items() if k != "atlas"))
+
+    @property
     def coverage_fraction(self) -> float:
         return float(self.coverage.mean())
 
@@ -259,6 +264,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     warnings = check_inputs(photo, model, fit, size, background)
     face_px = canonical_face_px(size) if canonical else 16.0 * float(fit.pose.scale)
     parts = frontal_parts(model, skin_tile_for(face_px))
+    step("atlas")  # ~0 ms, except the first time for a model and tile size (built, then cached)
     atlas = parts.atlas
     v_fit = model.vertices(fit.identity, fit.expression)  # the geometry the photo shows
     step("prepare")
