@@ -69,11 +69,14 @@ def diagnostic_image(result, mode: str) -> np.ndarray:
 
 class ResultView(QWidget):
     """The frontal result dock.  ``resultChanged(FrontalResult)`` fires when a new image is shown;
-    ``result`` is the current one (None before the first)."""
+    ``result`` is the current one (None before the first), computed at ``SIZE`` px; the export
+    renders at ``EXPORT_SIZE``."""
 
     resultChanged = Signal(object)
+    exported = Signal(object)  # the Path written by export_to
 
-    SIZE = 512
+    SIZE = 384          # shown in the dock (a smaller face tile: faster updates)
+    EXPORT_SIZE = 512   # File > Export > Frontal Image
     RESTART_S = 0.15  # a newer request cancels a computation younger than this (else it waits for it)
 
     def __init__(self, window) -> None:
@@ -250,26 +253,40 @@ class ResultView(QWidget):
         if path:
             self.export_to(path)
 
-    def export_to(self, path: str | Path) -> Path | None:
-        """Write the current frontal image (RGBA PNG, or RGB for a photo background; atomic)."""
+    def export_to(self, path: str | Path):
+        """Write the frontal image at ``EXPORT_SIZE`` px (RGBA PNG, or RGB for a photo background;
+        atomic), computed off the UI thread with the view's options; ``exported(Path)`` fires when
+        it is written.  Returns the Task (None when there is nothing to export)."""
         from faceedit.io.images import save_image
+        from faceedit.render.frontalize import frontalize
 
         path = Path(path)
-        if self.result is None:
+        s = self.session
+        if self.result is None or s.fit is None:
             self.window_.dialogs.warning("Nothing to export", self.error or "There is no frontal image yet: open a photo first.")
             return None
-        img = self.result.image
-        if img.shape[2] == 4 and path.suffix.lower() in (".jpg", ".jpeg"):
+        if self.background == "none" and path.suffix.lower() in (".jpg", ".jpeg"):
             path = path.with_suffix(".png")
         if path.suffix.lower() not in (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp"):
             path = path.with_suffix(".png")
-        try:
-            save_image(path, img)
-        except FaceEditError as exc:
-            self.window_.dialogs.exception(exc, "export the frontal image")
-            return None
-        self.window_.status_label.setText(f"Exported {path}")
-        return path
+        fit, photo, model, expression = s.fit, s.image, self.model, s.expression()
+        neutral, background, size = self.neutral, self.background, self.EXPORT_SIZE
+
+        def work(report, should_cancel):
+            report("Exporting the frontal image…", -1.0)
+            r = frontalize(photo, model, fit, neutral=neutral, size=size, background=background,
+                           expression=expression, should_cancel=should_cancel)
+            return save_image(path, r.image)
+
+        def done(written):
+            self.window_.status_label.setText(f"Exported {written}")
+            self.exported.emit(Path(written))
+
+        def failed(exc):
+            if not isinstance(exc, Cancelled):
+                self.window_.dialogs.exception(exc, "export the frontal image")
+
+        return self.controller.runner.start(Task(work, "export frontal image"), done, failed)
 
 
 def _make_result_view(window) -> ResultView:

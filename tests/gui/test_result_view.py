@@ -26,7 +26,8 @@ def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_w
     view = win.result_view
     assert "frontal" in win.docks and win.docks["frontal"].isVisible()
     r = _wait_result(qtbot, view)
-    assert r.image.shape == (512, 512, 4) and np.allclose(r.pose.rotation, np.eye(3))
+    size = view.SIZE
+    assert r.image.shape == (size, size, 4) and np.allclose(r.pose.rotation, np.eye(3))
     px = _label_pixels(view)
     h, w = px.shape[:2]
     assert min(h, w) >= 200
@@ -54,7 +55,7 @@ def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_w
     assert not np.array_equal(r2.image, r.image)
     view.background_box.setCurrentIndex(view.background_box.findData("photo"))
     r3 = _wait_result(qtbot, view, r2)
-    assert r3.image.shape == (512, 512, 3)
+    assert r3.image.shape == (size, size, 3)
     px3 = _label_pixels(view)
     corner3 = px3[: h // 10, : w // 10].astype(float)
     assert np.abs(corner3 - px[: h // 10, : w // 10]).mean() > 10  # no longer the checkerboard
@@ -70,8 +71,11 @@ def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_w
     # File > Export > Frontal Image
     act = win.actions_by_name["export_frontal"]
     assert any(getattr(m, "title", lambda: "")() == "&Export" for m in act.associatedObjects())
-    out = view.export_to(tmp_path / "front.png")
+    with qtbot.waitSignal(view.exported, timeout=60000) as sig:
+        assert view.export_to(tmp_path / "front.jpg") is not None
+    out = sig.args[0]
+    assert out.suffix == ".jpg"  # photo background: JPEG is fine
     with Image.open(out) as im:
-        assert im.size == (512, 512)
+        assert im.size == (view.EXPORT_SIZE, view.EXPORT_SIZE) and im.mode == "RGB"
     view.background_box.setCurrentIndex(view.background_box.findData("none"))
     _wait_result(qtbot, view, r5)
