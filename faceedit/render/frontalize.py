@@ -212,6 +212,30 @@ def hidden_interior(parts: FrontalParts, xy: np.ndarray, landmark_vertices: np.n
     return out
 
 
+def background_anchors(model, parts: FrontalParts, fit, v_fit: np.ndarray, xy_out: np.ndarray):
+    """Anchors of the background mesh -> (src (K,2) photo px, dst (K,2) output px).
+
+    Along the jaw, the fit's contour correspondences: in the photo the landmarks on the *visible*
+    outline (``fit.target_landmarks[:17]``), in the output where those mesh vertices land; so on
+    the side turned away the photo's silhouette (not the hidden jaw projected through the cheek)
+    is what meets the frontal face, and the photo's face does not show again beside it.  Above
+    the jaw (forehead, temples), the face outline vertices that face the camera in the photo."""
+    from faceedit.render.texture import camera_points, vertex_normals
+
+    lmv = np.asarray(fit.landmark_vertices, np.int64)
+    src = [np.asarray(fit.target_landmarks, np.float64)[:17]]
+    dst = [xy_out[lmv[:17]]]
+    ol = parts.outline
+    brow_y = float(np.median(v_fit[lmv[17:27], 1]))
+    upper = ol[v_fit[ol, 1] > brow_y]
+    facing = (vertex_normals(v_fit, model.triangles)[upper] @ np.asarray(fit.pose.rotation)[2]) > 0.2
+    upper = upper[facing]
+    if upper.size:
+        src.append(camera_points(v_fit[upper], fit.pose)[0])
+        dst.append(xy_out[upper])
+    return np.concatenate(src), np.concatenate(dst)
+
+
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
               feather_px: float = FEATHER_PX) -> np.ndarray:
     """The rendered ``face`` (H,W,3) uint8 over ``background`` (H,W,3) uint8 -> RGB, the
@@ -292,9 +316,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
     is_filled = r.coverage & (src_code != PHOTO)
     if background == "photo":
-        ol = parts.outline
-        src = camera_points(v_fit[ol], fit.pose)[0]
-        dst = xy[ol]
+        src, dst = background_anchors(model, parts, fit, v_fit, xy)
         back = warp_background(photo, src, dst, shape)
         image = composite(r.image, r.coverage, back)
     else:
