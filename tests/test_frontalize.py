@@ -101,3 +101,8 @@ def test_bad_input_gives_clear_errors(model, turned):
         frontalize(rgb, model, far)
     with pytest.raises(FrontalizeError, match="background"):
         frontalize(rgb, model, fit, background="white")
+    # between 60 and 75 degrees: frontalized, with a warning, no empty or NaN-looking image
+    turned = type(fit)(**{**fit.__dict__, "pose": Pose.from_angles(66.0, 0.0, 0.0, p.scale, p.translation)})
+    r = frontalize(rgb, model, turned, size=128)
+    assert r.warnings and "66 degrees" in r.warnings[0]
+    assert r.coverage.any() and r.image.dtype == np.uint8
