@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.common import add_variants_option
 from faceedit.fit.result import METHODS
 
 

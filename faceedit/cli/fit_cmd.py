@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-import numpy as np
-
-from faceedit.cli.common import IMAGE_HELP, image_path
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.common import IMAGE_HELP, add_variants_option, image_path, photo_and_landmarks
 from faceedit.errors import FaceEditError
 from faceedit.io.meshes import MESH_SUFFIXES
 
@@ -41,11 +37,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from faceedit.fit import fit_face, prepare
     from faceedit.fit.export import draw_overlay, write_json, write_mesh
-    from faceedit.io.images import image_format_for, load_image, save_image
-    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.io.images import image_format_for, save_image
     from faceedit.io.meshes import mesh_format_for
-    from faceedit.landmarks.detect import detect_faces, detect_landmarks
-    from faceedit.landmarks.validate import check_landmarks
     from faceedit.model import load_model
 
     # refuse bad output names before the work, not after it
@@ -56,16 +49,7 @@ def run(args: argparse.Namespace) -> int:
         _make_folder(args.overlay)
     photo = image_path(args.image)
     model = load_model(args.model) if args.model else load_model()
-    rgb = load_image(photo).rgb
-    if args.landmarks is not None:
-        landmarks = read_landmarks(args.landmarks)
-        # do the points belong to this photo? (refused when none lies on it)
-        boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
-        for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
-                                       source=str(args.landmarks), photo=f"the photo {photo}"):
-            print(f"faceedit: warning: {warning}", file=sys.stderr)
-    else:
-        landmarks = np.asarray(detect_landmarks(rgb, variants=args.variants).landmarks, np.float64)
+    rgb, landmarks = photo_and_landmarks(photo, args.landmarks, args.variants)
     prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose

@@ -26,6 +26,7 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
+from faceedit.render.atlas import interior_triangles, skin_triangles
 from faceedit.session import (
     EXPRESSION,
     FIT,
@@ -37,34 +38,6 @@ from faceedit.session import (
 )
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
-
-
-def skin_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks)."""
-    m = model.vertex_masks
-    skin = m["face"] | m["head_neck"]
-    return np.flatnonzero(skin[model.triangles].all(1))
-
-
-def interior_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue,
-    mouth socket).  The back of each eyeball (facing away from +z by more than ~107 degrees in
-    the neutral mesh, never seen through the eyelids even when the eyes turn) is left out: it
-    costs render time and is always hidden."""
-    m = model.vertex_masks
-    tris = model.triangles
-    mouth = np.zeros(model.n_vertices, bool)
-    for name in ("teeth", "gums_tongue", "mouth_socket"):
-        if name in m:
-            mouth |= m[name]
-    keep = mouth[tris].all(1)
-    v = np.asarray(model.neutral, np.float64)
-    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    for name in ("eyeball_left", "eyeball_right"):
-        if name in m:
-            keep |= m[name][tris].all(1) & (facing > -0.3)
-    return np.flatnonzero(keep)
 
 
 def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
@@ -444,14 +417,16 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (built once, thread-safe)."""
-        from faceedit.render.texture import TextureLayout
+        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas, built once)."""
+        return self.texture_atlas().part("skin").layout
+
+    def texture_atlas(self):
+        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (built once, thread-safe)."""
+        from faceedit.render.atlas import atlas_for
 
         with self._layout_lock:
             if self._layout is None:
-                m = self.model
-                self._layout = TextureLayout.build(m.triangles[self._skin], m.uv_coords, m.triangle_uvs[self._skin],
-                                                   first_tile=0, tile_count=2, tile_size=self.TEXTURE_TILE)
+                self._layout = atlas_for(self.model, skin_tiles=2, skin_tile=self.TEXTURE_TILE)
             return self._layout
 
     def _ensure_texture(self) -> None:
@@ -473,14 +448,13 @@ class EditorController(QObject):
         skin = model.triangles[self._skin]
 
         def work(report, should_cancel):
-            from faceedit.render.texture import project_texture, vertex_colors
+            from faceedit.render.fill import filled_skin_and_interior
 
             report("Projecting the photo onto the mesh…", -1.0)
-            layout = self.texture_layout()
+            atlas = self.texture_atlas()
             v = model.vertices(fit.identity, fit.expression)
             occluders = np.concatenate([skin, interior])
-            tex = project_texture(photo, v, fit.pose, layout, occluders=occluders)
-            colors, _ = vertex_colors(photo, v, interior, fit.pose, occluders=occluders)
+            tex, colors = filled_skin_and_interior(photo, v, fit.pose, atlas, interior, occluders)
             return TextureResult(fit, tex, colors)
 
         def done(result):
