@@ -1,8 +1,12 @@
-"""What several subcommands share: the IMAGE argument (a photo file, or ``demo``)."""
+"""What several subcommands share: the IMAGE argument (a photo file, or ``demo``), ``--variants``,
+``--detector``, and reading a photo with its landmarks (given, detected or from five pins)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from faceedit.demo import DEMO_NAME, resolve_image
 
@@ -16,3 +20,66 @@ def image_path(value: str | None) -> Path | None:
     anything else -> that path (``~`` expanded); None stays None.  The one resolver every
     command uses, so ``demo`` works wherever an IMAGE is accepted."""
     return None if value is None else resolve_image(value)
+
+
+def add_variants_option(parser) -> None:
+    """``--variants N``: how many shape-predictor runs the detected landmarks average
+    (:mod:`faceedit.landmarks.refine`; 1 = dlib's single prediction)."""
+    from faceedit.landmarks.refine import DEFAULT_VARIANTS, MAX_VARIANTS
+
+    parser.add_argument(
+        "--variants", type=int, choices=range(1, MAX_VARIANTS + 1), default=DEFAULT_VARIANTS, metavar="N",
+        help=f"average the landmarks over N predictions (1-{MAX_VARIANTS}: the photo, its mirror image, "
+             f"shifted and scaled face boxes; 1 = a single prediction; default {DEFAULT_VARIANTS}, "
+             "chosen by measurement on HELEN test)",
+    )
+
+
+def add_detector_option(parser) -> None:
+    """``--detector auto|hog|cnn``: which dlib face detector finds the face
+    (:func:`faceedit.landmarks.detect.detect_landmarks`)."""
+    parser.add_argument(
+        "--detector", choices=("auto", "hog", "cnn"), default="auto",
+        help="face detector: auto (default: the HOG detector, then dlib's CNN detector when HOG finds "
+             "no face; the CNN finds turned faces but takes ~1-4 s), hog (never the CNN), cnn (only the CNN)",
+    )
+
+
+def photo_and_landmarks(photo: Path, landmarks_file: Path | None, variants: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
+    (checked against the photo: warnings on standard error, refused when no point lies on it) or
+    detected (the main subject, ``variants`` predictions averaged)."""
+    rgb, landmarks, _, _ = photo_and_start(photo, landmarks_file, variants)
+    return rgb, landmarks
+
+
+def photo_and_start(photo: Path, landmarks_file: Path | None, variants: int | None, detector: str = "auto",
+                    pins: np.ndarray | None = None, model=None) -> tuple[np.ndarray, np.ndarray, str, str | None]:
+    """:func:`photo_and_landmarks` with the detector choice and the manual start: ``pins`` ``(5, 2)`` px
+    (``faceedit.fit.pins``; needs ``model``) -> ``(rgb, landmarks, source, detector)``: ``source`` says in
+    words where the landmarks come from, ``detector`` which detector found the face ("hog", "cnn",
+    None when not detected)."""
+    from faceedit.errors import FaceEditError
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.landmarks.detect import detect_faces, detect_landmarks
+    from faceedit.landmarks.validate import check_landmarks
+
+    rgb = load_image(photo).rgb
+    if pins is not None:
+        from faceedit.fit.pins import landmarks_from_pins
+
+        h, w = rgb.shape[:2]
+        outside = [k for k, (x, y) in enumerate(pins) if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5)]
+        if outside:
+            raise FaceEditError(f"--pins: pin {outside[0] + 1} lies outside the {w}x{h} photo {photo}")
+        return rgb, landmarks_from_pins(model, pins), "landmarks from five pins (the mean face posed to them)", None
+    if landmarks_file is None:
+        det = detect_landmarks(rgb, variants=variants, detector=detector)
+        return rgb, np.asarray(det.landmarks, np.float64), det.summary(), det.detector
+    landmarks = read_landmarks(landmarks_file)
+    boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
+    for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
+                                   source=str(landmarks_file), photo=f"the photo {photo}"):
+        print(f"faceedit: warning: {warning}", file=sys.stderr)
+    return rgb, landmarks, f"landmark file {landmarks_file}", None

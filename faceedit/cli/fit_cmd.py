@@ -7,10 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from faceedit.cli.common import IMAGE_HELP, image_path
-from faceedit.cli.options import add_detector_option, add_variants_option
+from faceedit.cli.common import IMAGE_HELP, add_detector_option, add_variants_option, image_path, photo_and_start
 from faceedit.errors import FaceEditError
 from faceedit.io.meshes import MESH_SUFFIXES
 
@@ -50,11 +47,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from faceedit.fit import fit_face, prepare
     from faceedit.fit.export import draw_overlay, write_json, write_mesh
-    from faceedit.io.images import image_format_for, load_image, save_image
-    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.io.images import image_format_for, save_image
     from faceedit.io.meshes import mesh_format_for
-    from faceedit.landmarks.detect import detect_faces, detect_landmarks
-    from faceedit.landmarks.validate import check_landmarks
     from faceedit.model import load_model
 
     # refuse bad output names before the work, not after it
@@ -63,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay is not None:
         image_format_for(args.overlay)
         _make_folder(args.overlay)
-    from faceedit.fit.pins import landmarks_from_pins, pins_argument
+    from faceedit.fit.pins import pins_argument
     from faceedit.fit.reliability import assess_landmarks
 
     if args.landmarks is not None and args.pins is not None:
@@ -71,35 +65,15 @@ def run(args: argparse.Namespace) -> int:
     pins = pins_argument(args.pins) if args.pins is not None else None
     photo = image_path(args.image)
     model = load_model(args.model) if args.model else load_model()
-    rgb = load_image(photo).rgb
-    found_by = detector = None
-    if pins is not None:
-        h, w = rgb.shape[:2]
-        outside = [k for k, (x, y) in enumerate(pins) if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5)]
-        if outside:
-            raise FaceEditError(f"--pins: pin {outside[0] + 1} lies outside the {w}x{h} photo {photo}")
-        landmarks = landmarks_from_pins(model, pins)
-        found_by = "landmarks from five pins (the mean face posed to them)"
-    elif args.landmarks is not None:
-        landmarks = read_landmarks(args.landmarks)
-        # do the points belong to this photo? (refused when none lies on it)
-        boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
-        for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
-                                       source=str(args.landmarks), photo=f"the photo {photo}"):
-            print(f"faceedit: warning: {warning}", file=sys.stderr)
-    else:
-        det = detect_landmarks(rgb, variants=args.variants, detector=args.detector)
-        landmarks = np.asarray(det.landmarks, np.float64)
-        found_by = det.summary()
-        detector = det.detector
+    rgb, landmarks, found_by, detector = photo_and_start(photo, args.landmarks, args.variants, args.detector,
+                                                         pins, model)
     prepare(model)  # the per-model caches, so fit_ms is the fit alone
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose
     print(f"{photo}: method {result.method}, yaw {p.yaw:.1f}, pitch {p.pitch:.1f}, roll {p.roll:.1f} deg, "
           f"scale {p.scale:.2f} px/cm, mean landmark error {result.residuals.mean():.2f} px, "
           f"{len(result.rounds)} rounds, {result.fit_ms:.1f} ms")
-    if found_by:
-        print(f"{photo}: {found_by}")
+    print(f"{photo}: {found_by}")
     # the check is about dlib's predictor: only for detected landmarks (not pins or a landmark file)
     check = assess_landmarks(result, detector) if detector is not None else None
     if check is not None and check.unreliable:
@@ -107,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         d = result.to_dict()
         d["image"] = str(photo)
-        d["landmarks_source"] = found_by or f"landmark file {args.landmarks}"
+        d["landmarks_source"] = found_by
         if check is not None:
             d["reliability"] = check.to_dict()
         write_json(args.json, d)

@@ -26,6 +26,7 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
+from faceedit.render.atlas import interior_triangles, skin_triangles
 from faceedit.session import (
     EXPRESSION,
     FIT,
@@ -39,32 +40,14 @@ from faceedit.session import (
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
 
 
-def skin_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks)."""
-    m = model.vertex_masks
-    skin = m["face"] | m["head_neck"]
-    return np.flatnonzero(skin[model.triangles].all(1))
+def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
+    """Index of the face (``.box``) of ``faces`` whose box overlaps ``box`` most (IoU >= ``min_iou``), else None."""
+    from faceedit.landmarks.detect import box_iou
 
-
-def interior_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue,
-    mouth socket).  The back of each eyeball (facing away from +z by more than ~107 degrees in
-    the neutral mesh, never seen through the eyelids even when the eyes turn) is left out: it
-    costs render time and is always hidden."""
-    m = model.vertex_masks
-    tris = model.triangles
-    mouth = np.zeros(model.n_vertices, bool)
-    for name in ("teeth", "gums_tongue", "mouth_socket"):
-        if name in m:
-            mouth |= m[name]
-    keep = mouth[tris].all(1)
-    v = np.asarray(model.neutral, np.float64)
-    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    for name in ("eyeball_left", "eyeball_right"):
-        if name in m:
-            keep |= m[name][tris].all(1) & (facing > -0.3)
-    return np.flatnonzero(keep)
+    ious = [box_iou(tuple(f.box), tuple(box)) for f in faces]
+    if not ious or max(ious) < min_iou:
+        return None
+    return int(np.argmax(ious))
 
 
 class TextureResult:
@@ -117,12 +100,17 @@ class EditorController(QObject):
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
         self.project_warnings: list[str] = []
-        self.face_boxes: list = []  # (x0, y0, x1, y1) px of every face the last detection found
+        self.detect_level: int | None = None  # the last detector upsample level run on this photo
         self._cold_pending = False
         self._user_cancel = False
         self.session.changed.connect(self._on_session_changed)
 
     # -- state ----------------------------------------------------------------------------
+    @property
+    def face_boxes(self) -> list:
+        """(x0, y0, x1, y1) px of every face the detection found in the photo (the session's)."""
+        return [f.box for f in self.session.faces]
+
     @property
     def busy(self) -> bool:
         return any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
@@ -172,7 +160,7 @@ class EditorController(QObject):
         self.project_path = None
         self.projectPathChanged.emit(None)
         self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
-        self.face_boxes = []
+        self.detect_level = None
         self.imageOpened.emit(path)
         if landmarks is not None:
             self.session.set_detected(landmarks)
@@ -182,9 +170,10 @@ class EditorController(QObject):
         return True
 
     def detect(self) -> None:
-        """Find the face in the photo (background; refined landmarks, ``detect_variants``): the
-        landmarks still at the previous detection move to the new one, locked landmarks and the
-        ones the user moved stay (``Session.set_detected``), also when moved during the detection."""
+        """Find the faces in the photo (background; refined landmarks, ``detect_variants``) and edit
+        the main one (the largest, or on a new detection of the same photo the one edited before): the
+        landmarks still at the previous detection move to the new one, locked landmarks and the ones
+        the user moved stay (``Session.set_detected``), also when moved during the detection."""
         s = self.session
         if s.image is None:
             return
@@ -192,19 +181,21 @@ class EditorController(QObject):
         variants = self.detect_variants
 
         def work(report, should_cancel):
-            from faceedit.landmarks.detect import detect_landmarks
+            from faceedit.landmarks.detect import detect_landmarks, refine_face
 
             report("Finding the face…", -1.0)
-            return detect_landmarks(rgb, variants=variants)
+            det = detect_landmarks(rgb, variants=variants)
+            found = det.faces if det.faces else (det.face,)
+            # every face refined alike, so a click on another box gets landmarks as good as the first
+            found = [f if f.variants == det.variants else refine_face(rgb, f, variants) for f in found]
+            return found, det.upsample_tried
 
-        def done(face):
+        def done(result):
+            faces, tried = result
             self._open_task = None
-            lm = np.asarray(face.landmarks, np.float64)
             if self.session.image is rgb:
-                self.last_detection = face  # which detector found it (gui/fit_check.py)
-                self.face_boxes = [f.box for f in face.faces]
-                self.session.set_detected(lm)
-                self.inputs_changed()
+                self.detect_level = max(tried)
+                self.apply_detection(faces)
             self._notify_busy()
 
         def failed(exc):
@@ -217,6 +208,80 @@ class EditorController(QObject):
         self._open_task = self.runner.start(Task(work, "detection"), done, failed, self.progress.emit)
         self._notify_busy()
 
+    #: the highest detector upsample level "Find More Faces" goes to (level 2 on a 1024 px photo
+    #: takes seconds; level 3 is an 8k x 8k search)
+    MAX_FIND_LEVEL = 2
+
+    def can_find_more_faces(self) -> bool:
+        s = self.session
+        return s.image is not None and s.landmarks is not None and (self.detect_level or 0) < self.MAX_FIND_LEVEL
+
+    def find_more_faces(self) -> bool:
+        """Search the photo again at the next detector upsample level (background; slower, finds
+        smaller and harder faces, and more false ones) and add the faces not found before to
+        ``session.faces``.  The face being edited and its landmarks stay as they are; the new boxes
+        can be clicked.  False when there is nothing to do (no landmarks, highest level reached)."""
+        if not self.can_find_more_faces() or self._open_task is not None:
+            return False
+        s = self.session
+        rgb = s.image
+        level = (self.detect_level or 0) + 1
+
+        def work(report, should_cancel):
+            from faceedit.landmarks.detect import detect_faces
+
+            report(f"Looking for more faces (detector upsample level {level}, slower)…", -1.0)
+            return detect_faces(rgb, upsample=level)
+
+        def done(found):
+            self._open_task = None
+            cur = self.session
+            if cur.image is rgb:
+                self.detect_level = level
+                known = list(cur.faces)
+                new = [f for f in found if matching_face_index(known, f.box) is None]
+                cur.set_faces(known + new, cur.face_index)
+                self.progress.emit(f"{len(new)} more face{'s' if len(new) != 1 else ''} found at upsample level {level}"
+                                   + (": click a box to fit that face." if new else "."), 1.0)
+            self._notify_busy()
+
+        def failed(exc):
+            self._open_task = None
+            if not isinstance(exc, Cancelled):
+                self.failed.emit(exc, "look for more faces in the photo")
+            self._notify_busy()
+
+        self._open_task = self.runner.start(Task(work, "face search"), done, failed, self.progress.emit)
+        self._notify_busy()
+        return True
+
+    def apply_detection(self, faces, keep_choice: bool = True) -> None:
+        """Take detected faces (``landmarks.detect.Face`` objects, at least one) for the photo shown: with
+        ``keep_choice`` the one edited before when a box matches it, else the largest; unlocked
+        landmarks move to it.  Not an undo step (like the first detection)."""
+        s = self.session
+        faces = list(faces)
+        index = None
+        if keep_choice and s.face_index is not None and s.face_index < len(s.faces):
+            index = matching_face_index(faces, s.faces[s.face_index].box)
+        if index is None:
+            from faceedit.landmarks.detect import main_face
+
+            index = main_face(faces)  # the main subject: the largest face
+        s.set_faces(faces, index)
+        s.set_detected(faces[index].landmarks)
+        self.inputs_changed()
+
+    def choose_face(self, index: int) -> None:
+        """Fit another of the detected faces (one undo step); nothing when it is the current one."""
+        s = self.session
+        index = int(index)
+        if s.landmarks is None or not 0 <= index < len(s.faces) or index == s.face_index:
+            return
+        if self._open_task is not None:
+            self._open_task.cancel()
+        self.undo_stack.push(C.ChooseFaceCommand(self, index))
+
     def open_project(self, path: str | Path) -> bool:
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
         path = Path(path)
@@ -228,7 +293,7 @@ class EditorController(QObject):
             return False
         self.undo_stack.clear()
         self.session.assign(loaded)
-        self.face_boxes = []
+        self.detect_level = None
         self.project_path = path
         self.projectPathChanged.emit(path)
         self.imageOpened.emit(self.session.image_path)
@@ -352,14 +417,16 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (built once, thread-safe)."""
-        from faceedit.render.texture import TextureLayout
+        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas, built once)."""
+        return self.texture_atlas().part("skin").layout
+
+    def texture_atlas(self):
+        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (built once, thread-safe)."""
+        from faceedit.render.atlas import atlas_for
 
         with self._layout_lock:
             if self._layout is None:
-                m = self.model
-                self._layout = TextureLayout.build(m.triangles[self._skin], m.uv_coords, m.triangle_uvs[self._skin],
-                                                   first_tile=0, tile_count=2, tile_size=self.TEXTURE_TILE)
+                self._layout = atlas_for(self.model, skin_tiles=2, skin_tile=self.TEXTURE_TILE)
             return self._layout
 
     def _ensure_texture(self) -> None:
@@ -381,14 +448,13 @@ class EditorController(QObject):
         skin = model.triangles[self._skin]
 
         def work(report, should_cancel):
-            from faceedit.render.texture import project_texture, vertex_colors
+            from faceedit.render.fill import filled_skin_and_interior
 
             report("Projecting the photo onto the mesh…", -1.0)
-            layout = self.texture_layout()
+            atlas = self.texture_atlas()
             v = model.vertices(fit.identity, fit.expression)
             occluders = np.concatenate([skin, interior])
-            tex = project_texture(photo, v, fit.pose, layout, occluders=occluders)
-            colors, _ = vertex_colors(photo, v, interior, fit.pose, occluders=occluders)
+            tex, colors = filled_skin_and_interior(photo, v, fit.pose, atlas, interior, occluders)
             return TextureResult(fit, tex, colors)
 
         def done(result):
@@ -573,4 +639,5 @@ class EditorController(QObject):
         return False
 
 
-__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "skin_triangles"]
+__all__ = ["EXPRESSION", "IMAGE_SUFFIXES", "METHOD", "EditorController", "interior_triangles", "matching_face_index",
+           "skin_triangles"]

@@ -1,16 +1,18 @@
 """The "Landmark check" panel (issue 11): which detector found the face and whether the
 landmarks are unreliable at the fitted pose (:func:`faceedit.fit.reliability.assess_landmarks`),
 shown as "landmarks unreliable at this pose: check the jaw line" with its reasons, instead of a
-confident wrong fit.  Registered through ``gui/panels.register_panel``; reads the controller's
-``last_detection`` (set when a detection lands) and the session's fit, changes nothing."""
+confident wrong fit.  Registered through ``gui/panels.register_panel``; reads the session's chosen face
+(``session.faces[session.face_index]``, its ``detector``) and fit, changes nothing."""
 
 from __future__ import annotations
 
+import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from faceedit.fit.reliability import assess_landmarks
 from faceedit.gui.panels import PanelSpec, register_panel
+from faceedit.landmarks.detect import detection_summary
 from faceedit.session import FIT, IMAGE
 
 
@@ -47,12 +49,12 @@ class FitCheckPanel(QWidget):
 
     def update_check(self) -> None:
         s = self.controller.session
-        det = getattr(self.controller, "last_detection", None)
         if s.fit is None:
             return
-        if det is not None and s.detected is not None and det.landmarks.shape == s.detected.shape \
-                and (det.landmarks == s.detected).all():
-            text = det.summary()
+        faces, k = getattr(s, "faces", ()), getattr(s, "face_index", None)
+        det = faces[k] if k is not None and 0 <= k < len(faces) else None
+        if det is not None and s.detected is not None and np.array_equal(det.landmarks, s.detected):
+            text = detection_summary(det)
             self.source.setText(text[:1].upper() + text[1:])
             self.check = assess_landmarks(s.fit, det.detector)
         else:  # pins, a landmark file, a project: the predictor-specific check does not apply

@@ -151,15 +151,18 @@ class Detection(Face):
         return detection_summary(self)
 
 
-def detection_summary(det: "Detection") -> str:
-    """``"found by the dlib HOG detector (upsample 0)"`` / ``"... CNN ... (fallback: HOG found no
-    face at upsample 0, 1)"`` / ``"predicted in the given box"``."""
-    levels = ", ".join(str(v) for v in det.upsample_tried)
+def detection_summary(det: "Face") -> str:
+    """``"face found by the dlib HOG detector (upsample 0)"`` / ``"... CNN ... (fallback: the HOG
+    detector found no face at upsample 0, 1)"`` / ``"landmarks predicted in the given box ..."``, for a
+    :class:`Detection` or a plain :class:`Face` (then without the levels and the time)."""
+    tried = getattr(det, "upsample_tried", ())
+    cnn_ms = getattr(det, "cnn_ms", None)
+    levels = ", ".join(str(v) for v in tried)
     if det.source == "box":
         return "landmarks predicted in the given box (no detected face overlaps it)"
     if det.detector == "cnn":
-        why = f" (fallback: the HOG detector found no face at upsample {levels})" if det.upsample_tried else ""
-        took = f", {det.cnn_ms:.0f} ms" if det.cnn_ms is not None else ""
+        why = f" (fallback: the HOG detector found no face at upsample {levels})" if tried else ""
+        took = f", {cnn_ms:.0f} ms" if cnn_ms is not None else ""
         return f"face found by the {DETECTOR_NAMES['cnn']}{why}{took}"
     return f"face found by the {DETECTOR_NAMES['hog']} (upsample {det.upsample})"
 

@@ -27,7 +27,8 @@ def test_turned_face_fits_in_the_editor_and_is_flagged(make_window, shared, qtbo
     assert win.open_path(shared_file(shared, "data", "aflw2000-subset", "image00251.jpg"))
     wait_settled(qtbot, win, timeout=120000)
     ctrl = win.controller
-    assert ctrl.last_detection.detector == "cnn" and ctrl.session.fit is not None
+    s = ctrl.session
+    assert s.faces[s.face_index].detector == "cnn" and s.fit is not None
     panel = win.findChild(QWidget, "fit-check")
     assert "CNN" in panel.source.text()
     assert panel.warning.text().startswith(WARNING)
