@@ -132,6 +132,7 @@ class InspectorWindow(QMainWindow):
             [(m, ins.METHOD_COLORS.get(m, (255, 0, 0))) for m in self.report.methods] + \
             [("hull", ins.HULL_COLOR), ("contacts", ins.CONTACT_COLOR)]
         self.legend = QLabel("  ".join(f"<span style='color:{_hex(c)}'>&#9679;</span> {n}" for n, c in legend))
+        self.legend.setStyleSheet("background: #2a2c30; color: #e8e8e8; padding: 3px")  # white shows too
         rv.addWidget(self.legend)
         self.image_label = QLabel("Select a face in the table")
         self.image_label.setObjectName("inspector-image")

@@ -126,3 +126,10 @@ def test_open_report_error_goes_to_the_dialogs(make_window, tmp_path):
     assert open_report(win, tmp_path) is None
     kind, title, text = win.dialogs.history[-1]
     assert kind == "error" and "no evaluation report there" in text
+
+
+def test_report_folder_is_recognised_for_faceedit_report_dir(report_dir, tmp_path):
+    from faceedit.gui.inspector import is_report
+
+    assert is_report(report_dir) and is_report(report_dir / "report.json")
+    assert not is_report(tmp_path) and not is_report(report_dir / "report.md")
