@@ -1,5 +1,5 @@
 """What several subcommands share: the IMAGE argument (a photo file, or ``demo``), ``--variants``,
-and reading a photo with its landmarks (given or detected)."""
+``--detector``, and reading a photo with its landmarks (given, detected or from five pins)."""
 
 from __future__ import annotations
 
@@ -35,21 +35,51 @@ def add_variants_option(parser) -> None:
     )
 
 
+def add_detector_option(parser) -> None:
+    """``--detector auto|hog|cnn``: which dlib face detector finds the face
+    (:func:`faceedit.landmarks.detect.detect_landmarks`)."""
+    parser.add_argument(
+        "--detector", choices=("auto", "hog", "cnn"), default="auto",
+        help="face detector: auto (default: the HOG detector, then dlib's CNN detector when HOG finds "
+             "no face; the CNN finds turned faces but takes ~1-4 s), hog (never the CNN), cnn (only the CNN)",
+    )
+
+
 def photo_and_landmarks(photo: Path, landmarks_file: Path | None, variants: int | None) -> tuple[np.ndarray, np.ndarray]:
     """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
     (checked against the photo: warnings on standard error, refused when no point lies on it) or
     detected (the main subject, ``variants`` predictions averaged)."""
+    rgb, landmarks, _, _ = photo_and_start(photo, landmarks_file, variants)
+    return rgb, landmarks
+
+
+def photo_and_start(photo: Path, landmarks_file: Path | None, variants: int | None, detector: str = "auto",
+                    pins: np.ndarray | None = None, model=None) -> tuple[np.ndarray, np.ndarray, str, str | None]:
+    """:func:`photo_and_landmarks` with the detector choice and the manual start: ``pins`` ``(5, 2)`` px
+    (``faceedit.fit.pins``; needs ``model``) -> ``(rgb, landmarks, source, detector)``: ``source`` says in
+    words where the landmarks come from, ``detector`` which detector found the face ("hog", "cnn",
+    None when not detected)."""
+    from faceedit.errors import FaceEditError
     from faceedit.io.images import load_image
     from faceedit.io.landmark_files import read_landmarks
     from faceedit.landmarks.detect import detect_faces, detect_landmarks
     from faceedit.landmarks.validate import check_landmarks
 
     rgb = load_image(photo).rgb
+    if pins is not None:
+        from faceedit.fit.pins import landmarks_from_pins
+
+        h, w = rgb.shape[:2]
+        outside = [k for k, (x, y) in enumerate(pins) if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5)]
+        if outside:
+            raise FaceEditError(f"--pins: pin {outside[0] + 1} lies outside the {w}x{h} photo {photo}")
+        return rgb, landmarks_from_pins(model, pins), "landmarks from five pins (the mean face posed to them)", None
     if landmarks_file is None:
-        return rgb, np.asarray(detect_landmarks(rgb, variants=variants).landmarks, np.float64)
+        det = detect_landmarks(rgb, variants=variants, detector=detector)
+        return rgb, np.asarray(det.landmarks, np.float64), det.summary(), det.detector
     landmarks = read_landmarks(landmarks_file)
     boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
     for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
                                    source=str(landmarks_file), photo=f"the photo {photo}"):
         print(f"faceedit: warning: {warning}", file=sys.stderr)
-    return rgb, landmarks
+    return rgb, landmarks, f"landmark file {landmarks_file}", None

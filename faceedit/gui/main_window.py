@@ -36,7 +36,10 @@ from PySide6.QtWidgets import (
 from faceedit import __version__
 from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
-from faceedit.gui.panels import PanelSpec, register_panel, registered_panels
+from faceedit.gui import fit_check as _fit_check  # noqa: F401  (registers the Landmark check panel)
+from faceedit.gui import inspector as _inspector  # noqa: F401  (registers File > Open Evaluation Report)
+from faceedit.gui import pins_tool as _pins_tool  # noqa: F401  (registers Edit > Place Five Pins)
+from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 import faceedit.gui.result_view  # noqa: E402,F401  (registers the frontal result dock and File > Export > Frontal Image)
 from faceedit.session import (
@@ -320,6 +323,8 @@ class MainWindow(QMainWindow):
         add(f, "embed", "Embed Photo in Project", None, checkable=True, checked=True)
         f.addSeparator()
         add(f, "import_landmarks", "Import &Landmarks (.pts)…", self.import_landmarks_dialog)
+        for spec in registered_actions("File"):  # feature modules (gui/panels.register_action)
+            add(f, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
         ex = f.addMenu("&Export")
         add(ex, "export_mesh", "&Mesh (OBJ, PLY, GLB)…", self.export_mesh_dialog, "Ctrl+E")
         add(ex, "export_landmarks", "&Landmarks (.pts)…", self.export_landmarks_dialog)
@@ -336,6 +341,8 @@ class MainWindow(QMainWindow):
         add(self.edit_menu, "reset_all", "Reset &All Landmarks", lambda: self.controller.reset_landmarks())
         self.edit_menu.addSeparator()
         add(self.edit_menu, "reset_expression", "Reset &Expression", lambda: self.controller.reset_weights())
+        for spec in registered_actions("Edit"):  # feature modules (gui/panels.register_action)
+            add(self.edit_menu, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
 
         self.view_menu = mb.addMenu("&View")
         self.overlay_menu = self.view_menu.addMenu("Photo &Overlays")
