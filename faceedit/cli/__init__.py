@@ -16,7 +16,7 @@ from faceedit import __version__
 from faceedit.errors import FaceEditError
 
 # subcommand modules, in the order `faceedit --help` lists them
-COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "eval_cmd", "editor_cmd")
+COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "eval_cmd", "identity_cmd", "editor_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -178,6 +178,18 @@ def report_markdown(summary: dict) -> str:
     return "\n".join(notes) + "\n\n" + tables_markdown(summary) + "\n"
 
 
+def grouped_bars(ax, groups: list[str], series: dict[str, list[float]]) -> None:
+    """Grouped bars on a matplotlib ``ax``: one group per label of ``groups`` (x ticks), one bar
+    per entry of ``series`` {legend name: a value per group} in each group; None/NaN draw as 0."""
+    width = 0.8 / max(len(series), 1)
+    x = np.arange(len(groups))
+    for i, (name, values) in enumerate(series.items()):
+        vals = [v if v is not None and math.isfinite(v) else 0.0 for v in values]
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, vals, width, label=name)
+    ax.set_xticks(x)
+    ax.set_xticklabels(groups)
+
+
 def plot_figure(summary: dict, path: Path, metric: str | None = None) -> None:
     """Error per yaw bin per row as grouped bars (like the paper's Figure 17) -> PNG at ``path``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -189,14 +201,8 @@ def plot_figure(summary: dict, path: Path, metric: str | None = None) -> None:
     fig = Figure(figsize=(8, 4.5), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    width = 0.8 / max(len(rows), 1)
-    x = np.arange(len(bins))
-    for i, name in enumerate(rows):
-        vals = [summary["rows"][name][metric]["bins"][b]["mean"] for b in bins]
-        vals = [v if v is not None and math.isfinite(v) else 0.0 for v in vals]
-        ax.bar(x + (i - (len(rows) - 1) / 2) * width, vals, width, label=name)
-    ax.set_xticks(x)
-    ax.set_xticklabels([f"{b}°\n(n={summary['bin_counts'][b]})" for b in bins])
+    grouped_bars(ax, [f"{b}°\n(n={summary['bin_counts'][b]})" for b in bins],
+                 {name: [summary["rows"][name][metric]["bins"][b]["mean"] for b in bins] for name in rows})
     ax.set_xlabel("|yaw|")
     ax.set_ylabel("normalised error (/ outer-eye distance)")
     ax.set_title(f"{summary['dataset_name']}: {metric} error per yaw bin")
