@@ -358,12 +358,13 @@ def frontal_box(rgb: np.ndarray) -> tuple[float, float, float, float]:
     raise NoFaceError(f"no face found in the {w}x{h} frontalized image (dlib HOG detector, upsample 0 and 1)")
 
 
-def frontalized(photo: np.ndarray, model, fit, neutral: bool, settings: IdentitySettings) -> np.ndarray:
-    """``faceedit.render.frontalize`` with the settings' size and background -> RGB ``(S, S, 3) uint8``."""
+def frontalized(photo: np.ndarray, model, fit, neutral: bool, settings: IdentitySettings) -> tuple[np.ndarray, list[str]]:
+    """``faceedit.render.frontalize`` (canonical placement) with the settings' size and background
+    -> (RGB ``(S, S, 3) uint8``, its warnings).  Raises FrontalizeError (e.g. |yaw| > 75)."""
     from faceedit.render.frontalize import frontalize
 
     res = frontalize(photo, model, fit, neutral=neutral, size=int(settings.size), background=settings.background)
-    return frontal_rgb(res.image, settings.fill)
+    return frontal_rgb(res.image, settings.fill), list(res.warnings)
 
 
 def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
@@ -438,9 +439,9 @@ def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
                 t0 = time.perf_counter()
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
-                    img = frontalized(photo, ctx.model, fit, c == "frontal_neutral", s)
+                    img, said = frontalized(photo, ctx.model, fit, c == "frontal_neutral", s)
                 times[f"frontalize_{c}"] = (time.perf_counter() - t0) * 1000.0
-                rec["warnings"].extend(f"{c}: {w.message}" for w in caught)
+                rec["warnings"].extend(f"{c}: {w}" for w in [*said, *(str(w.message) for w in caught)])
                 t0 = time.perf_counter()
                 fbox = frontal_box(img)
                 put(c, {"descriptor": face_descriptor(img, fbox, s.padding).tolist(), "source": "detector"})
