@@ -5,7 +5,7 @@
 
 Never tune on what is reported: lfw-dev's identities are split by ``zlib.crc32(name) % 2``.
 
-- ``tune`` (even half): every probe with |yaw| >= 25 and the first two probes below 25 of each
+- ``tune`` (even half): every probe with |yaw| >= 25 and the first probe below 25 of each
   even identity, run under each candidate setting of :data:`CANDIDATES` (frontal size, background);
   the chosen setting (lowest mean same-identity distance of the frontal variants over the probes at
   |yaw| >= 25, then highest rank-1) and the headline variant (frontal or frontal_neutral, the same
@@ -60,7 +60,7 @@ def lfw_rows(shared: Path, which: str, tuning_subset: bool) -> list[dict]:
         r["path"] = str(root / r["path"])
         if tuning_subset and r["role"] == "probe" and abs(float(r["yaw"])) < 25:
             below[r["identity"]] = below.get(r["identity"], 0) + 1
-            if below[r["identity"]] > 2:
+            if below[r["identity"]] > 1:
                 continue
         out.append(r)
     return out

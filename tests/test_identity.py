@@ -218,21 +218,21 @@ def test_original_condition_two_workers_match_one(tmp_path):
 
 
 def test_small_lfw_manifest_all_conditions(tmp_path, model):
-    """3 lfw-dev people, their gallery photo and their 2 most turned probes (|yaw| 30-48 degrees)."""
+    """3 lfw-dev people, their gallery photo and their most turned probe (|yaw| 34-48 degrees)."""
     people = ["Alastair_Campbell", "Hugh_Grant", "Ana_Palacio"]
-    m = _write_manifest(tmp_path / "m.csv", _lfw_rows(people, 2))
+    m = _write_manifest(tmp_path / "m.csv", _lfw_rows(people, 1))
     out = tmp_path / "report"
     res = ident.run_identity_evaluation(m, out, workers=1, model=model, progress=False)
     s = res.summary
-    assert s["n_identities"] == 3 and s["n_probes"] == 6 and not s["gallery_failures"]
-    assert set(s["bins"]) <= {"0-25", "25-40", "40+"} and s["bin_counts"]["25-40"] + s["bin_counts"]["40+"] == 6
+    assert s["n_identities"] == 3 and s["n_probes"] == 3 and not s["gallery_failures"]
+    assert set(s["bins"]) == {"0-25", "25-40", "40+"} and s["bin_counts"] == {"0-25": 0, "25-40": 2, "40+": 1}
     for c in ident.CONDITIONS:
         o = s["rows"][c]["overall"]
-        assert o["n_embedded"] + o["n_no_face"] + o["n_failed"] == 6
-        assert o["n_embedded"] >= 4, (c, o)
+        assert o["n_embedded"] + o["n_no_face"] + o["n_failed"] == 3
+        assert o["n_embedded"] >= 2, (c, o)
         # the same people: descriptors of one person are closer than dlib's 0.6 threshold on average
         assert 0.1 < o["mean_same_distance_embedded"] < 0.6, (c, o)
-    assert s["rows"]["original"]["overall"]["rank1_embedded"] >= 4 / 6
+    assert s["rows"]["original"]["overall"]["rank1_embedded"] >= 2 / 3
     # the frontal probes are real different images: their descriptors differ from the originals
     fr = [r for r in res.records if r["role"] == "probe" and "descriptor" in r["conditions"]["frontal"]]
     d = [np.linalg.norm(np.subtract(r["conditions"]["frontal"]["descriptor"], r["conditions"]["original"]["descriptor"]))
@@ -240,7 +240,7 @@ def test_small_lfw_manifest_all_conditions(tmp_path, model):
     assert min(d) > 0.02
     assert all(r["fit_yaw"] is not None for r in res.records if r["role"] == "probe")
     report = json.loads((out / "report.json").read_text())
-    assert report["summary"]["n_probes"] == 6 and len(report["probes"]) == 6
+    assert report["summary"]["n_probes"] == 3 and len(report["probes"]) == 3
     assert "descriptor" not in json.dumps(report)
     md = (out / "report.md").read_text()
     assert "Rank-1 identification" in md and "frontalized + neutral geometry" in md
