@@ -396,7 +396,7 @@ def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
         if c not in todo:
             conds[c] = {**embed_cache[keys[c]], "cached": True}
     fit_cache = cache.setdefault("fit", {})
-    fit_key = f"{s.method}|model={ctx.model_fp}"
+    fit_key = f"{s.method}|model={ctx.model_fp}|code={ctx.code_fp}"
     if fit_cache.get(fit_key, {}).get("yaw") is not None:
         rec["fit_yaw"] = fit_cache[fit_key]["yaw"]
     if not todo:
@@ -448,6 +448,8 @@ def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
                 times[f"embed_{c}"] = (time.perf_counter() - t0) * 1000.0
             except (FaceEditError, ValueError) as exc:
                 put(c, _error(exc))
+            except Exception as exc:  # a bug in a step: reported per image (not cached), the run goes on
+                conds[c] = {**_error(exc), "cached": False, "unexpected": True}
         return rec
     finally:
         if dirty:
@@ -531,7 +533,8 @@ def score_records(records: list[dict], conditions=CONDITIONS) -> list[dict]:
         for i, r in enumerate(probes):
             cell = r["conditions"].get(c, {"error": "not run", "kind": "failed"})
             if "descriptor" not in cell:
-                rows[i]["conditions"][c] = {"error": cell.get("error", "?"), "kind": cell.get("kind", "failed")}
+                rows[i]["conditions"][c] = {"error": cell.get("error", "?"), "kind": cell.get("kind", "failed"),
+                                            **({"unexpected": True} if cell.get("unexpected") else {})}
         if not idx or not gallery:
             for i in idx:
                 rows[i]["conditions"][c] = {"error": "no gallery photo could be embedded", "kind": "failed"}
@@ -597,6 +600,7 @@ def summarise(rows: list[dict], conditions=CONDITIONS) -> dict:
         "n_probes": len(rows),
         "n_common": len(common),
         "n_probes_without_gallery": sum(1 for r in rows if not r["has_gallery"]),
+        "n_unexpected_errors": sum(1 for r in rows for v in r["conditions"].values() if v.get("unexpected")),
         "rows": out_rows,
     }
 

@@ -94,9 +94,11 @@ def report_markdown(summary: dict, rows: list[dict]) -> str:
         f"- run: {summary['workers']} worker process(es), {summary['wall_s']:.0f} s wall, "
         f"{summary['n_cached']} embeddings from the cache; median ms per stage: "
         + ", ".join(f"{k} {v:.0f}" for k, v in summary["median_ms"].items()),
-        "",
-        tables_markdown(summary),
     ]
+    if summary.get("n_unexpected_errors"):
+        lines.append(f"- **{summary['n_unexpected_errors']} unexpected error(s)** (a bug in a step, not bad input): "
+                     "see the failures below")
+    lines += ["", tables_markdown(summary)]
     lost = [(r["path"], c, v["kind"], v["error"]) for r in rows for c, v in r["conditions"].items() if "error" in v]
     if lost or summary["gallery_failures"]:
         lines += ["", "### Failures (first 30)", ""]
