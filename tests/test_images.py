@@ -355,7 +355,8 @@ def test_save_replaces_atomically_and_keeps_the_old_file_on_failure(tmp_path, mo
     [
         ("out.xyz", np.zeros((50, 50, 3), np.uint8)),
         ("out.png", np.zeros((50, 50, 3), np.float32)),
-        ("out.png", np.zeros((50, 50, 4), np.uint8)),
+        ("out.jpg", np.zeros((50, 50, 4), np.uint8)),  # RGBA needs a format with alpha
+        ("out.png", np.zeros((50, 50, 5), np.uint8)),
     ],
 )
 def test_save_refuses_bad_input(tmp_path, name, array):
@@ -395,3 +396,12 @@ def test_16bit_pgm(tmp_path):
     assert cv2.imwrite(str(path), _to16(grey))
     img = load_image(path)
     np.testing.assert_array_equal(img.rgb[:, :, 1], grey)
+
+
+def test_save_rgba_png_keeps_alpha(tmp_path):
+    rgba = np.zeros((40, 50, 4), np.uint8)
+    rgba[10:20, 5:30] = (200, 100, 50, 255)
+    path = save_image(tmp_path / "a.png", rgba)
+    with Image.open(path) as im:
+        assert im.mode == "RGBA"
+        np.testing.assert_array_equal(np.asarray(im), rgba)
