@@ -31,8 +31,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# the settings tuned on the even half: (frontal size px, background)
-CANDIDATES = ((512, "none"), (512, "photo"), (256, "none"))
+# the settings tuned on the even half: (frontal size px, background); the size stays at the
+# product default (512): each candidate costs ~10 min of the shared 2 cores
+CANDIDATES = ((512, "none"), (512, "photo"))
 YALE_EXPRESSIONS = ("happy", "sad", "sleepy", "surprised", "wink")
 
 

@@ -358,13 +358,17 @@ def frontal_box(rgb: np.ndarray) -> tuple[float, float, float, float]:
     raise NoFaceError(f"no face found in the {w}x{h} frontalized image (dlib HOG detector, upsample 0 and 1)")
 
 
-def frontalized(photo: np.ndarray, model, fit, neutral: bool, settings: IdentitySettings) -> tuple[np.ndarray, list[str]]:
+def frontalized(photo: np.ndarray, model, fit, neutral: bool, settings: IdentitySettings,
+                texture=None) -> tuple[np.ndarray, list[str], object]:
     """``faceedit.render.frontalize`` (canonical placement) with the settings' size and background
-    -> (RGB ``(S, S, 3) uint8``, its warnings).  Raises FrontalizeError (e.g. |yaw| > 75)."""
+    -> (RGB ``(S, S, 3) uint8``, its warnings, the filled texture).  ``texture``: the one an earlier
+    call returned for the same photo and fit (only the render is redone).  Raises FrontalizeError
+    (e.g. |yaw| > 75)."""
     from faceedit.render.frontalize import frontalize
 
-    res = frontalize(photo, model, fit, neutral=neutral, size=int(settings.size), background=settings.background)
-    return frontal_rgb(res.image, settings.fill), list(res.warnings)
+    res = frontalize(photo, model, fit, neutral=neutral, size=int(settings.size), background=settings.background,
+                     texture=texture)
+    return frontal_rgb(res.image, settings.fill), list(res.warnings), res.texture
 
 
 def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
@@ -434,12 +438,13 @@ def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
                 put(c, fit)
             return rec
         rec["fit_yaw"] = float(fit.pose.yaw)
+        texture = None  # the photo's filled texture, shared by the frontal conditions
         for c in frontal:
             try:
                 t0 = time.perf_counter()
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
-                    img, said = frontalized(photo, ctx.model, fit, c == "frontal_neutral", s)
+                    img, said, texture = frontalized(photo, ctx.model, fit, c == "frontal_neutral", s, texture)
                 times[f"frontalize_{c}"] = (time.perf_counter() - t0) * 1000.0
                 rec["warnings"].extend(f"{c}: {w}" for w in [*said, *(str(w.message) for w in caught)])
                 t0 = time.perf_counter()
