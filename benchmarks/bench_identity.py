@@ -67,27 +67,26 @@ def lfw_rows(shared: Path, which: str, tuning_subset: bool) -> list[dict]:
     return out
 
 
+def paired_rows(root: Path, gallery_glob: str, identity_of, probe_paths) -> list[dict]:
+    """Manifest rows of a folder: each file matching ``gallery_glob`` is a gallery photo of
+    ``identity_of(path)``; ``probe_paths(identity)`` that exist are its probes (no yaw: the fit's)."""
+    rows = []
+    for g in sorted(root.glob(gallery_glob)):
+        ident = identity_of(g)
+        rows.append({"identity": ident, "path": str(g), "role": "gallery", "yaw": ""})
+        rows += [{"identity": ident, "path": str(p), "role": "probe", "yaw": ""} for p in probe_paths(ident) if p.exists()]
+    return rows
+
+
 def london_rows(shared: Path) -> list[dict]:
     root = shared / "data" / "london-set"
-    rows = []
-    for neutral in sorted(root.glob("*_neutral.jpg")):
-        num = neutral.name.split("_")[0]
-        smile = root / f"{num}_smiling.jpg"
-        if smile.exists():
-            rows += [{"identity": num, "path": str(neutral), "role": "gallery", "yaw": ""},
-                     {"identity": num, "path": str(smile), "role": "probe", "yaw": ""}]
-    return rows
+    return paired_rows(root, "*_neutral.jpg", lambda p: p.name.split("_")[0], lambda i: [root / f"{i}_smiling.jpg"])
 
 
 def yale_rows(shared: Path) -> list[dict]:
     root = shared / "data" / "yale"
-    rows = []
-    for normal in sorted(root.glob("subject*.normal.png")):
-        subj = normal.name.split(".")[0]
-        rows.append({"identity": subj, "path": str(normal), "role": "gallery", "yaw": ""})
-        rows += [{"identity": subj, "path": str(root / f"{subj}.{e}.png"), "role": "probe", "yaw": ""}
-                 for e in YALE_EXPRESSIONS if (root / f"{subj}.{e}.png").exists()]
-    return rows
+    return paired_rows(root, "subject*.normal.png", lambda p: p.name.split(".")[0],
+                       lambda i: [root / f"{i}.{e}.png" for e in YALE_EXPRESSIONS])
 
 
 def run(name: str, manifest: Path, out: Path, settings, workers: int):
@@ -126,6 +125,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/faceedit-bench-identity"))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    args.shared = args.shared.expanduser().resolve()  # the manifests in OUT hold absolute paths
     out = args.out
     tuned_file = out / "tuned.json"
     if "tune" in args.stages:
