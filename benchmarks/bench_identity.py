@@ -10,7 +10,9 @@ Never tune on what is reported: lfw-dev's identities are split by ``zlib.crc32(n
   the chosen setting (lowest mean same-identity distance of the frontal variants over the probes at
   |yaw| >= 25, then highest rank-1) and the headline variant (frontal or frontal_neutral, the same
   criterion) are written to ``OUT/tuned.json``.
-- ``report`` (odd half, every probe): the tuned setting (or the defaults when ``tuned.json`` is absent).
+  Then the chosen setting once more with the gallery frontalized alike (``frontal_gallery``).
+- ``report`` (odd half, every probe): the tuned setting (or the defaults when ``tuned.json`` is
+  absent), with the gallery as it is (the paper's protocol, the target) and frontalized alike.
 - ``london``: london-set, gallery ``NNN_neutral.jpg``, probe ``NNN_smiling.jpg`` (no yaw: the fit's).
 - ``yale``: yale, gallery ``subjectNN.normal.png``, probes the expressions happy, sad, sleepy,
   surprised, wink.
@@ -27,6 +29,7 @@ import json
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,12 +138,20 @@ def main(argv=None) -> int:
             res = run(f"tune-even-{size}-{bg}", m, out, IdentitySettings(size=size, background=bg), args.workers)
             for variant in ("frontal", "frontal_neutral"):
                 scores.append((turned_score(res.summary, variant), size, bg, variant))
+        best = min(scores, key=lambda t: t[0])
+        # then: the same frontal setting against a gallery frontalized alike (the paper keeps the gallery as it is)
+        size, bg = best[1], best[2]
+        res = run(f"tune-even-{size}-{bg}-frontal-gallery", m, out,
+                  IdentitySettings(size=size, background=bg, frontal_gallery=True), args.workers)
+        for variant in ("frontal", "frontal_neutral"):
+            scores.append((turned_score(res.summary, variant), size, bg, variant + "+frontal_gallery"))
         print("\n### tuning (even half, |yaw| >= 25): mean same-identity distance, rank-1\n")
         for (dist, neg_rank1), size, bg, variant in scores:
             print(f"- size {size}, background {bg}, {variant}: distance {dist:.4f}, rank-1 {-neg_rank1:.3f}")
-        best = min(scores, key=lambda t: t[0])
-        choice = {"size": best[1], "background": best[2], "headline": best[3],
-                  "criterion": "lowest mean same-identity distance at |yaw| >= 25 on the even half, then rank-1"}
+        headline = min(scores, key=lambda t: t[0])
+        choice = {"size": size, "background": bg, "headline": headline[3],
+                  "criterion": "lowest mean same-identity distance at |yaw| >= 25 on the even half, then rank-1 "
+                               "(size and background among the gallery-as-is runs)"}
         out.mkdir(parents=True, exist_ok=True)
         tuned_file.write_text(json.dumps(choice, indent=1))
         print(f"\nchosen: {choice}")
@@ -149,6 +160,7 @@ def main(argv=None) -> int:
     if "report" in args.stages:
         m = write_manifest(out / "lfw-odd.csv", lfw_rows(args.shared, "odd", False))
         run("lfw-odd", m, out, settings, args.workers)
+        run("lfw-odd-frontal-gallery", m, out, replace(settings, frontal_gallery=True), args.workers)
         print(f"\nheadline variant (chosen on the even half): {tuned.get('headline', 'frontal (default)')}")
     if "london" in args.stages:
         run("london-set", write_manifest(out / "london.csv", london_rows(args.shared)), out, settings, args.workers)

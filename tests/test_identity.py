@@ -88,7 +88,22 @@ def test_a_probe_whose_gallery_photo_has_no_face_is_not_scored():
     rows = ident.score_records(records, ("original",))
     s = ident.summarise(rows, ("original",))
     assert s["n_probes_without_gallery"] == 1 and s["n_common"] == 0
-    assert rows[0]["conditions"]["original"]["rank1"] is False  # nearest is B
+    assert rows[0]["conditions"]["original"] == {"error": "the gallery photo of A has no original embedding",
+                                                 "kind": "failed"}
+
+
+def test_frontal_gallery_matches_frontal_probes_with_frontalized_gallery_photos():
+    conds = ("original", "frontal")
+    records = [_rec("A", "gallery", (0, 0), frontal=(5, 5)), _rec("B", "gallery", (10, 0), frontal="no_face"),
+               _rec("A", "probe", (1, 0), yaw=0, frontal=(5, 6)), _rec("B", "probe", (9, 0), yaw=0, frontal=(9, 9))]
+    as_is = ident.score_records(records, conds)
+    assert as_is[0]["conditions"]["frontal"]["same_distance"] == pytest.approx(np.hypot(5, 6))
+    matched = ident.score_records(records, conds, frontal_gallery=True)
+    assert matched[0]["conditions"]["frontal"]["same_distance"] == pytest.approx(1.0)
+    assert matched[0]["conditions"]["original"]["same_distance"] == pytest.approx(1.0)
+    assert matched[1]["conditions"]["frontal"]["kind"] == "failed"  # B's gallery photo has no frontal embedding
+    s = ident.summarise(matched, conds)
+    assert s["n_common"] == 1 and s["rows"]["frontal"]["overall"]["n_failed"] == 1
 
 
 # --------------------------------------------------------------------------- manifest

@@ -1,5 +1,5 @@
 """``faceedit eval-identity MANIFEST --out DIR [--limit N] [--workers N] [--size N] [--background none|photo]
-[--padding P] [--conditions ...] [--cache DIR | --no-cache]``: recognition before and after frontalization."""
+[--padding P] [--conditions ...] [--frontal-gallery] [--cache DIR | --no-cache]``: recognition before and after frontalization."""
 
 from __future__ import annotations
 
@@ -39,6 +39,9 @@ def register(subparsers) -> None:
                         help=f"face chip margin, fraction of the face size (default {_DEFAULTS.padding:g})")
     parser.add_argument("--conditions", nargs="+", choices=CONDITIONS, default=list(CONDITIONS), metavar="C",
                         help="conditions to run: " + " ".join(CONDITIONS) + " (default: all; original is required)")
+    parser.add_argument("--frontal-gallery", action="store_true",
+                        help="also frontalize the gallery photos and match frontal probes against them "
+                             "(default: the gallery as it is, the paper's protocol)")
     parser.add_argument("--cache", type=Path, metavar="DIR",
                         help="cache of per-image detections, fits and embeddings (default: DIR/cache)")
     parser.add_argument("--no-cache", action="store_true", help="compute everything, keep nothing")
@@ -52,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from faceedit.evaluation.identity_report import tables_markdown
 
     settings = IdentitySettings(size=args.size, background=args.background, padding=args.padding,
-                                conditions=tuple(args.conditions))
+                                conditions=tuple(args.conditions), frontal_gallery=args.frontal_gallery)
     cache = None if args.no_cache else (args.cache if args.cache is not None else "default")
     outcome = run_identity_evaluation(args.manifest, args.out, settings=settings, limit=args.limit,
                                       workers=args.workers, model_path=args.model, cache_dir=cache,

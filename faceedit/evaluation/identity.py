@@ -90,7 +90,9 @@ class IdentitySettings:
     ``size`` frontal image side (px); ``background`` of the frontal image: ``none`` (RGBA; the
     face is composited on ``fill`` grey 0-255) or ``photo``; ``padding`` chip margin (fraction of
     the face size, for every condition); ``conditions`` a subset of :data:`CONDITIONS`;
-    ``method`` the fit method.
+    ``method`` the fit method; ``frontal_gallery``: also frontalize the gallery photos and match
+    each frontal condition against the gallery frontalized alike (the paper's protocol keeps the
+    gallery as it is, the default).
     """
 
     size: int = 512
@@ -99,6 +101,7 @@ class IdentitySettings:
     padding: float = CHIP_PADDING
     conditions: tuple[str, ...] = CONDITIONS
     method: str = "adaptive"
+    frontal_gallery: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "conditions", tuple(self.conditions))
@@ -382,7 +385,7 @@ def process_entry(entry: ManifestEntry, ctx: Context) -> dict:
     s = ctx.settings
     rec: dict = {"identity": entry.identity, "path": str(entry.path), "role": entry.role,
                  "manifest_yaw": entry.yaw, "fit_yaw": None, "times_ms": {}, "warnings": [], "conditions": {}}
-    wanted = ("original",) if entry.role == "gallery" else s.conditions
+    wanted = ("original",) if entry.role == "gallery" and not s.frontal_gallery else s.conditions
     conds = rec["conditions"]
     times = rec["times_ms"]
     try:
@@ -518,13 +521,22 @@ def _bin_of(rec: dict) -> str:
     return yaw_bin_label(yaw if yaw is not None else rec.get("fit_yaw"))
 
 
-def score_records(records: list[dict], conditions=CONDITIONS) -> list[dict]:
-    """Score every probe record against the gallery records (their ``original`` descriptors) ->
-    one row per probe: ``identity, path, bin, yaw, yaw_source, has_gallery`` and per condition
-    ``{"rank1", "same_distance", "nearest", "nearest_distance"}`` or ``{"error", "kind"}``."""
-    gallery = [r for r in records if r["role"] == "gallery" and "descriptor" in r["conditions"].get("original", {})]
-    g_ids = [r["identity"] for r in gallery]
-    g_desc = np.array([r["conditions"]["original"]["descriptor"] for r in gallery], np.float64)
+def _gallery(records: list[dict], condition: str) -> tuple[list[str], np.ndarray]:
+    """(identities, descriptors (G, D)) of the gallery records embedded under ``condition``."""
+    g = [r for r in records if r["role"] == "gallery" and "descriptor" in r["conditions"].get(condition, {})]
+    return [r["identity"] for r in g], np.array([r["conditions"][condition]["descriptor"] for r in g], np.float64)
+
+
+def score_records(records: list[dict], conditions=CONDITIONS, frontal_gallery: bool = False) -> list[dict]:
+    """Score every probe record against the gallery records -> one row per probe: ``identity,
+    path, bin, yaw, yaw_source, has_gallery`` and per condition ``{"rank1", "same_distance",
+    "nearest", "nearest_distance"}`` or ``{"error", "kind"}``.
+
+    The gallery is the gallery photos as they are (``original``); with ``frontal_gallery`` a
+    frontal condition is matched against the gallery photos frontalized the same way (a probe
+    whose own gallery photo has no such embedding then fails for that condition).
+    """
+    g_ids, g_desc = _gallery(records, "original")
     probes = [r for r in records if r["role"] == "probe"]
     rows = []
     for r in probes:
@@ -534,18 +546,22 @@ def score_records(records: list[dict], conditions=CONDITIONS) -> list[dict]:
                      "yaw_source": "manifest" if yaw is not None else ("fit" if r.get("fit_yaw") is not None else None),
                      "has_gallery": r["identity"] in set(g_ids), "conditions": {}})
     for c in conditions:
+        ids, desc = _gallery(records, c) if frontal_gallery and c != "original" else (g_ids, g_desc)
         idx = [i for i, r in enumerate(probes) if "descriptor" in r["conditions"].get(c, {})]
         for i, r in enumerate(probes):
             cell = r["conditions"].get(c, {"error": "not run", "kind": "failed"})
             if "descriptor" not in cell:
                 rows[i]["conditions"][c] = {"error": cell.get("error", "?"), "kind": cell.get("kind", "failed"),
                                             **({"unexpected": True} if cell.get("unexpected") else {})}
-        if not idx or not gallery:
-            for i in idx:
-                rows[i]["conditions"][c] = {"error": "no gallery photo could be embedded", "kind": "failed"}
+        lost = [i for i in idx if probes[i]["identity"] not in set(ids)]
+        for i in lost:
+            rows[i]["conditions"][c] = {"error": f"the gallery photo of {probes[i]['identity']} has no {c} embedding",
+                                        "kind": "failed"}
+        idx = [i for i in idx if i not in set(lost)]
+        if not idx:
             continue
         res = identify([probes[i]["conditions"][c]["descriptor"] for i in idx], [probes[i]["identity"] for i in idx],
-                       g_desc, g_ids)
+                       desc, ids)
         for j, i in enumerate(idx):
             rows[i]["conditions"][c] = {"rank1": bool(res["rank1"][j]), "same_distance": float(res["same_distance"][j]),
                                         "nearest": str(res["nearest"][j]),
@@ -714,7 +730,7 @@ def run_identity_evaluation(manifest: str | Path, out_dir: str | Path | None, *,
                 bar.update(1)
     bar.close()
     wall = time.perf_counter() - t0
-    rows = score_records(records, settings.conditions)
+    rows = score_records(records, settings.conditions, settings.frontal_gallery)
     summary = summarise(rows, settings.conditions)
     summary.update({
         "manifest": str(Path(manifest).expanduser()),

@@ -90,6 +90,8 @@ def report_markdown(summary: dict, rows: list[dict]) -> str:
         f"- frontalization: {s['size']} px, background `{s['background']}`"
         + (f" composited on grey {s['fill']}" if s["background"] == "none" else "")
         + f", fit method `{s['method']}`; the frontal image is searched by the same HOG detector",
+        "- gallery: " + ("the gallery photos frontalized alike for each frontal condition (`--frontal-gallery`)"
+                         if s.get("frontal_gallery") else "the gallery photos as they are (the paper's protocol)"),
         "- |yaw| bins: the manifest's yaw, else the fit's",
         f"- run: {summary['workers']} worker process(es), {summary['wall_s']:.0f} s wall, "
         f"{summary['n_cached']} embeddings from the cache; median ms per stage: "
