@@ -13,6 +13,7 @@ frontalization shows whether the fit, the visibility or the fill went wrong.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +74,7 @@ class ResultView(QWidget):
     resultChanged = Signal(object)
 
     SIZE = 512
+    RESTART_S = 0.15  # a newer request cancels a computation younger than this (else it waits for it)
 
     def __init__(self, window) -> None:
         super().__init__()
@@ -86,6 +88,7 @@ class ResultView(QWidget):
         self._task: Task | None = None
         self._pending = False
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
+        self._started = 0.0
         lay = QVBoxLayout(self)
         opts = QHBoxLayout()
         self.neutral_box = QCheckBox("Neutral geometry")
@@ -141,6 +144,9 @@ class ResultView(QWidget):
 
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
+            if self._task is not None:
+                self._task.cancel()  # its result is for the old photo
+            self._pending = False
             self._texture = None
             self.result = None
             self.image_label.setPixmap(QPixmap())
@@ -149,14 +155,16 @@ class ResultView(QWidget):
             self.request()
 
     def request(self) -> None:
-        """Compute the frontal image for the current fit and sliders (off the UI thread; a
-        running computation is cancelled and restarted with the newest inputs)."""
+        """Compute the frontal image for the current fit and sliders off the UI thread.  While one
+        runs, newer requests collapse into one that starts with the newest inputs when it ends
+        (so during a landmark drag the view keeps showing results instead of cancelling each)."""
         s = self.session
         if s.fit is None or s.image is None:
             return
         if self._task is not None:
             self._pending = True
-            self._task.cancel()
+            if time.perf_counter() - self._started < self.RESTART_S:
+                self._task.cancel()  # it has barely begun: restart with the newest inputs now
             return
         self._start()
 
@@ -178,15 +186,16 @@ class ResultView(QWidget):
         def done(out):
             self._task = None
             fit_used, r = out
-            self._texture = (fit_used, r.texture)
-            if self._pending:
-                self._pending = False
-                self._start()
+            if self.session.image is not photo:
                 return
+            self._texture = (fit_used, r.texture)
             self.result = r
             self.error = None
             self._show()
             self.resultChanged.emit(r)
+            if self._pending:
+                self._pending = False
+                self._start()
 
         def failed(exc):
             self._task = None
@@ -194,7 +203,7 @@ class ResultView(QWidget):
                 self._pending = False
                 self._start()
                 return
-            if isinstance(exc, Cancelled):
+            if isinstance(exc, Cancelled) or self.session.image is not photo:
                 return
             self.result = None
             self.error = str(exc) if isinstance(exc, FaceEditError) else f"frontalization failed: {exc}"
@@ -203,6 +212,7 @@ class ResultView(QWidget):
             self.info.setText("")
             self.resultChanged.emit(None)
 
+        self._started = time.perf_counter()
         self._task = self.controller.runner.start(Task(work, "frontalize"), done, failed)
 
     @property

@@ -25,7 +25,7 @@ WARN_YAW = 60.0       # beyond this: a warning in FrontalResult.warnings
 EYE_Y = 0.42          # canonical eye line, fraction of the output height
 EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
 BACKGROUNDS = ("none", "photo")
-SKIN_TILE = 512       # texture px of the face's UV tile (a 512 px output shows the face ~1 texel/px)
+SKIN_TILE = 384       # default texture px of the face's UV tile (see skin_tile_for)
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
 LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
@@ -77,35 +77,55 @@ class FrontalResult:
 class FrontalParts:
     """Per-model data of the frontalization (built once): the atlas, which atlas triangles are
     drawn frontal (``draw`` (F,) bool: face, eyes, mouth; the head/neck is only an occluder),
-    the face ``outline`` (K,) vertex ids that anchor the background mesh."""
+    the face ``outline`` (K,) vertex ids that anchor the background mesh, the ``occluders``
+    (F',3) of the photo's z-buffer (skin and eyes: the mouth interior hides no skin), the
+    ``eyes`` and ``mouth`` rows of the atlas triangles."""
 
     atlas: object
     draw: np.ndarray
     outline: np.ndarray
+    occluders: np.ndarray | None = None
+    eyes: slice | None = None
+    mouth: slice | None = None
 
 
-_PARTS: dict[int, tuple[weakref.ref, FrontalParts]] = {}
+_PARTS: dict[tuple[int, int], tuple[weakref.ref, FrontalParts]] = {}
 _LOCK = threading.Lock()
 
 
-def frontal_parts(model) -> FrontalParts:
-    """The model's :class:`FrontalParts` (cached per model object; ~0.5 s the first time)."""
+def skin_tile_for(face_px: float) -> int:
+    """The face tile's texture size for a face drawn ``face_px`` wide: about one texel per output
+    pixel across the face (measured: 384 for a 512 px canonical output is 40 dB from 512 and ~20%
+    faster), a multiple of 64 in 256..1024."""
+    return int(np.clip(64 * round(1.15 * float(face_px) / 64), 256, 1024))
+
+
+def canonical_face_px(size: int) -> float:
+    """Width of the face (ear to ear ~2.6 eye distances) in a canonical output of ``size`` px."""
+    return 2.6 * EYE_DISTANCE * size
+
+
+def frontal_parts(model, skin_tile: int = SKIN_TILE) -> FrontalParts:
+    """The model's :class:`FrontalParts` for a face tile of ``skin_tile`` px (cached per model
+    object and tile size; ~0.5 s the first time)."""
     from faceedit.render.atlas import atlas_for
     from faceedit.render.background import outline_loop
 
+    key = (id(model), int(skin_tile))
     with _LOCK:
-        hit = _PARTS.get(id(model))
+        hit = _PARTS.get(key)
         if hit is not None and hit[0]() is model:
             return hit[1]
-    atlas = atlas_for(model, skin_tiles=1, skin_tile=SKIN_TILE)
+    atlas = atlas_for(model, skin_tiles=1, skin_tile=int(skin_tile))
     face = model.vertex_masks["face"]
     skin = atlas.part_slice("skin")
     draw = np.ones(atlas.triangles.shape[0], bool)
     draw[skin] = face[atlas.triangles[skin]].all(1)
     outline = outline_loop(atlas.triangles[skin][draw[skin]])
-    parts = FrontalParts(atlas=atlas, draw=draw, outline=outline)
+    occ = np.concatenate([atlas.triangles[skin], atlas.triangles[atlas.part_slice("eyes")]])
+    parts = FrontalParts(atlas=atlas, draw=draw, outline=outline, occluders=occ,
+                         eyes=atlas.part_slice("eyes"), mouth=atlas.part_slice("mouth"))
     with _LOCK:
-        key = id(model)
         _PARTS[key] = (weakref.ref(model, lambda _r, key=key: _PARTS.pop(key, None)), parts)
     return parts
 
@@ -165,6 +185,28 @@ def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool):
     return Pose(scale=scale, rotation=np.eye(3), translation=translation)
 
 
+def hidden_interior(parts: FrontalParts, xy: np.ndarray, landmark_vertices: np.ndarray, margin: float = 0.25) -> np.ndarray:
+    """(F,) bool: eyeball and mouth-interior triangles that cannot show in a render whose points
+    are ``xy`` (N,2) px: outside the eye openings' / inner lips' bounding boxes (iBUG 36-47 /
+    60-67 of the projected ``landmark_vertices`` (68,)), grown by ``margin`` of their size.
+    (Only the part seen through the eyelids and lips is drawn: a large saving, the interior has
+    more triangles than the face.)"""
+    f = parts.atlas.triangles.shape[0]
+    out = np.zeros(f, bool)
+    lm = xy[landmark_vertices]
+    for sl, groups in ((parts.eyes, (slice(36, 42), slice(42, 48))), (parts.mouth, (slice(60, 68),))):
+        if sl is None:
+            continue
+        c = xy[parts.atlas.triangles[sl]].mean(1)
+        inside = np.zeros(c.shape[0], bool)
+        for g in groups:
+            lo, hi = lm[g].min(0), lm[g].max(0)
+            pad = margin * (hi - lo) + 2.0
+            inside |= np.all((c >= lo - pad) & (c <= hi + pad), axis=1)
+        out[sl] = ~inside
+    return out
+
+
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
               feather_px: float = FEATHER_PX) -> np.ndarray:
     """The rendered ``face`` (H,W,3) uint8 over ``background`` (H,W,3) uint8 -> RGB, the
@@ -215,14 +257,15 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
 
     photo = np.asarray(photo)
     warnings = check_inputs(photo, model, fit, size, background)
-    parts = frontal_parts(model)
+    face_px = canonical_face_px(size) if canonical else 16.0 * float(fit.pose.scale)
+    parts = frontal_parts(model, skin_tile_for(face_px))
     atlas = parts.atlas
     v_fit = model.vertices(fit.identity, fit.expression)  # the geometry the photo shows
     step("prepare")
     if texture is not None and texture.layout is atlas:
         filled = texture
     else:
-        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas)
+        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
         step("texture")
         filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
         step("fill")
@@ -236,7 +279,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     shape = (size, size) if canonical else photo.shape[:2]
     xy, z = camera_points(v_out, pose)
     fn = face_normals(v_out, atlas.triangles)
-    cull = ~parts.draw | (fn[:, 2] <= 0)
+    cull = ~parts.draw | (fn[:, 2] <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, shape, cull=cull)
     step("render")
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
@@ -269,4 +312,4 @@ def _unfilled(tex):
 
 
 __all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "FrontalResult", "composite", "frontal_pose",
-           "frontalize", "frontal_parts", "check_inputs"]
+           "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]

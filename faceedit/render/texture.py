@@ -310,8 +310,9 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     A texel is visible when its triangle faces the camera, it lies inside the photo and no
     occluder is nearer than ``tol_cm`` (z-buffer of the occluders that face the camera, drawn by
     :func:`faceedit.render.raster.rasterize_fast`; when the photo shows the face larger than
-    ``zbuffer_px_per_cm``, the z-buffer is drawn that much smaller and dilated by a pixel, so an
-    occluder's edge hides rather than shows what is behind it; None: full resolution).  Its confidence is
+    ``zbuffer_px_per_cm``, the z-buffer is drawn at that scale (the visible texels then agree
+    with a full-resolution z-buffer to ~1%, see tests/test_frontalize_synthetic.py); None: full
+    resolution).  Its confidence is
     :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
     stay black (``image``), see :func:`project_texture` for a filled texture.
     """
@@ -321,35 +322,33 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     tris = layout.triangles
     th, tw = layout.shape
     xy, z = camera_points(vertices, pose)
-    xy32 = xy.astype(np.float32)
-    z32 = z.astype(np.float32)
-    corners = layout.texel_corners  # M,3
-    b = layout.texel_bary
-    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
-    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
     r = np.asarray(pose.rotation, dtype=np.float64)
-    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
-    occ_front = occ[(face_normals(vertices, occ) @ r[2])>= 0.0]  # a closed surface's back faces are never nearest
-    f = 1.0
-    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
-        f = zbuffer_px_per_cm / float(pose.scale)
-    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
-    zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
-    if f < 1.0:
-        import cv2
-
-        zbuf = cv2.dilate(np.maximum(zbuf, -1e30).astype(np.float32), np.ones((3, 3), np.uint8)).astype(np.float64)
     fn = face_normals(vertices, tris)
     cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
     cos_t = cos_tri[layout.texel_triangle]
-    vis = (cos_t > 0) & _visible_points(txy * f, tz * f, zbuf, tol_cm * float(pose.scale) * f)
+    facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
+    f = 1.0
+    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
+        f = zbuffer_px_per_cm / float(pose.scale)
+    xy32 = (xy * f).astype(np.float32)
+    z32 = (z * f).astype(np.float32)
+    corners = layout.texel_corners[facing]  # M',3
+    b = layout.texel_bary[facing]
+    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
+    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
+    occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
+    occ_front = occ[(face_normals(vertices, occ) @ r[2]) >= 0.0]  # a closed surface's back faces are never nearest
+    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
+    zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
+    ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
+    vis = facing[ok]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
     covered.reshape(-1)[layout.texel_index] = True
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, txy[vis])
+    image.reshape(-1, 3)[seen] = _sample(photo, txy[ok] / f)
     visible.reshape(-1)[seen] = True
     confidence.reshape(-1)[seen] = grazing_confidence(cos_t[vis])
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
