@@ -81,6 +81,12 @@ def test_summary_per_bin_on_the_common_probes():
     # the 40+ probe counts for the original on every probe it embedded (distance 1: a hit)
     assert o["bins"]["40+"]["rank1_embedded"] == 1.0 and o["overall"]["n_embedded"] == 3
     assert f["overall"]["n_embedded"] == 2 and f["overall"]["n_no_face"] == 1
+    from faceedit.evaluation.identity_report import summary_table
+
+    table = summary_table(s).splitlines()
+    assert table[0] == "| condition | 0-25° (n=1) | 25-40° (n=1) | 40+° (n=0) | overall (n=2) |"
+    assert table[2] == "| probe as it is | 0.0 / 6.0000 | 100.0 / 2.0000 | - / - | 50.0 / 4.0000 |"
+    assert table[3] == "| frontalized | 100.0 / 1.0000 | 100.0 / 3.0000 | - / - | 100.0 / 2.0000 |"
 
 
 def test_a_probe_whose_gallery_photo_has_no_face_is_not_scored():

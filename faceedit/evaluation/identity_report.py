@@ -59,9 +59,26 @@ def failure_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def summary_table(summary: dict) -> str:
+    """One compact Markdown table: per condition and |yaw| bin, "rank-1 % / mean same-identity
+    distance" on the common probes (n in the header)."""
+    first = summary["conditions"][0]
+    bins = [b for b in summary["bins"]]
+    head = ["condition", *[f"{b}° (n={summary['rows'][first]['bins'][b]['n_common']})" for b in bins],
+            f"overall (n={summary['n_common']})"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    for c in summary["conditions"]:
+        row = summary["rows"][c]
+        cells = [f"{_pct(x['rank1'])} / {_dist(x['mean_same_distance'])}"
+                 for x in [row["bins"][b] for b in bins] + [row["overall"]]]
+        lines.append("| " + " | ".join([CONDITION_TITLES[c], *cells]) + " |")
+    return "\n".join(lines)
+
+
 def tables_markdown(summary: dict) -> str:
     """The tables of report.md (rank-1, mean same-identity distance, closer than original, losses)."""
     parts = [
+        "### Rank-1 (%) / mean same-identity distance, common probes\n\n" + summary_table(summary),
         "### Rank-1 identification (%), common probes\n\n" + metric_table(summary, "rank1", _pct),
         "### Mean same-identity distance (lower is better), common probes\n\n"
         + metric_table(summary, "mean_same_distance", _dist),
