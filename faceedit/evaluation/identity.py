@@ -84,8 +84,8 @@ class ManifestEntry:
 
 @dataclass(frozen=True)
 class IdentitySettings:
-    """What the evaluation does, all defaulted (the defaults were chosen on the even-hash half of
-    lfw-dev only; see benchmarks/bench_identity.py and docs/BENCHMARKS.md).
+    """What the evaluation does, all defaulted (``background`` was chosen, against ``none``, on the
+    even-hash half of lfw-dev only, a near tie; see benchmarks/bench_identity.py and docs/BENCHMARKS.md).
 
     ``size`` frontal image side (px); ``background`` of the frontal image: ``none`` (RGBA; the
     face is composited on ``fill`` grey 0-255) or ``photo``; ``padding`` chip margin (fraction of
@@ -96,7 +96,7 @@ class IdentitySettings:
     """
 
     size: int = 512
-    background: str = "none"
+    background: str = "photo"
     fill: int = 128
     padding: float = CHIP_PADDING
     conditions: tuple[str, ...] = CONDITIONS
