@@ -20,7 +20,7 @@ from faceedit.landmarks import (
     IBUG_GROUPS, Detection, Face, detect_faces, detect_landmarks, face_box_from_landmarks,
     load_models, main_face, normalized_error, predict_landmarks,
 )
-from faceedit.landmarks.detect import DETECT_MAX_SIDE, box_iou
+from faceedit.landmarks.detect import DETECT_MAX_SIDE, box_iou, larger_near_misses
 from faceedit.render.overlay import (
     GROUP_COLORS, draw_box, draw_points, draw_polyline, draw_segments, landmark_overlay,
 )
@@ -194,6 +194,26 @@ def test_the_main_subject_is_the_largest_face_not_the_highest_score():
     assert det.faces[main_face(det.faces)].box == det.box
 
 
+def test_a_larger_near_miss_confirmed_by_the_cnn_is_the_main_subject():
+    # breakingbad at level 0: the annotated face is turned and scores -0.12 (below the threshold),
+    # three times the area of the confident one; the CNN detector confirms it, so it is chosen
+    rgb, truth = fixture("breakingbad")
+    det = detect_landmarks(rgb)
+    assert det.upsample_tried == (0,) and det.n_faces == 2
+    assert normalized_error(det.landmarks, truth) < MAX_ERROR
+    assert det.score < 0 < max(f.score for f in det.faces)
+    # the HOG detector alone keeps only the confident face
+    assert normalized_error(detect_landmarks(rgb, detector="hog").landmarks, truth) > 1
+
+
+def test_larger_near_misses_rule():
+    conf, small_miss, big_miss, overlapping = ((0, 0, 100, 100), 0.6), ((300, 0, 350, 50), -0.1), \
+        ((400, 0, 600, 200), -0.2), ((10, 10, 140, 140), -0.1)
+    assert larger_near_misses([conf, small_miss, big_miss, overlapping]) == [big_miss]
+    assert larger_near_misses([small_miss, big_miss]) == []  # no confident face: nothing to compare
+    assert larger_near_misses([conf]) == []
+
+
 def test_main_face_rule():
     lm = np.zeros((68, 2))
     small, big, big_better = (Face((0, 0, 50, 50), 2.0, lm), Face((100, 0, 200, 100), 0.1, lm),
@@ -213,10 +233,11 @@ def test_a_box_picks_the_face_it_overlaps():
 
 
 def test_a_box_continues_the_ladder_until_a_face_overlaps_it():
-    # breakingbad: level 0 finds only the front face; the annotated one (turned) appears at level 1
+    # breakingbad with the HOG detector alone: level 0 finds only the front face; the annotated one
+    # (turned) appears at level 1
     rgb, truth = fixture("breakingbad")
-    assert box_iou(detect_landmarks(rgb).box, face_box_from_landmarks(truth)) == 0
-    det = detect_landmarks(rgb, box=face_box_from_landmarks(truth))
+    assert box_iou(detect_landmarks(rgb, detector="hog").box, face_box_from_landmarks(truth)) == 0
+    det = detect_landmarks(rgb, box=face_box_from_landmarks(truth), detector="hog")
     assert det.upsample_tried == (0, 1) and det.upsample == 1
     assert normalized_error(det.landmarks, truth) < MAX_ERROR
 

@@ -21,14 +21,21 @@ How faces are searched (``detect_faces``):
 3. Faces are sorted by detector score, highest first.  Without a given box the face
    used is the main subject: the largest box (``main_face``), not the highest score
    (on the breakingbad fixture, at upsample 1, the large annotated face scores 0.07
-   and a smaller one 0.62; at level 0 only the smaller one is found, so there the
-   main subject is reached with ``box=``).
+   and a smaller one 0.62; at level 0 only the smaller one scores above 0, and the
+   larger one is found as a confirmed near miss, below).
 4. The shape predictor then runs at full resolution, on a crop around each box,
    resampled so the box is at least ``PREDICT_MIN_BOX`` px wide: dlib returns
    whole-pixel positions, and on small faces that rounding costs accuracy
    (measured on 54 HELEN faces shrunk to 80 px boxes: normalized error 0.0283 at
    native size, 0.0265 on the 200 px resampled crop; on large faces full resolution
    and a downscaled copy give the same 0.0257, so large crops are never shrunk).
+
+   The detector reports faces down to ``NEAR_MISS_SCORE``; besides the confident ones
+   (score >= 0), a near miss much larger than every confident face and overlapping none
+   (``larger_near_misses``) is kept when dlib's CNN detector confirms it on a crop
+   (``confirm_face``): a main subject turned too far for a confident HOG score, beside a
+   smaller frontal face (``fixtures/breakingbad.jpg``).  It costs nothing where there is no
+   such near miss (none on HELEN test, 400 LFW photos, the London set, the AFLW subset).
 
 5. ``detector="auto"`` (the default): when the HOG ladder finds no face at all, dlib's CNN
    face detector (MMOD, ``mmod_human_face_detector.dat`` from ``face_recognition_models``)
@@ -77,6 +84,13 @@ HOG_WINDOW = 80
 DETECTORS = ("auto", "hog", "cnn")
 #: longest side (px) of the copy the CNN detector searches (its cost grows with the pixel count)
 CNN_MAX_SIDE = 512
+#: the HOG detector also reports faces down to this score: a near miss (score < 0) much larger than
+#: every confident face is confirmed by the CNN detector on a crop (``larger_near_misses``)
+NEAR_MISS_SCORE = -0.3
+#: a near miss is a candidate when its box area is at least this many times the largest confident face's
+NEAR_MISS_AREA = 1.5
+#: the box side (px) the CNN detector sees when confirming a near miss
+CONFIRM_BOX = 120
 #: CNN (MMOD) box -> HOG-style box: side = CNN_BOX_SCALE * cnn side, centre moved by
 #: (CNN_BOX_DX, CNN_BOX_DY) * cnn side: the median HOG/CNN box relation on the even half of the
 #: HELEN faces both detectors find, the lowest predictor error of the maps tried there; on the odd
@@ -263,6 +277,48 @@ def run_cnn_detector(rgb: np.ndarray) -> tuple[list[tuple[Box, float]], float]:
     return sorted(boxes, key=lambda t: -t[1]), ms
 
 
+def larger_near_misses(boxes: list[tuple[Box, float]]) -> list[tuple[Box, float]]:
+    """Of the HOG detector's ``(box px, score)`` found down to ``NEAR_MISS_SCORE``, the near misses
+    (score < 0) at least ``NEAR_MISS_AREA`` times the area of the largest confident face (score >= 0)
+    and overlapping no confident face (IoU < ``MATCH_IOU``): candidates for a main subject turned
+    too far for a confident score (``fixtures/breakingbad.jpg``: the larger face scores -0.12)."""
+    conf = [b for b, sc in boxes if sc >= 0.0]
+    if not conf:
+        return []
+    area = max((b[2] - b[0]) * (b[3] - b[1]) for b in conf)
+    return [(b, sc) for b, sc in boxes if sc < 0.0 and (b[2] - b[0]) * (b[3] - b[1]) >= NEAR_MISS_AREA * area
+            and max(box_iou(b, c) for c in conf) < MATCH_IOU]
+
+
+def confirm_face(rgb: np.ndarray, box: Box) -> bool:
+    """Does dlib's CNN detector find a face matching ``box`` (IoU >= ``MATCH_IOU``) in a crop around
+    it (margin half the box side, resampled so the box is ``CONFIRM_BOX`` px)?  About 0.3-0.8 s on
+    2 cores, so it runs only for the rare larger near miss (none on HELEN test, 400 LFW photos,
+    the London set or the AFLW subset; docs/BENCHMARKS.md)."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    x0, y0, x1, y1 = box
+    side = max(x1 - x0, y1 - y0, 1.0)
+    m = 0.5 * side
+    cx0, cy0 = int(max(0, x0 - m)), int(max(0, y0 - m))
+    cx1, cy1 = int(min(w, x1 + m)), int(min(h, y1 + m))
+    if cx1 - cx0 < 8 or cy1 - cy0 < 8:
+        return False
+    s = CONFIRM_BOX / side
+    crop = cv2.resize(rgb[cy0:cy1, cx0:cx1], None, fx=s, fy=s,
+                      interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
+    cnn = load_cnn_detector()
+    with _detect_lock:
+        found = cnn(np.ascontiguousarray(crop), 0)
+    for d in found:
+        b = cnn_box_to_hog((d.rect.left() / s + cx0, d.rect.top() / s + cy0,
+                            (d.rect.right() + 1) / s + cx0, (d.rect.bottom() + 1) / s + cy0))
+        if box_iou(b, box) >= MATCH_IOU:
+            return True
+    return False
+
+
 # --------------------------------------------------------------------------- public API
 
 
@@ -403,14 +459,15 @@ def _search(rgb, upsample, box, which="auto"):
     for level in levels:
         tried.append(level)
         with _detect_lock:
-            rects, scores, _ = detector.run(small, level, 0.0)
-        if not rects:
+            rects, scores, _ = detector.run(small, level, NEAR_MISS_SCORE)
+        boxes = [((r.left() / sx, r.top() / sy, (r.right() + 1) / sx, (r.bottom() + 1) / sy), float(s))
+                 for r, s in zip(rects, scores)]
+        confident = [(b, sc) for b, sc in boxes if sc >= 0.0]
+        if not confident:
             continue
-        found = sorted(
-            (((r.left() / sx, r.top() / sy, (r.right() + 1) / sx, (r.bottom() + 1) / sy), float(s), level)
-             for r, s in zip(rects, scores)),
-            key=lambda t: -t[1],
-        )
+        if which != "hog":  # a larger, turned main subject just below the threshold
+            confident += [(b, sc) for b, sc in larger_near_misses(boxes) if confirm_face(rgb, b)]
+        found = sorted(((b, sc, level) for b, sc in confident), key=lambda t: -t[1])
         if box is None or max(box_iou(b, box) for b, _, _ in found) >= MATCH_IOU:
             break
     faces = [Face(b, s, _predict(predictor, rgb, b), lvl) for b, s, lvl in found]

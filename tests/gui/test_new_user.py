@@ -176,34 +176,36 @@ def test_several_faces_boxes_largest_first_click_picks_another_undo_and_project(
     assert normalized_error(s2.landmarks, reference) < 0.08
 
 
-def test_find_more_faces_then_a_click_fits_the_annotated_face(make_window, qtbot, shared):
-    """breakingbad end to end: the detector's first level finds only the smaller face; Fit > Find
-    More Faces searches deeper and adds the others as boxes without touching the landmarks; a
-    click on the largest box fits the annotated face."""
+def test_first_detection_fits_the_larger_face_and_find_more_faces_keeps_it(make_window, qtbot, shared):
+    """breakingbad end to end: the larger, annotated face scores below the HOG detector's threshold
+    (it is turned) and is confirmed by the CNN detector, so the first detection already edits it;
+    Fit > Find More Faces searches deeper and only adds boxes (nothing edited changes); a click on
+    the other person's box fits that face."""
     from faceedit.landmarks import normalized_error
 
     win, reference = _open_breakingbad(make_window, qtbot, shared)
     ctrl = win.controller
     s = ctrl.session
-    assert len(s.faces) == 1 and normalized_error(s.landmarks, reference) > 1.0  # the other person
+    assert len(s.faces) == 2
+    assert s.face_index == int(np.argmax([_area(f) for f in s.faces]))
+    assert normalized_error(s.landmarks, reference) < 0.08  # the annotated face, not the other person
+    assert float(np.mean(s.fit.residuals)) < 6.0
     before = s.landmarks.copy()
+    chosen = s.face_index
     act = win.actions_by_name["more_faces"]
     assert act.isEnabled()
     act.trigger()
     qtbot.waitUntil(lambda: len(s.faces) >= 3 and not ctrl.busy, timeout=90000)
-    assert s.face_index == 0 and np.array_equal(s.landmarks, before)  # nothing edited changed
+    assert s.face_index == chosen and np.array_equal(s.landmarks, before)  # nothing edited changed
     assert len(win.photo_view.face_boxes()) == len(s.faces)
-    largest = int(np.argmax([_area(f) for f in s.faces]))
-    assert largest != 0
+    other = next(i for i, f in enumerate(s.faces) if i != chosen and f.score > 0.3)  # the other person
     win.photo_view.zoom_to_fit()
     QApplication.processEvents()
-    at = win.photo_view.view.mapFromScene(win.photo_view.face_items[largest].rect().center())
+    at = win.photo_view.view.mapFromScene(win.photo_view.face_items[other].rect().center())
     qtbot.mouseClick(win.photo_view.view.viewport(), Qt.LeftButton, pos=at)
     wait_settled(qtbot, win, 90000)
-    assert s.face_index == largest
-    err = normalized_error(s.landmarks, reference)
-    assert err < 0.08, err
-    assert float(np.mean(s.fit.residuals)) < 6.0
+    assert s.face_index == other
+    assert normalized_error(s.landmarks, reference) > 1.0
 
 
 # -- item 12: unsaved changes: Save / Discard / Cancel; where Save As proposes to save ----------
