@@ -59,13 +59,17 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
     mx = np.where(none, -10.0, mx).astype(np.float32)
     my = np.where(none, -10.0, my).astype(np.float32)
     wgt = np.asarray(weight, np.float32)
-    stack = np.concatenate([np.asarray(image, np.float32) * (wgt > 0)[:, :, None], (wgt > 0)[:, :, None].astype(np.float32),
-                            wgt[:, :, None]], axis=2)
-    out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     c = image.shape[2]
+    stack = np.empty(wgt.shape + (c + 2,), np.float32)  # colour * seen, seen, weight: one remap
+    seen = (wgt > 0).astype(np.float32)
+    np.multiply(image, seen[:, :, None], out=stack[:, :, :c], casting="unsafe")
+    stack[:, :, c] = seen
+    stack[:, :, c + 1] = wgt
+    out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     den = out[:, :, c]
-    colours = out[:, :, :c] / np.maximum(den, 1e-6)[:, :, None]
-    mw = np.where(den > 0.5, out[:, :, c + 1] / np.maximum(den, 1e-6), 0.0).astype(np.float32)
+    inv = 1.0 / np.maximum(den, 1e-6)
+    colours = out[:, :, :c] * inv[:, :, None]
+    mw = np.where(den > 0.5, out[:, :, c + 1] * inv, 0.0).astype(np.float32)
     return colours, mw
 
 

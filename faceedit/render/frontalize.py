@@ -290,9 +290,13 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     parts = frontal_parts(model, skin_tile_for(face_px))
     step("atlas")  # ~0 ms, except the first time for a model and tile size (built, then cached)
     atlas = parts.atlas
-    v_fit = model.vertices(fit.identity, fit.expression)  # the geometry the photo shows
+    reuse = texture is not None and texture.layout is atlas
+    # the geometry the photo shows: for the texture, the background and the default output
+    # (not computed on a re-render with the texture given, e.g. a slider move)
+    need_fit = not reuse or background == "photo" or (not neutral and expression is None)
+    v_fit = model.vertices(fit.identity, fit.expression) if need_fit else None
     step("prepare")
-    if texture is not None and texture.layout is atlas:
+    if reuse:
         filled = texture
     else:
         tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)

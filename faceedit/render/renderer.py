@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from faceedit.render.raster import rasterize_fast
+from faceedit.render.raster import _affine, rasterize_fast
 
 
 @dataclass
@@ -46,6 +46,27 @@ def bounding_box(xy: np.ndarray, shape: tuple[int, int], margin: int = 1) -> tup
     return (max(0, lo[0]), max(0, lo[1]), min(w, hi[0]), min(h, hi[1]))
 
 
+def texel_at(points: np.ndarray, corner_px: np.ndarray, triangle: np.ndarray, x: np.ndarray,
+             y: np.ndarray) -> np.ndarray:
+    """Texture px (n,2) float32 shown at pixels (``x``, ``y``) (n,) drawn by ``triangle`` (n,)
+    rows of the projected triangles ``points`` (F,3,2) px whose corners sit at ``corner_px``
+    (F,3,2) texture px: the per-triangle affine map image px -> texture px (the barycentric
+    interpolation folded into 3 coefficients per axis, so only 6 values per pixel are gathered)."""
+    f = points.shape[0]
+    (a1, c1, d1), (a2, c2, d2), _, _ = _affine(points, np.zeros((f, 3)))
+    e1 = corner_px[:, 1] - corner_px[:, 0]
+    e2 = corner_px[:, 2] - corner_px[:, 0]
+    out = np.empty((triangle.shape[0], 2), np.float32)
+    xf = x.astype(np.float64)
+    yf = y.astype(np.float64)
+    for k in range(2):
+        ax = e1[:, k] * a1 + e2[:, k] * a2
+        cy = e1[:, k] * c1 + e2[:, k] * c2
+        d = corner_px[:, 0, k] + e1[:, k] * d1 + e2[:, k] * d2
+        out[:, k] = ax[triangle] * xf + cy[triangle] * yf + d[triangle]
+    return out
+
+
 def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
                     texture: np.ndarray, shape: tuple[int, int], cull: np.ndarray | None = None) -> Render:
     """Draw ``triangles`` (F,3) of the projected points ``xy`` (V,2) px with ``depth`` (V,)
@@ -57,17 +78,17 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
-    used = np.unique(tris[keep])
-    box = bounding_box(np.asarray(xy)[used], (h, w))
-    tri_k, bary, zbuf = rasterize_fast(xy, tris[keep], (h, w), depth, box=box)
+    sub = tris[keep]
+    xy = np.asarray(xy, np.float64)
+    box = bounding_box(xy[sub.reshape(-1)], (h, w))
+    tri_k, _, zbuf = rasterize_fast(xy, sub, (h, w), depth, box=box, want_bary=False)
     cov = tri_k >= 0
     tri = np.full((h, w), -1, np.int32)
-    tri[cov] = keep[tri_k[cov]]
     texel = np.full((h, w, 2), -1.0, np.float32)
-    t = tri[cov]
-    b = bary[cov]
-    cp = np.asarray(corner_px, np.float32)[t]  # n,3,2
-    texel[cov] = (cp * b[:, :, None]).sum(1)
+    ys, xs = np.nonzero(cov)
+    tk = tri_k[ys, xs]
+    tri[ys, xs] = keep[tk]
+    texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
     image = np.zeros((h, w, texture.shape[2]), np.uint8)
     x0, y0, x1, y1 = box
     if x1 > x0 and y1 > y0:
@@ -76,9 +97,7 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
                            np.ascontiguousarray(sub[:, :, 1]), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         if looked.ndim == 2:
             looked = looked[:, :, None]
-        blk = image[y0:y1, x0:x1]
-        c = cov[y0:y1, x0:x1]
-        blk[c] = looked[c]
+        np.copyto(image[y0:y1, x0:x1], looked, where=cov[y0:y1, x0:x1, None])
     return Render(image=image, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
 
 

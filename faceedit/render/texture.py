@@ -300,6 +300,35 @@ def grazing_confidence(cos_angle: np.ndarray, lo: float = GRAZING_COS[0], hi: fl
     return x * x * (3.0 - 2.0 * x)
 
 
+def texel_columns(layout) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The covered texels of ``layout`` (a TextureLayout or an Atlas) as per-corner columns,
+    cached on the layout (they depend on the model only): ((3 x (M,) int32 vertex ids),
+    (3 x (M,) float32 barycentric weights)).  One contiguous 1-D gather per corner is ~2x faster
+    than gathering (M,3) rows."""
+    hit = layout.__dict__.get("_texel_columns")
+    if hit is None:
+        corners = np.asarray(layout.texel_corners)
+        bary = np.asarray(layout.texel_bary, np.float32)
+        hit = (tuple(np.ascontiguousarray(corners[:, k], dtype=np.int32) for k in range(3)),
+               tuple(np.ascontiguousarray(bary[:, k]) for k in range(3)))
+        layout.__dict__["_texel_columns"] = hit
+    return hit
+
+
+def _facing_cos(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
+    """(F,) float32: cosine between each triangle's normal (``v32`` (N,3) float32 vertices) and
+    the unit ``view`` direction (3,) toward the camera (``normalize`` False: the unnormalised dot
+    product, enough for its sign)."""
+    a = v32[triangles[:, 0]]
+    e1 = v32[triangles[:, 1]] - a
+    e2 = v32[triangles[:, 2]] - a
+    n = np.cross(e1, e2)
+    d = n @ view
+    if not normalize:
+        return d
+    return d / np.maximum(np.sqrt(np.einsum("ij,ij->i", n, n)), 1e-12)
+
+
 def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layout: TextureLayout,
                             occluders: np.ndarray | None = None, tol_cm: float = 0.3,
                             zbuffer_px_per_cm: float | None = 8.0) -> ProjectedTexture:
@@ -323,21 +352,25 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     th, tw = layout.shape
     xy, z = camera_points(vertices, pose)
     r = np.asarray(pose.rotation, dtype=np.float64)
-    fn = face_normals(vertices, tris)
-    cos_tri = (fn @ r[2]) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
+    v32 = np.asarray(vertices, np.float32)
+    view = r[2].astype(np.float32)
+    cos_tri = _facing_cos(v32, tris, view)
     cos_t = cos_tri[layout.texel_triangle]
     facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
     f = 1.0
     if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
         f = zbuffer_px_per_cm / float(pose.scale)
-    xy32 = (xy * f).astype(np.float32)
+    corner_cols, bary_cols = texel_columns(layout)
+    c0, c1, c2 = (c[facing] for c in corner_cols)
+    b0, b1, b2 = (b[facing] for b in bary_cols)
+    txy = np.empty((facing.size, 2), np.float32)
+    for k, comp in enumerate((xy[:, 0] * f, xy[:, 1] * f)):
+        comp = comp.astype(np.float32)
+        txy[:, k] = comp[c0] * b0 + comp[c1] * b1 + comp[c2] * b2
     z32 = (z * f).astype(np.float32)
-    corners = layout.texel_corners[facing]  # M',3
-    b = layout.texel_bary[facing]
-    txy = xy32[corners[:, 0]] * b[:, 0:1] + xy32[corners[:, 1]] * b[:, 1:2] + xy32[corners[:, 2]] * b[:, 2:3]
-    tz = z32[corners[:, 0]] * b[:, 0] + z32[corners[:, 1]] * b[:, 1] + z32[corners[:, 2]] * b[:, 2]
+    tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
-    occ_front = occ[(face_normals(vertices, occ) @ r[2]) >= 0.0]  # a closed surface's back faces are never nearest
+    occ_front = occ[_facing_cos(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
     zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
     ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
@@ -388,8 +421,7 @@ def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) 
         idx = ndimage.distance_transform_edt(~small_vis, return_distances=False, return_indices=True)
         small = small[idx[0], idx[1]]
     big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    hole = ~visible
-    image[hole] = np.clip(big[hole], 0, 255).astype(np.uint8)
+    np.copyto(image, np.clip(big, 0, 255).astype(np.uint8), where=~visible[:, :, None])
 
 
 def unweld_uv(triangles: np.ndarray, triangle_uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
