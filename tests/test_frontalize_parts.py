@@ -53,6 +53,51 @@ def test_rasterizer_agrees_with_the_painters_loop_on_the_face(model):
     assert np.median(np.abs(a[2][both] - b[2][both])) < 0.05
 
 
+def test_texel_map_of_the_renderer_equals_barycentric_interpolation(model):
+    """renderer.texel_at (the per-triangle affine map image px -> texture px) gives the same
+    texture position as interpolating the corners' texture px with the rasterizer's barycentrics."""
+    from faceedit.fit import Pose
+    from faceedit.render.frontalize import frontal_parts
+    from faceedit.render.raster import rasterize_fast
+    from faceedit.render.renderer import texel_at
+    from faceedit.render.texture import camera_points
+
+    atlas = frontal_parts(model, 256).atlas
+    pose = Pose.from_angles(10.0, -5.0, 0.0, 14.0, np.array([250.0, 260.0]))
+    xy, z = camera_points(model.neutral, pose)
+    tris = atlas.triangles[atlas.part_slice("skin")]
+    cpx = atlas.corner_px[atlas.part_slice("skin")]
+    tri, bary, _ = rasterize_fast(xy, tris, (500, 500), z)
+    ys, xs = np.nonzero(tri >= 0)
+    assert ys.size > 50_000
+    t = tri[ys, xs]
+    want = (cpx[t] * bary[ys, xs][:, :, None]).sum(1)
+    got = texel_at(xy[tris], cpx, t, xs, ys)
+    assert got.dtype == np.float32 and got.shape == (ys.size, 2)
+    np.testing.assert_allclose(got, want, atol=2e-3)
+
+
+def test_texel_columns_and_facing_cosine(model):
+    """The cached per-corner texel columns are the layout's corners and barycentrics; the float32
+    facing cosine agrees with the float64 normals."""
+    from faceedit.fit import Pose
+    from faceedit.render.frontalize import frontal_parts
+    from faceedit.render.texture import _facing_cos, face_normals, texel_columns
+
+    atlas = frontal_parts(model, 256).atlas
+    (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
+    assert texel_columns(atlas)[0][0] is c0  # cached on the layout
+    np.testing.assert_array_equal(np.stack([c0, c1, c2], 1), atlas.texel_corners)
+    np.testing.assert_array_equal(np.stack([b0, b1, b2], 1), atlas.texel_bary)
+    view = Pose.from_angles(30.0, 10.0, 0.0, 1.0, np.zeros(2)).rotation[2]
+    fn = face_normals(model.neutral, atlas.triangles)
+    want = (fn @ view) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
+    got = _facing_cos(np.asarray(model.neutral, np.float32), atlas.triangles, view.astype(np.float32))
+    big = np.linalg.norm(fn, axis=1) > 1e-6
+    np.testing.assert_allclose(got[big], want[big], atol=1e-3)
+    assert 0.2 < (got > 0).mean() < 0.9
+
+
 # -- Poisson ----------------------------------------------------------------------------------
 def test_poisson_blend_keeps_gradients_and_meets_the_border():
     from faceedit.render.poisson import poisson_blend
