@@ -61,7 +61,7 @@ def cmd_speed(args) -> int:
     frontal_parts(model, tile)
     print(f"frontal_parts(model, {tile}) (atlas + mirror map, once per model and tile): "
           f"{1000 * (time.perf_counter() - t):.0f} ms")
-    totals, cpus, renders, steps = [], [], [], {}
+    totals, cpus, renders, rcpus, steps = [], [], [], [], {}
     for path, rgb, lm in _photos(args.limit):
         fit = fit_face(model, lm)
         frontalize(rgb, model, fit)  # warm
@@ -73,14 +73,16 @@ def cmd_speed(args) -> int:
                 steps.setdefault(k, []).append(v)
         expr = fit.expression.copy()
         expr[0] = min(1.0, expr[0] + 0.3)
-        _, rwall, _ = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)
+        _, rwall, rcpu = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)
         renders += rwall
+        rcpus += rcpu
         print(f"{path.name:28s} {rgb.shape[1]}x{rgb.shape[0]} yaw {fit.pose.yaw:+6.1f}  frontalize "
               f"{statistics.median(wall):6.1f} ms wall / {statistics.median(cpu):6.1f} ms cpu; slider re-render "
               f"{statistics.median(rwall):6.1f} ms; filled {100 * r.filled_fraction:.0f}%")
     print(f"\n{len(totals) // args.repeats} photos x {args.repeats}: frontalize 512 px median {statistics.median(totals):.1f} ms "
           f"wall (p90 {np.percentile(totals, 90):.1f}), {statistics.median(cpus):.1f} ms cpu; "
-          f"slider re-render median {statistics.median(renders):.1f} ms")
+          f"slider re-render median {statistics.median(renders):.1f} ms wall, {statistics.median(rcpus):.1f} ms cpu")
+    print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f}")
     print("median per step (ms): " + ", ".join(f"{k} {statistics.median(v):.1f}" for k, v in steps.items()))
     print(f"target <= 60 ms median: {'met' if statistics.median(totals) <= 60 else 'MISSED'}")
     return 0

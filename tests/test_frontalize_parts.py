@@ -82,7 +82,7 @@ def test_texel_columns_and_facing_cosine(model):
     facing cosine agrees with the float64 normals."""
     from faceedit.fit import Pose
     from faceedit.render.frontalize import frontal_parts
-    from faceedit.render.texture import _facing_cos, face_normals, texel_columns
+    from faceedit.render.texture import facing_cosine, face_normals, texel_columns
 
     atlas = frontal_parts(model, 256).atlas
     (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
@@ -92,7 +92,7 @@ def test_texel_columns_and_facing_cosine(model):
     view = Pose.from_angles(30.0, 10.0, 0.0, 1.0, np.zeros(2)).rotation[2]
     fn = face_normals(model.neutral, atlas.triangles)
     want = (fn @ view) / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    got = _facing_cos(np.asarray(model.neutral, np.float32), atlas.triangles, view.astype(np.float32))
+    got = facing_cosine(np.asarray(model.neutral, np.float32), atlas.triangles, view.astype(np.float32))
     big = np.linalg.norm(fn, axis=1) > 1e-6
     np.testing.assert_allclose(got[big], want[big], atol=1e-3)
     assert 0.2 < (got > 0).mean() < 0.9

@@ -20,6 +20,7 @@ from faceedit.render.poisson import poisson_blend
 PHOTO, MIRROR, SMOOTH = 0, 1, 2  # FilledTexture.source codes
 KEEP = 0.5     # own confidence at or above which a texel keeps its photo colour
 MARGIN = 0.1   # the mirror must be this much more confident to replace a texel
+POISSON_CELLS = 128  # the Poisson correction is solved on a grid about this many cells high
 
 
 @dataclass
@@ -60,16 +61,17 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
     my = np.where(none, -10.0, my).astype(np.float32)
     wgt = np.asarray(weight, np.float32)
     c = image.shape[2]
-    stack = np.empty(wgt.shape + (c + 2,), np.float32)  # colour * seen, seen, weight: one remap
+    stack = np.empty(wgt.shape + (c + 1,), np.float32)  # colour * seen, seen: one remap
     seen = (wgt > 0).astype(np.float32)
     np.multiply(image, seen[:, :, None], out=stack[:, :, :c], casting="unsafe")
     stack[:, :, c] = seen
-    stack[:, :, c + 1] = wgt
+    # (OpenCV's remap has fast paths for 1-4 channels: 4 + 1 is ~3x faster than one 5-channel map)
     out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    mwgt = cv2.remap(wgt, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     den = out[:, :, c]
     inv = 1.0 / np.maximum(den, 1e-6)
     colours = out[:, :, :c] * inv[:, :, None]
-    mw = np.where(den > 0.5, out[:, :, c + 1] * inv, 0.0).astype(np.float32)
+    mw = np.where(den > 0.5, mwgt * inv, 0.0).astype(np.float32)
     return colours, mw
 
 
@@ -79,7 +81,7 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
 
     ``mirror`` (H,W,2) the mirror texel of each texel (atlas px, -1 where none).  ``blend``:
     Poisson-blend the mirror colours into the seen ones (False: paste them, for comparison).
-    ``factor``: coarsening of the Poisson correction (default: texture height / 128).
+    ``factor``: coarsening of the Poisson correction (default: texture height / ``POISSON_CELLS``).
     """
     from faceedit.render.texture import _fill_from_visible
 
@@ -98,18 +100,19 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     # compares the photo with the mirror colour on the seen side), the photo where only it was,
     # and a smooth fill from both where neither was
     has_mirror = mconf > 0
-    guide = np.where(has_mirror[:, :, None], mcol, img)
+    guide = img.copy()
+    np.copyto(guide, mcol, where=has_mirror[:, :, None])
     guide8 = np.clip(guide + 0.5, 0, 255).astype(np.uint8)
     _fill_from_visible(guide8, has_mirror | (covered & (conf > 0)))  # also pads beyond the charts
-    guide = np.where((has_mirror | (covered & (conf > 0)))[:, :, None], guide, guide8.astype(np.float32))
+    np.copyto(guide, guide8, where=~(has_mirror | (covered & (conf > 0)))[:, :, None])
     region = use_mirror | smooth
     if blend and region.any() and seen.any():
-        f = factor if factor is not None else max(1, covered.shape[0] // 128)
+        f = factor if factor is not None else max(1, covered.shape[0] // POISSON_CELLS)
         out = poisson_blend(img, guide, region, covered, f)
     else:
         out = np.where(region[:, :, None], guide, img)
     image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
-    image[~covered] = guide8[~covered]
+    np.copyto(image, guide8, where=~covered[:, :, None])
     return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=texture.layout)
 
 

@@ -271,7 +271,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     from faceedit.render.background import warp_background
     from faceedit.render.fill import PHOTO, symmetric_fill
     from faceedit.render.renderer import lookup, render_textured
-    from faceedit.render.texture import camera_points, face_normals, texture_with_confidence
+    from faceedit.render.texture import facing_cosine, camera_points, texture_with_confidence
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -312,8 +312,8 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     pose = frontal_pose(model, v_out, fit, size, canonical)
     shape = (size, size) if canonical else photo.shape[:2]
     xy, z = camera_points(v_out, pose)
-    fn = face_normals(v_out, atlas.triangles)
-    cull = ~parts.draw | (fn[:, 2] <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+    toward = facing_cosine(np.asarray(v_out, np.float32), atlas.triangles, np.array([0, 0, 1], np.float32), normalize=False)
+    cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, shape, cull=cull)
     step("render")
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)

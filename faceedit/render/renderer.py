@@ -80,7 +80,9 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
     sub = tris[keep]
     xy = np.asarray(xy, np.float64)
-    box = bounding_box(xy[sub.reshape(-1)], (h, w))
+    used = np.zeros(xy.shape[0], bool)
+    used[sub.reshape(-1)] = True
+    box = bounding_box(xy[used], (h, w))
     tri_k, _, zbuf = rasterize_fast(xy, sub, (h, w), depth, box=box, want_bary=False)
     cov = tri_k >= 0
     tri = np.full((h, w), -1, np.int32)

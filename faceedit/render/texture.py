@@ -315,7 +315,7 @@ def texel_columns(layout) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...
     return hit
 
 
-def _facing_cos(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
+def facing_cosine(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
     """(F,) float32: cosine between each triangle's normal (``v32`` (N,3) float32 vertices) and
     the unit ``view`` direction (3,) toward the camera (``normalize`` False: the unnormalised dot
     product, enough for its sign)."""
@@ -354,7 +354,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     r = np.asarray(pose.rotation, dtype=np.float64)
     v32 = np.asarray(vertices, np.float32)
     view = r[2].astype(np.float32)
-    cos_tri = _facing_cos(v32, tris, view)
+    cos_tri = facing_cosine(v32, tris, view)
     cos_t = cos_tri[layout.texel_triangle]
     facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
     f = 1.0
@@ -370,7 +370,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     z32 = (z * f).astype(np.float32)
     tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
-    occ_front = occ[_facing_cos(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
+    occ_front = occ[facing_cosine(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
     zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
     ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
