@@ -231,7 +231,7 @@ def cmd_editor(args) -> int:
         return (shown[-1] - t) * 1000 if shown else float("nan")
 
     rng = np.random.default_rng(0)
-    drop_ms, slider_ms = [], []
+    drop_ms, slider_ms, drop_cpu, slider_cpu = [], [], [], []
     s = ctrl.session
     for k in range(args.repeats):
         ctrl.wait_settled(60)
@@ -239,18 +239,23 @@ def cmd_editor(args) -> int:
             QCoreApplication.processEvents()
         i = [8, 4, 12, 33, 48][k % 5]
         shown.clear()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         ctrl.begin_drag(i)
         ctrl.end_drag(i, s.landmarks[i] + rng.uniform(-4, 4, 2))
         ctrl.wait_settled(60)
         drop_ms.append(wait_shown(t))
+        drop_cpu.append(1000 * (time.process_time() - c))
         shown.clear()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         ctrl.set_weight("jawOpen", float(rng.uniform(0.1, 0.6)))
         ctrl.end_weight_drag()
         slider_ms.append(wait_shown(t))
+        slider_cpu.append(1000 * (time.process_time() - c))
     print(f"landmark drop -> frontal image shown: median {statistics.median(drop_ms):.0f} ms "
           f"(n={len(drop_ms)}, max {max(drop_ms):.0f}); slider move -> shown: median {statistics.median(slider_ms):.0f} ms")
+    print(f"process CPU until shown (all threads: fit, 3D view texture and redraw, frontal): drop median "
+          f"{statistics.median(drop_cpu):.0f} ms, slider median {statistics.median(slider_cpu):.0f} ms; "
+          f"load average {os.getloadavg()[0]:.1f}")
     print(f"target <= 150 ms after a fit: {'met' if statistics.median(drop_ms) <= 150 else 'MISSED'}")
     win.close()
     return 0

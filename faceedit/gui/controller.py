@@ -482,6 +482,11 @@ class EditorController(QObject):
         self._notify_busy()
 
     # -- edits (undoable) --------------------------------------------------------------------
+    @property
+    def dragging(self) -> bool:
+        """A landmark drag is on (its fits are live previews; the drop brings the settling fit)."""
+        return self._dragging
+
     def begin_drag(self, index: int) -> bool:
         """A landmark drag starts; False when it is locked (the view must not move it)."""
         s = self.session

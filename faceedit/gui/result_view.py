@@ -91,6 +91,7 @@ class ResultView(QWidget):
         self._task: Task | None = None
         self._pending = False
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
+        self._running_fit = None  # the fit the running task frontalizes
         self._started = 0.0
         lay = QVBoxLayout(self)
         opts = QHBoxLayout()
@@ -154,19 +155,24 @@ class ResultView(QWidget):
             self.result = None
             self.image_label.setPixmap(QPixmap())
             self.image_label.setText("No fit yet")
-        elif kind in (FIT, EXPRESSION):
+        elif kind == FIT:
+            # a fit outside a drag (the drop's settling fit, an undo, a method change) supersedes
+            # the one being frontalized: restart now instead of finishing a result nobody sees
+            self.request(supersede=not self.controller.dragging)
+        elif kind == EXPRESSION:
             self.request()
 
-    def request(self) -> None:
+    def request(self, supersede: bool = False) -> None:
         """Compute the frontal image for the current fit and sliders off the UI thread.  While one
         runs, newer requests collapse into one that starts with the newest inputs when it ends
-        (so during a landmark drag the view keeps showing results instead of cancelling each)."""
+        (so during a landmark drag the view keeps showing results instead of cancelling each);
+        ``supersede``: the running one is for inputs that are gone: cancel it and start anew."""
         s = self.session
         if s.fit is None or s.image is None:
             return
         if self._task is not None:
             self._pending = True
-            if time.perf_counter() - self._started < self.RESTART_S:
+            if (supersede and self._running_fit is not s.fit) or time.perf_counter() - self._started < self.RESTART_S:
                 self._task.cancel()  # it has barely begun: restart with the newest inputs now
             return
         self._start()
@@ -179,6 +185,7 @@ class ResultView(QWidget):
         expression = s.expression()
         texture = self._texture[1] if self._texture is not None and self._texture[0] is fit else None
         neutral, background, size = self.neutral, self.background, self.SIZE
+        self._running_fit = fit
 
         def work(report, should_cancel):
             report("Frontalizing…", -1.0)
