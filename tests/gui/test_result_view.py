@@ -79,3 +79,38 @@ def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_w
         assert im.size == (view.EXPORT_SIZE, view.EXPORT_SIZE) and im.mode == "RGB"
     view.background_box.setCurrentIndex(view.background_box.findData("none"))
     _wait_result(qtbot, view, r5)
+
+
+def test_a_new_fit_outside_a_drag_supersedes_the_running_frontalization(fitted_window, qtbot):
+    """A fit that arrives while the frontal image of an older one is computed (the drop's settling
+    fit, an undo) cancels that computation: only the newest fit's image is shown."""
+    from faceedit.fit import fit_face
+
+    win = fitted_window
+    view, s = win.result_view, win.controller.session
+    r0 = _wait_result(qtbot, view)
+    lm = np.asarray(s.landmarks, np.float64)
+    fit_a = fit_face(win.model, lm + np.array([3.0, 0.0]))
+    fit_b = fit_face(win.model, lm + np.array([-3.0, 1.0]))
+    shown = []
+
+    def record(r):
+        shown.append(view._texture[0] if r is not None else None)
+
+    view.resultChanged.connect(record)
+    view.RESTART_S = 0.0  # the "barely begun" rule off: only the supersession may cancel
+    try:
+        assert not win.controller.dragging
+        s.set_fit(fit_a, cache=False)
+        task_a = view._task
+        assert task_a is not None
+        s.set_fit(fit_b, cache=False)
+        assert task_a.cancelled
+        r = _wait_result(qtbot, view, r0)
+        assert shown and all(f is fit_b for f in shown)
+        assert r.texture is view._texture[1] and view._texture[0] is fit_b
+    finally:
+        del view.RESTART_S
+        view.resultChanged.disconnect(record)
+        win.controller.inputs_changed()  # back to the controller's own (cached) fit of these landmarks
+        qtbot.waitUntil(lambda: win.controller.settled and not view.busy, timeout=60000)
