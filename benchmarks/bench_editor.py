@@ -39,8 +39,9 @@ def stats(ms: list[float]) -> dict:
             "max_ms": round(float(a.max()), 2), "min_ms": round(float(a.min()), 2)}
 
 
-def startup_child(photo: str | None) -> None:
-    """Run in a fresh process: time to a settled window, printed as JSON on stdout."""
+def startup_child(photo: str | None, second: str | None = None) -> None:
+    """Run in a fresh process: time to a settled window, printed as JSON on stdout; with
+    ``second``, also the time from opening that photo in the running editor to settled."""
     t_import = time.perf_counter()
     from faceedit.gui.app import create_window, demo_path, make_app
 
@@ -56,12 +57,19 @@ def startup_child(photo: str | None) -> None:
     ok = win.controller.wait_settled(120)
     t_fitted = time.perf_counter()
     fit = win.controller.session.fit
+    second_ms = None
+    if second:
+        t = time.perf_counter()
+        win.open_path(Path(second))
+        ok = win.controller.wait_settled(120) and ok
+        second_ms = round((time.perf_counter() - t) * 1000, 1)
     print(json.dumps({
         "photo": str(target), "settled": ok,
         "imports_ms": round((t_app - t_import) * 1000, 1),
         "window_shown_ms": round((t_shown - T0) * 1000, 1),
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
+        "second_photo_ms": second_ms,
     }))
     win.dialogs.responder = lambda *a: True
     win.close()
@@ -209,9 +217,10 @@ def main(argv=None) -> int:
     ap.add_argument("--screenshot", type=Path)
     ap.add_argument("--no-startup", action="store_true")
     ap.add_argument("--startup-child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--second", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.startup_child:
-        startup_child(args.photo)
+        startup_child(args.photo, args.second)
         return 0
     if not os.environ.get("DISPLAY"):
         print("bench_editor needs an X display: run it under xvfb-run (see the docstring)", file=sys.stderr)

@@ -569,7 +569,8 @@ def test_cli_model_info(model_path, capsys, monkeypatch, tmp_path):
     assert cli_main(["model", "info", str(model_path)]) == 0
     out = capsys.readouterr().out
     assert "vertices:        26719" in out and "identity modes:  100" in out and "expressions:     53" in out
-    assert "landmarks:       68" in out and "format:          faceedit-model version 1" in out
+    assert "landmarks:       68" in out and "format:          faceedit-model version 2" in out
+    assert "start-up caches: version 1: candidate_ids" in out
     assert str(model_path.resolve()) in out
     monkeypatch.setenv("FACEEDIT_MODEL", str(tmp_path / "none.npz"))
     assert cli_main(["model", "info"]) == 1
@@ -591,7 +592,7 @@ def test_cli_model_install_then_load(ict_tree, tar_model, tmp_path, capsys):
     assert [p.name for p in dest.parent.iterdir()] == ["m.npz"]  # no temporary left behind
     info = model_info(dest)
     assert (info.n_vertices, info.n_identity, info.n_expression, info.n_landmarks) == (26719, 100, 53, 68)
-    assert info.size_bytes == dest.stat().st_size and info.format_version == 1
+    assert info.size_bytes == dest.stat().st_size and info.format_version == 2
     assert cli_main(["model", "install", str(tmp_path / "missing"), "--dest", str(tmp_path / "x.npz"), "-q"]) == 1
     captured = capsys.readouterr()
     assert "face model source not found" in captured.err and captured.err.count("\n") == 1

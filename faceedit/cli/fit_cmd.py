@@ -39,7 +39,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from faceedit.fit import fit_face, prepare
+    from faceedit.fit import fit_face
     from faceedit.fit.export import draw_overlay, write_json, write_mesh
     from faceedit.io.images import image_format_for, load_image, save_image
     from faceedit.io.landmark_files import read_landmarks
@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from faceedit.landmarks.detect import detect_faces, detect_landmarks
     from faceedit.landmarks.validate import check_landmarks
     from faceedit.model import load_model
+    from faceedit.precompute import ensure_cached_file, prepare_model
 
     # refuse bad output names before the work, not after it
     if args.mesh is not None:
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"faceedit: warning: {warning}", file=sys.stderr)
     else:
         landmarks = np.asarray(detect_landmarks(rgb, variants=args.variants).landmarks, np.float64)
-    prepare(model)  # the per-model caches, so fit_ms is the fit alone
+    state = prepare_model(model, texture=False)  # the per-model caches (from the model file when stored)
     result = fit_face(model, landmarks, method=args.method)
     p = result.pose
     print(f"{photo}: method {result.method}, yaw {p.yaw:.1f}, pitch {p.pitch:.1f}, roll {p.roll:.1f} deg, "
@@ -80,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         write_mesh(args.mesh, model, result)
     if args.overlay:
         save_image(args.overlay, draw_overlay(rgb, model, result))
+    if state != "stored":
+        ensure_cached_file(model, lambda msg: print(f"faceedit: note: {msg}", file=sys.stderr))
     return 0
 
 

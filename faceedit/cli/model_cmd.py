@@ -70,10 +70,12 @@ class _Bar:
 
 def run_install(args: argparse.Namespace) -> int:
     from faceedit.model.install import install_model
+    from faceedit.precompute import build_caches
 
     reading, downloading = _Bar("reading", args.quiet), _Bar("downloading", args.quiet)
     try:
-        result = install_model(args.source, args.dest, progress=reading, download_progress=downloading)
+        result = install_model(args.source, args.dest, progress=reading, download_progress=downloading,
+                               caches=build_caches)
     finally:
         downloading.close()
         reading.close()

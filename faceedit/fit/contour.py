@@ -162,8 +162,7 @@ def contour_candidates(model, region: str = "narrow_face", max_y: float = CANDID
                        rings: int = 2) -> CandidateSet:
     """The contour candidates of Algorithm 1: :func:`silhouette_vertices` of :func:`contour_region`,
     with the triangles their normals need. Cached on the model."""
-    key = ("fit.contour_candidates", region, float(max_y), float(center_x), float(center_min_y), jaw_margin,
-           lateral_margin, int(rings))
+    key = candidates_key(region, max_y, center_x, center_min_y, jaw_margin, lateral_margin, rings)
     cache = getattr(model, "_cache", None)
     if cache is not None and key in cache:
         return cache[key]
@@ -173,6 +172,13 @@ def contour_candidates(model, region: str = "narrow_face", max_y: float = CANDID
     if cache is not None:
         cache[key] = stencil
     return stencil
+
+
+def candidates_key(region: str, max_y: float, center_x: float, center_min_y: float, jaw_margin: float | None,
+                   lateral_margin: float | None, rings: int) -> tuple:
+    """The key of :func:`contour_candidates`' result in the model's cache (its arguments)."""
+    return ("fit.contour_candidates", region, float(max_y), float(center_x), float(center_min_y), jaw_margin,
+            lateral_margin, int(rings))
 
 
 def candidate_stencil(triangles: np.ndarray, ids: np.ndarray, n_vertices: int) -> CandidateSet:

@@ -214,6 +214,19 @@ class FitBasis:
         return (self.stencil_neutral + (self.stencil_matrix @ w).reshape(-1, 3)).astype(np.float64)
 
 
+def candidate_args(options: FitOptions | None = None) -> tuple:
+    """The arguments after ``model`` of :func:`~faceedit.fit.contour.contour_candidates` for ``options``."""
+    o = options or FitOptions()
+    return (o.candidate_region, o.candidate_max_y, o.candidate_center_x, o.candidate_center_min_y,
+            o.candidate_jaw_margin, o.candidate_lateral_margin, o.candidate_rings)
+
+
+def seed_candidates(model, candidates: C.CandidateSet, options: FitOptions | None = None) -> None:
+    """Give the model a precomputed contour :class:`~faceedit.fit.contour.CandidateSet` for
+    ``options`` (e.g. from the compiled model file), so :func:`prepare` skips the slow search."""
+    model._cache[C.candidates_key(*candidate_args(options))] = candidates
+
+
 def fit_basis(model, options: FitOptions) -> FitBasis:
     """The :class:`FitBasis` of a model (cached on it per candidate region)."""
     key = ("fit.basis", options.candidate_region, float(options.candidate_max_y), float(options.candidate_center_x),
@@ -222,9 +235,7 @@ def fit_basis(model, options: FitOptions) -> FitBasis:
     cache = getattr(model, "_cache", None)
     if cache is not None and key in cache:
         return cache[key]
-    cand = C.contour_candidates(model, options.candidate_region, options.candidate_max_y, options.candidate_center_x,
-                                options.candidate_center_min_y, options.candidate_jaw_margin,
-                                options.candidate_lateral_margin, options.candidate_rings)
+    cand = C.contour_candidates(model, *candidate_args(options))
     ids = np.unique(np.concatenate([
         model.landmark_vertices, model.jawline_right_extended, model.jawline_left_extended, cand.ids
     ]).astype(np.int64))
@@ -458,7 +469,8 @@ def fit_face(
     :class:`FitOptions`; ``init`` a previous FitResult to warm start from (its pose, weights and,
     for the same method, correspondences); ``progress(round, energy)`` is called after each round
     (round 0 = initial fit); ``should_cancel()`` is polled and a True answer raises Cancelled.
-    Raises FitError on degenerate landmarks.
+    Raises FitError on degenerate landmarks.  ``fit_ms`` of the result is the fit alone: the
+    one-off per-model caches (:func:`prepare`) built by a first fit are not counted.
     """
     t_start = time.perf_counter()
     if method not in METHODS:
@@ -477,7 +489,9 @@ def fit_face(
     check_cancel()
     size = face_size(targets)
     with single_threaded_blas():
+        t_basis = time.perf_counter()
         fb = fit_basis(model, options)
+        t_start += time.perf_counter() - t_basis  # a first fit builds the caches: not the fit's time
         lv0 = np.asarray(model.landmark_vertices, np.int64).copy()
         own_correspondences = False
         if init is not None:

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from faceedit.startup_log import STARTUP
+
 START = time.perf_counter()
 
 
@@ -16,10 +18,12 @@ def make_app(argv: list[str] | None = None):
 
     app = QApplication.instance()
     if app is None:
+        t = time.perf_counter()
         app = QApplication(list(argv) if argv is not None else sys.argv[:1])
         app.setApplicationName("FaceEdit")
         app.setOrganizationName("FaceEdit")
         app.setApplicationDisplayName("FaceEdit")
+        STARTUP.step("Qt application", time.perf_counter() - t)
     return app
 
 
@@ -27,15 +31,21 @@ def create_window(model_path: str | Path | None = None, recent=None):
     """The main window, with the installed (or given) model, or in the "no model" state
     when it is missing or damaged."""
     from faceedit.errors import ModelError
-    from faceedit.gui.main_window import MainWindow
     from faceedit.model import load_model
 
+    t = time.perf_counter()
     try:
         model = load_model(model_path)
         error = None
     except ModelError as exc:
         model, error = None, exc
-    return MainWindow(model=model, model_error=error, recent=recent)
+    STARTUP.step("load the compiled model", time.perf_counter() - t)
+    t = time.perf_counter()
+    from faceedit.gui.main_window import MainWindow
+
+    window = MainWindow(model=model, model_error=error, recent=recent)
+    STARTUP.step("build the window (Qt widgets, pyvista 3D view)", time.perf_counter() - t)
+    return window
 
 
 def demo_path() -> Path | None:
@@ -56,7 +66,9 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
     app = make_app()
     window = create_window(model_path)
     window.show()
+    STARTUP.mark("window shown")
     if window.controller is not None:
+        window.controller.warm_up()
         if method:
             window.controller.session.set_method(method)
             window.facs_panel and window.facs_panel.show_method(method)

@@ -26,6 +26,8 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
+from faceedit.precompute import TEXTURE_TILE, skin_triangles
+from faceedit.startup_log import STARTUP
 from faceedit.session import (
     EXPRESSION,
     FIT,
@@ -37,13 +39,6 @@ from faceedit.session import (
 )
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
-
-
-def skin_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks)."""
-    m = model.vertex_masks
-    skin = m["face"] | m["head_neck"]
-    return np.flatnonzero(skin[model.triangles].all(1))
 
 
 def interior_triangles(model) -> np.ndarray:
@@ -100,7 +95,7 @@ class EditorController(QObject):
     projectPathChanged = Signal(object)    # Path or None
     idle = Signal()                        # nothing is running any more
 
-    TEXTURE_TILE = 512
+    TEXTURE_TILE = TEXTURE_TILE  # px per UV tile of the skin texture (faceedit.precompute)
     #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
     detect_variants: int | None = None
     LIVE_OPTIONS: ClassVar[dict] = {"max_rounds": 1, "refit_iter": 12, "max_iter": 60}  # FitOptions while dragging
@@ -121,8 +116,8 @@ class EditorController(QObject):
         self._open_task: Task | None = None
         self._texture_task: Task | None = None
         self._dragging = False
-        self._layout = None
-        self._layout_lock = threading.Lock()
+        self._warm: threading.Thread | None = None
+        self._first_texture_logged = False
         self._skin = skin_triangles(model)
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
@@ -170,6 +165,39 @@ class EditorController(QObject):
                 self.texture = tex
                 self.textureChanged.emit(tex)
 
+    # -- start-up ---------------------------------------------------------------------------
+    def warm_up(self) -> threading.Thread:
+        """Once per controller, in a background thread: the fitter's caches and the texture layout
+        (read from the model file when stored, ``faceedit.precompute.prepare_model``), then dlib's
+        models, so the first photo's detection, fit and texture pay none of it; each step's time
+        goes to the start-up log (``faceedit.startup_log.STARTUP``, shown in About).  Called at
+        the window's first show and by the first open; detection waits for the dlib models."""
+        if self._warm is None:
+            model = self.model
+
+            def work():
+                from faceedit.errors import FaceEditError
+                from faceedit.landmarks.detect import load_models
+                from faceedit.precompute import ensure_cached_file, prepare_model
+
+                try:
+                    state = prepare_model(model, STARTUP.step)
+                    t = time.perf_counter()
+                    load_models()
+                    STARTUP.step("dlib models", time.perf_counter() - t)
+                    if state != "stored":
+                        ensure_cached_file(model, STARTUP.mark)
+                except FaceEditError:
+                    pass  # detection reports it when a photo is opened
+                except Exception:  # noqa: BLE001 - the fit and detection build what they need themselves
+                    import logging
+
+                    logging.getLogger("faceedit.startup").exception("warm-up failed")
+
+            self._warm = threading.Thread(target=work, name="faceedit-warm-up", daemon=True)
+            self._warm.start()
+        return self._warm
+
     # -- opening ----------------------------------------------------------------------------
     def open_image(self, path: str | Path, landmarks: np.ndarray | None = None) -> bool:
         """Load a photo (errors go to ``failed``) and start detection + fit in the background.
@@ -178,6 +206,7 @@ class EditorController(QObject):
 
         path = Path(path)
         self.cancel(by_user=False)
+        self.warm_up()
         try:
             loaded = load_image(path)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -313,6 +342,7 @@ class EditorController(QObject):
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
         path = Path(path)
         self.cancel(by_user=False)
+        self.warm_up()
         try:
             loaded, info = load_project(path, self.model.expression_names)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -444,15 +474,10 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (built once, thread-safe)."""
-        from faceedit.render.texture import TextureLayout
+        """The skin's UV texture layout (from the model file, or built once: ``faceedit.precompute``)."""
+        from faceedit.precompute import skin_texture_layout
 
-        with self._layout_lock:
-            if self._layout is None:
-                m = self.model
-                self._layout = TextureLayout.build(m.triangles[self._skin], m.uv_coords, m.triangle_uvs[self._skin],
-                                                   first_tile=0, tile_count=2, tile_size=self.TEXTURE_TILE)
-            return self._layout
+        return skin_texture_layout(self.model)
 
     def _ensure_texture(self) -> None:
         fit = self.session.fit
@@ -493,6 +518,9 @@ class EditorController(QObject):
                 self.texture = result
                 self.textureChanged.emit(result)
                 self.progress.emit("Ready", 1.0)
+                if not self._first_texture_logged:
+                    self._first_texture_logged = True
+                    STARTUP.mark(f"first photo detected, fitted ({result.fit.fit_ms:.0f} ms) and textured")
             self._notify_busy()
 
         def failed(exc):

@@ -905,7 +905,10 @@ class MainWindow(QMainWindow):
                 size = f"{done / 1e6:.1f} of {total / 1e6:.0f} MB" if total else f"{done / 1e6:.1f} MB"
                 report(f"Downloading the face model: {size}", done / total if total else -1.0)
 
-            return install_model(source, progress=progress, download_progress=download_progress)
+            from faceedit.precompute import build_caches
+
+            return install_model(source, progress=progress, download_progress=download_progress,
+                                 caches=build_caches)
 
         def done(result):
             self._install_task = None
@@ -948,10 +951,17 @@ class MainWindow(QMainWindow):
         if hasattr(self, "no_model_page"):
             self.no_model_page.set_busy(busy)
 
+    def about_text(self) -> str:
+        """What About says: the version, what FaceEdit does, and this start's steps and times."""
+        from faceedit.startup_log import STARTUP
+
+        lines = STARTUP.lines()
+        steps = ("\n\nStart-up of this session:\n" + "\n".join(lines)) if lines else ""
+        return (f"FaceEdit {__version__}\n\nFits the ICT-FaceKit face model to one photo (adaptive contour "
+                "fitting, Hong et al., Sensors 2020) and edits its expression with FACS sliders." + steps)
+
     def about(self) -> None:
-        self.dialogs.info("About FaceEdit",
-                          f"FaceEdit {__version__}\n\nFits the ICT-FaceKit face model to one photo (adaptive contour "
-                          "fitting, Hong et al., Sensors 2020) and edits its expression with FACS sliders.")
+        self.dialogs.info("About FaceEdit", self.about_text())
 
     def window_image(self) -> np.ndarray:
         """A picture of the whole window -> (H, W, 3) uint8; the 3D view is pasted from its own

@@ -101,6 +101,7 @@ def install_model(
     dest: str | Path | None = None,
     progress: Progress | None = None,
     download_progress: Progress | None = None,
+    caches=None,
 ) -> InstallResult:
     """Read, validate and compile the ICT Face Model Light -> InstallResult.
 
@@ -109,7 +110,8 @@ def install_model(
     (default ``compiled_model_path()``), written atomically so a failed install
     leaves an earlier model intact.  ``progress`` reports reading the source,
     ``download_progress`` the download (both ``(done, total, what)`` in bytes).
-    Raises ModelError (with what to do) on any bad input.
+    ``caches(model) -> (meta, arrays)``: start-up caches stored with it (the front ends pass
+    ``faceedit.precompute.build_caches``).  Raises ModelError (with what to do) on any bad input.
     """
     from faceedit.model.facs import load_facs
 
@@ -128,7 +130,7 @@ def install_model(
         raise
     warnings = tuple(load_facs().check(model.expression_names))
     try:
-        save_model(model, target)
+        save_model(model, target, caches=caches(model) if caches is not None else None)
     except OSError as exc:
         raise ModelError(f"cannot write the compiled model to {target}: {exc}") from exc
     return InstallResult(target, model, src, time.perf_counter() - start, warnings)

@@ -1,10 +1,17 @@
 """The compiled face model: one uncompressed ``.npz`` of float32 arrays in the
 user's data folder, so a start-up loads it in a fraction of a second.
 
-Layout: one array per ``FaceModel`` array field, ``mask_<name>`` per vertex mask
-and ``meta``, the UTF-8 bytes of a JSON object ``{"format": "faceedit-model",
-"version": 1, "name", "source", "expression_names", "masks", "created",
-"faceedit_version"}``.
+Layout: one array per ``FaceModel`` array field, ``mask_<name>`` per vertex mask,
+``cache_<name>`` per start-up cache array, and ``meta``, the UTF-8 bytes of a JSON object
+``{"format": "faceedit-model", "version": 2, "name", "source", "expression_names", "masks",
+"created", "faceedit_version", "caches"}``.
+
+Start-up caches (version 2): arrays derived from the model that the fitter and the texture
+projection would otherwise compute at every start (``faceedit.precompute`` builds and checks
+them; this module only stores them).  ``meta["caches"]`` is null or the JSON object describing
+them (their own version and parameters); ``load_model`` puts them, unread by the model, in
+``model._cache[CACHES_KEY] = (caches_meta, {name: array})``.  Version 1 files (no caches) still
+load; the caches are then computed at start-up, as before.
 """
 
 from __future__ import annotations
@@ -23,7 +30,13 @@ from faceedit.model.face_model import FaceModel
 from faceedit.paths import MODEL_ENV, compiled_model_path
 
 FORMAT = "faceedit-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+#: where ``load_model`` leaves the stored start-up caches: ``model._cache[CACHES_KEY] = (meta, arrays)``
+CACHES_KEY = "store.caches"
+_CACHE_PREFIX = "cache_"
+#: ``model._cache[PATH_KEY]``: the file ``load_model`` read the model from
+PATH_KEY = "store.path"
 _ARRAYS = (
     "neutral", "identity_basis", "expression_basis", "triangles", "uv_coords", "triangle_uvs",
     "landmark_vertices", "jawline_right", "jawline_left", "jawline_right_extended",
@@ -32,8 +45,11 @@ _ARRAYS = (
 _READ_ERRORS = (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile, EOFError)
 
 
-def save_model(model: FaceModel, path: str | Path) -> Path:
-    """Write ``model`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+def save_model(model: FaceModel, path: str | Path, caches: tuple[dict, dict] | None = None) -> Path:
+    """Write ``model`` to ``path`` atomically (temporary file in the same folder, then rename).
+
+    ``caches``: ``(meta, {name: array})`` start-up caches to store with it (JSON-safe ``meta``;
+    see ``faceedit.precompute.build_caches``)."""
     from faceedit import __version__
 
     path = Path(path)
@@ -47,9 +63,14 @@ def save_model(model: FaceModel, path: str | Path) -> Path:
         "masks": sorted(model.vertex_masks),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "faceedit_version": __version__,
+        "caches": None,
     }
     arrays = {k: getattr(model, k) for k in _ARRAYS}
     arrays.update({"mask_" + k: v for k, v in model.vertex_masks.items()})
+    if caches is not None:
+        cache_meta, cache_arrays = caches
+        meta["caches"] = dict(cache_meta, arrays=sorted(cache_arrays))
+        arrays.update({_CACHE_PREFIX + k: np.asarray(v) for k, v in cache_arrays.items()})
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
     with atomic_write(path, "wb") as f:
         np.savez(f, **arrays)
@@ -74,10 +95,10 @@ def _read_meta(z, path: Path) -> dict:
     meta = json.loads(bytes(z["meta"]).decode("utf-8"))
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ModelError(f"{path} is not a FaceEdit model file")
-    if meta.get("version") != FORMAT_VERSION:
+    if meta.get("version") not in READABLE_VERSIONS:
         raise ModelError(
             f"{path} is a model file of format version {meta.get('version')}, this FaceEdit reads "
-            f"version {FORMAT_VERSION}: install the model again with `faceedit model install`"
+            f"versions {', '.join(map(str, READABLE_VERSIONS))}: install the model again with `faceedit model install`"
         )
     names, masks = meta.get("expression_names"), meta.get("masks")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
@@ -100,6 +121,7 @@ def load_model(path: str | Path | None = None) -> FaceModel:
             meta = _read_meta(z, path)
             arrays = {k: z[k] for k in _ARRAYS}
             masks = {k: z["mask_" + k] for k in meta["masks"]}
+            caches = _read_caches(z, meta)
     except ModelError:
         raise
     except (*_READ_ERRORS, json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -112,7 +134,22 @@ def load_model(path: str | Path | None = None) -> FaceModel:
         **arrays,
     )
     _check_consistent(model, path)
+    if caches is not None:
+        model._cache[CACHES_KEY] = caches
+    model._cache[PATH_KEY] = path
     return model
+
+
+def _read_caches(z, meta: dict) -> tuple[dict, dict] | None:
+    """The stored start-up caches ``(meta, arrays)``, or None (version 1, none stored, or listed
+    arrays missing: the caches are then computed, so a damaged cache never stops a start)."""
+    cmeta = meta.get("caches")
+    if not isinstance(cmeta, dict) or not isinstance(cmeta.get("arrays"), list):
+        return None
+    names = cmeta["arrays"]
+    if not all(isinstance(n, str) and _CACHE_PREFIX + n in z.files for n in names):
+        return None
+    return cmeta, {n: z[_CACHE_PREFIX + n] for n in names}
 
 
 def _check_consistent(model: FaceModel, path: Path) -> None:
@@ -157,6 +194,7 @@ class ModelInfo:
     n_expression: int
     n_landmarks: int
     masks: tuple[str, ...]
+    caches: str = "none"
 
     def lines(self) -> list[str]:
         """Human-readable ``label: value`` lines."""
@@ -174,6 +212,7 @@ class ModelInfo:
             f"expressions:     {self.n_expression}",
             f"landmarks:       {self.n_landmarks}",
             f"vertex masks:    {', '.join(self.masks)}",
+            f"start-up caches: {self.caches}",
         ]
 
 
@@ -206,4 +245,12 @@ def model_info(path: str | Path | None = None) -> ModelInfo:
         n_expression=model.n_expression,
         n_landmarks=int(model.landmark_vertices.shape[0]),
         masks=tuple(sorted(model.vertex_masks)),
+        caches=_describe_caches(meta),
     )
+
+
+def _describe_caches(meta: dict) -> str:
+    c = meta.get("caches")
+    if not isinstance(c, dict):
+        return "none (computed at each start; `faceedit model install` again stores them)"
+    return f"version {c.get('version')}: {', '.join(c.get('arrays', []))}"

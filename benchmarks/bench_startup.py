@@ -1,0 +1,182 @@
+"""Start-up benchmark (issue 13): where the seconds before a fitted, textured face go.
+
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_startup.py \\
+        [--photo PATH] [--second PATH] [--repeats 5] [--json OUT]
+
+Three parts, each run ``--repeats`` times in fresh processes; medians are reported with the load
+average (``os.getloadavg``) seen at each run, since the machine is shared:
+
+- steps: one process runs every start-up step in sequence and times each (import the engine,
+  load the compiled model, the fitter's per-model caches, the texture layout, dlib's models,
+  import Qt, import pyvista/pyvistaqt, load the photo, detect + 68 points, fit, project the photo);
+  less sensitive to the load than wall times, and it shows what each change removed;
+- cli: ``faceedit fit PHOTO --json OUT`` wall time from the shell (interpreter start included);
+- editor: ``bench_editor.py``'s start-up child (a fresh process to the window shown, then to the
+  photo detected, fitted and textured), plus opening ``--second`` in the running editor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+DEFAULT_SECOND = ROOT.parent / "shared" / "data" / "london-set" / "001_neutral.jpg"
+
+
+def steps_child(photo: str | None) -> None:
+    """In a fresh process: every start-up step once, in sequence -> JSON {step: ms}."""
+    t0 = time.perf_counter()
+    out: dict[str, float] = {}
+
+    def step(name, fn):
+        t = time.perf_counter()
+        value = fn()
+        out[name] = round((time.perf_counter() - t) * 1000, 1)
+        return value
+
+    def imports():
+        import faceedit.fit  # noqa: F401
+        import faceedit.model  # noqa: F401
+
+    step("import engine", imports)
+    from faceedit.model import load_model
+
+    model = step("load compiled model", load_model)
+    from faceedit.fit import fit_face, prepare
+
+    step("fitter caches (prepare)", lambda: prepare(model))
+
+    def layout():
+        try:
+            from faceedit.precompute import skin_texture_layout
+        except ImportError:  # before issue 13: what the editor's controller built
+            from faceedit.render.texture import TextureLayout
+
+            m = model.vertex_masks
+            skin = (m["face"] | m["head_neck"])[model.triangles].all(1)
+            return TextureLayout.build(model.triangles[skin], model.uv_coords, model.triangle_uvs[skin],
+                                       first_tile=0, tile_count=2, tile_size=512)
+        return skin_texture_layout(model)
+
+    lay = step("texture layout", layout)
+    from faceedit.landmarks.detect import detect_landmarks, load_models
+
+    step("dlib models", load_models)
+
+    def qt():
+        from PySide6.QtWidgets import QApplication
+
+        return QApplication.instance() or QApplication(sys.argv[:1])
+
+    app = step("import Qt + QApplication", qt)  # noqa: F841
+
+    def pv():
+        import pyvista  # noqa: F401
+        import pyvistaqt  # noqa: F401
+
+    step("import pyvista/pyvistaqt", pv)
+    from faceedit.demo import demo_image_path
+    from faceedit.io.images import load_image
+
+    target = photo or str(demo_image_path())
+    rgb = step("load photo", lambda: load_image(target).rgb)
+    det = step("detect + 68 points", lambda: detect_landmarks(rgb))
+    fit = step("fit", lambda: fit_face(model, det.landmarks))
+
+    def texture():
+        from faceedit.render.texture import project_texture
+
+        v = model.vertices(fit.identity, fit.expression)
+        return project_texture(rgb, v, fit.pose, lay, occluders=model.triangles)
+
+    step("project photo", texture)
+    out["total"] = round((time.perf_counter() - t0) * 1000, 1)
+    print(json.dumps(out))
+
+
+def run_child(args: list[str], timeout: float = 300) -> tuple[dict | None, float, str]:
+    t = time.perf_counter()
+    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    wall = (time.perf_counter() - t) * 1000
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0:
+        return None, wall, p.stderr[-2000:]
+    return (json.loads(lines[-1]) if lines else {}), wall, ""
+
+
+def median_table(rows: list[dict]) -> dict:
+    keys = [k for k in rows[0] if isinstance(rows[0][k], (int, float)) and not isinstance(rows[0][k], bool)]
+    return {k: round(statistics.median(r[k] for r in rows if r.get(k) is not None), 1) for k in keys}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--photo", help="photo (default: the demo photo)")
+    ap.add_argument("--second", default=str(DEFAULT_SECOND), help="second photo opened in the running editor")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--parts", default="steps,cli,editor")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--steps-child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.steps_child:
+        steps_child(args.photo)
+        return 0
+    parts = set(args.parts.split(","))
+    results: dict = {"cpus": os.cpu_count()}
+    photo = ["--photo", args.photo] if args.photo else []
+    if "steps" in parts:
+        rows, loads = [], []
+        for _ in range(args.repeats):
+            loads.append(round(os.getloadavg()[0], 1))
+            r, _, err = run_child([sys.executable, __file__, "--steps-child", *photo])
+            if r is None:
+                print(err, file=sys.stderr)
+                return 1
+            rows.append(r)
+        results["steps"] = {"median_ms": median_table(rows), "runs": rows, "load": loads}
+        print("steps", json.dumps(results["steps"]["median_ms"]), "load", loads, flush=True)
+    if "cli" in parts:
+        exe = str(Path(sys.executable).with_name("faceedit"))
+        walls, loads = [], []
+        from faceedit.demo import demo_image_path
+
+        target = args.photo or str(demo_image_path())
+        with tempfile.TemporaryDirectory() as tmp:
+            for _ in range(args.repeats):
+                loads.append(round(os.getloadavg()[0], 1))
+                r, wall, err = run_child([exe, "fit", target, "--json", f"{tmp}/out.json"])
+                if r is None:
+                    print(err, file=sys.stderr)
+                    return 1
+                walls.append(round(wall, 1))
+        results["cli_fit_wall_ms"] = {"median": round(statistics.median(walls), 1), "runs": walls, "load": loads}
+        print("cli", json.dumps(results["cli_fit_wall_ms"]), flush=True)
+    if "editor" in parts:
+        rows, loads = [], []
+        cmd = [sys.executable, str(HERE / "bench_editor.py"), "--startup-child", *photo, "--second", args.second]
+        for _ in range(args.repeats):
+            loads.append(round(os.getloadavg()[0], 1))
+            r, wall, err = run_child(cmd)
+            if r is None:
+                print(err, file=sys.stderr)
+                return 1
+            r["process_wall_ms"] = round(wall, 1)
+            rows.append(r)
+        results["editor"] = {"median_ms": median_table(rows), "runs": rows, "load": loads}
+        print("editor", json.dumps(results["editor"]["median_ms"]), "load", loads, flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
