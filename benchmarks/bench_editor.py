@@ -47,10 +47,13 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
 
     app = make_app()
     t_app = time.perf_counter()
+    from faceedit.startup_log import STARTUP
+
     win = create_window()
     win.show()
     app.processEvents()
     t_shown = time.perf_counter()
+    STARTUP.mark("window shown")  # as run_editor does
     win.dialogs.responder = lambda kind, title, text: print(f"dialog: {title}: {text}", file=sys.stderr) or True
     target = Path(photo) if photo else demo_path()
     win.open_path(target)
@@ -70,6 +73,7 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
         "second_photo_ms": second_ms,
+        "startup_log": STARTUP.lines(),
     }))
     win.dialogs.responder = lambda *a: True
     win.close()

@@ -53,7 +53,11 @@ def steps_child(photo: str | None) -> None:
     model = step("load compiled model", load_model)
     from faceedit.fit import fit_face, prepare
 
-    step("fitter caches (prepare)", lambda: prepare(model))
+    try:
+        from faceedit.precompute import prepare_model
+    except ImportError:  # before issue 13: computed
+        prepare_model = None
+    step("fitter caches", lambda: prepare_model(model, texture=False) if prepare_model else prepare(model))
 
     def layout():
         try:
@@ -173,6 +177,7 @@ def main(argv=None) -> int:
             rows.append(r)
         results["editor"] = {"median_ms": median_table(rows), "runs": rows, "load": loads}
         print("editor", json.dumps(results["editor"]["median_ms"]), "load", loads, flush=True)
+        print("start-up log of the last run:\n  " + "\n  ".join(rows[-1].get("startup_log", [])), flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

@@ -68,7 +68,6 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
     window.show()
     STARTUP.mark("window shown")
     if window.controller is not None:
-        window.controller.warm_up()
         if method:
             window.controller.session.set_method(method)
             window.facs_panel and window.facs_panel.show_method(method)
@@ -86,6 +85,8 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
                     window.recent.add(target)
             else:
                 window.open_path(target)
+        else:
+            window.controller.warm_up()  # ready for the first photo dropped on the window
     if screenshot is not None:
         return _screenshot_and_quit(app, window, Path(screenshot))
     return app.exec()

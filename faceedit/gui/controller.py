@@ -117,6 +117,9 @@ class EditorController(QObject):
         self._texture_task: Task | None = None
         self._dragging = False
         self._warm: threading.Thread | None = None
+        self._prepare_lock = threading.Lock()
+        self._prepared = False
+        self._dlib_loaded = False
         self._first_texture_logged = False
         self._skin = skin_triangles(model)
         self._interior = interior_triangles(model)
@@ -166,30 +169,44 @@ class EditorController(QObject):
                 self.textureChanged.emit(tex)
 
     # -- start-up ---------------------------------------------------------------------------
-    def warm_up(self) -> threading.Thread:
-        """Once per controller, in a background thread: the fitter's caches and the texture layout
-        (read from the model file when stored, ``faceedit.precompute.prepare_model``), then dlib's
-        models, so the first photo's detection, fit and texture pay none of it; each step's time
-        goes to the start-up log (``faceedit.startup_log.STARTUP``, shown in About).  Called at
-        the window's first show and by the first open; detection waits for the dlib models."""
-        if self._warm is None:
-            model = self.model
+    def prepare_engine(self, dlib: bool = True) -> None:
+        """Once per controller (thread-safe; call it off the UI thread): the fitter's caches and the
+        texture layout (read from the model file when stored, ``faceedit.precompute.prepare_model``;
+        a file without current caches is brought up to date), then (``dlib``) dlib's models.  Each
+        step's time goes to the start-up log (``faceedit.startup_log.STARTUP``, shown in About).
+        The detection task runs it first and a fit without detection the first part, so the first
+        photo's fit and texture pay none of it and nothing competes with the detection."""
+        state = None
+        with self._prepare_lock:
+            if not self._prepared:
+                from faceedit.precompute import prepare_model
 
-            def work():
+                state = prepare_model(self.model, STARTUP.step)
+                self._prepared = True
+            if dlib and not self._dlib_loaded:
                 from faceedit.errors import FaceEditError
                 from faceedit.landmarks.detect import load_models
-                from faceedit.precompute import ensure_cached_file, prepare_model
 
                 try:
-                    state = prepare_model(model, STARTUP.step)
                     t = time.perf_counter()
                     load_models()
                     STARTUP.step("dlib models", time.perf_counter() - t)
-                    if state != "stored":
-                        ensure_cached_file(model, STARTUP.mark)
                 except FaceEditError:
-                    pass  # detection reports it when a photo is opened
-                except Exception:  # noqa: BLE001 - the fit and detection build what they need themselves
+                    pass  # the detection reports it
+                self._dlib_loaded = True
+        if state not in (None, "stored"):
+            from faceedit.precompute import ensure_cached_file
+
+            ensure_cached_file(self.model, STARTUP.mark)
+
+    def warm_up(self) -> threading.Thread:
+        """:meth:`prepare_engine` in a background thread (the editor starts it when it opens
+        without a photo, so the first one dropped on it is fitted at once)."""
+        if self._warm is None:
+            def work():
+                try:
+                    self.prepare_engine()
+                except Exception:  # noqa: BLE001 - the detection and the fit build what they need
                     import logging
 
                     logging.getLogger("faceedit.startup").exception("warm-up failed")
@@ -206,7 +223,6 @@ class EditorController(QObject):
 
         path = Path(path)
         self.cancel(by_user=False)
-        self.warm_up()
         try:
             loaded = load_image(path)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -240,6 +256,7 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_landmarks, refine_face
 
             report("Finding the face…", -1.0)
+            self.prepare_engine()
             det = detect_landmarks(rgb, variants=variants)
             found = det.faces if det.faces else (det.face,)
             # every face refined alike, so a click on another box gets landmarks as good as the first
@@ -342,7 +359,6 @@ class EditorController(QObject):
         """Replace the session with a saved project; False (and ``failed``) when it cannot be read."""
         path = Path(path)
         self.cancel(by_user=False)
-        self.warm_up()
         try:
             loaded, info = load_project(path, self.model.expression_names)
         except Exception as exc:  # noqa: BLE001 - reported to the user
@@ -425,6 +441,7 @@ class EditorController(QObject):
 
             if not live:
                 report(f"Fitting ({method})…", -1.0)
+            self.prepare_engine(dlib=False)
             return fit_face(model, landmarks, method, options=options, init=init, progress=progress,
                             should_cancel=should_cancel)
 

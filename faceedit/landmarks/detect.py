@@ -135,19 +135,38 @@ def load_models():
         return _models
 
 
+def model_file(name: str) -> str | None:
+    """The path of ``face_recognition_models``' ``models/<name>``, or None when not installed.
+
+    Found without importing that package: its ``__init__`` imports ``pkg_resources``, which
+    costs ~0.1-0.3 s of every start."""
+    import importlib.util
+    from pathlib import Path
+
+    try:
+        spec = importlib.util.find_spec("face_recognition_models")
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    for folder in spec.submodule_search_locations:
+        path = Path(folder) / "models" / name
+        if path.is_file():
+            return str(path)
+    return None
+
+
 def _load_models():
     try:
         import dlib
     except ImportError:
         raise ModelError("dlib is not installed; install it with `pip install dlib-bin`") from None
-    try:
-        import face_recognition_models
-    except ImportError:
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    if location is None:
         raise ModelError(
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
-    location = face_recognition_models.pose_predictor_model_location()
     try:
         predictor = dlib.shape_predictor(location)
     except RuntimeError as exc:

@@ -45,6 +45,23 @@ def test_open_fixture_fits_and_draws_textured_mesh(fitted_window):
     assert tex.image[tex.visible].std() > 10
 
 
+def test_fit_panel_times_the_fit_alone_and_about_lists_the_start_up_steps(fitted_window):
+    """Issue 13: the first fit's panel shows the fit's own time (the per-model caches came from
+    the model file in the warm-up, and are never counted); About lists the start-up steps."""
+    win = fitted_window
+    fit = win.controller.session.fit
+    panel = win.docks["fit"].widget()
+    assert panel.fields["time"].text() == f"{fit.fit_ms:.0f} ms"
+    text = win.about_text()
+    assert "Start-up of this session:" in text
+    for step in ("fitter caches (from the model file)", "texture layout (from the model file)", "dlib models",
+                 "first photo detected, fitted"):
+        assert step in text, step
+    win.about()
+    kind, title, shown = win.dialogs.responder.seen[-1]
+    assert (kind, title) == ("info", "About FaceEdit") and "dlib models" in shown
+
+
 def test_drag_landmark_follows_live_refits_and_undo_restores(fitted_window, qtbot):
     win = fitted_window
     ctrl = win.controller
