@@ -34,6 +34,8 @@ DEFAULT_SECOND = ROOT.parent / "shared" / "data" / "london-set" / "001_neutral.j
 
 def steps_child(photo: str | None) -> None:
     """In a fresh process: every start-up step once, in sequence -> JSON {step: ms}."""
+    import numpy as np
+
     t0 = time.perf_counter()
     out: dict[str, float] = {}
 
@@ -61,17 +63,14 @@ def steps_child(photo: str | None) -> None:
 
     def layout():
         try:
-            from faceedit.precompute import skin_texture_layout
+            from faceedit.precompute import texture_atlas
         except ImportError:  # before issue 13: what the editor's controller built
-            from faceedit.render.texture import TextureLayout
+            from faceedit.render.atlas import atlas_for
 
-            m = model.vertex_masks
-            skin = (m["face"] | m["head_neck"])[model.triangles].all(1)
-            return TextureLayout.build(model.triangles[skin], model.uv_coords, model.triangle_uvs[skin],
-                                       first_tile=0, tile_count=2, tile_size=512)
-        return skin_texture_layout(model)
+            return atlas_for(model, skin_tiles=2, skin_tile=512)
+        return texture_atlas(model)
 
-    lay = step("texture layout", layout)
+    atlas = step("texture atlas", layout)
     from faceedit.landmarks.detect import detect_landmarks, load_models
 
     step("dlib models", load_models)
@@ -96,11 +95,14 @@ def steps_child(photo: str | None) -> None:
     det = step("detect + 68 points", lambda: detect_landmarks(rgb))
     fit = step("fit", lambda: fit_face(model, det.landmarks))
 
-    def texture():
-        from faceedit.render.texture import project_texture
+    def texture():  # what the editor's controller does (skin texture, eye and mouth colours)
+        from faceedit.render.atlas import interior_triangles, skin_triangles
+        from faceedit.render.fill import filled_skin_and_interior
 
         v = model.vertices(fit.identity, fit.expression)
-        return project_texture(rgb, v, fit.pose, lay, occluders=model.triangles)
+        interior = model.triangles[interior_triangles(model)]
+        occluders = np.concatenate([model.triangles[skin_triangles(model)], interior])
+        return filled_skin_and_interior(rgb, v, fit.pose, atlas, interior, occluders)
 
     step("project photo", texture)
     out["total"] = round((time.perf_counter() - t0) * 1000, 1)

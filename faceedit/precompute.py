@@ -1,8 +1,9 @@
 """Start-up caches: what the fitter and the texture projection derive from a face model once.
 
 Two things cost time at every start when computed: the fitter's contour candidates
-(``faceedit.fit.contour.contour_candidates``, ~0.5 s) and the skin's UV texture layout
-(``faceedit.render.texture.TextureLayout``, ~0.2 s).  Both depend only on the model and on a
+(``faceedit.fit.contour.contour_candidates``, ~0.5 s) and the editor's texture atlas
+(``faceedit.render.atlas.build_atlas``: skin, eyeballs and mouth unwrapped, with the mirror
+map, ~0.5 s).  Both depend only on the model and on a
 few constants, so ``faceedit model install`` stores them in the compiled model file
 (``faceedit.model.store``, format version 2) and a start only reads them back.
 
@@ -24,27 +25,25 @@ import numpy as np
 from faceedit.model.store import CACHES_KEY, PATH_KEY
 
 #: bump when the meaning of a stored array changes
-CACHES_VERSION = 1
-#: the skin texture: UV tiles ``TEXTURE_FIRST_TILE`` .. + ``TEXTURE_TILES`` side by side, each this many px
+CACHES_VERSION = 2
+#: the editor's texture atlas (``faceedit.render.atlas.build_atlas`` options): skin UV tiles 0-1
 TEXTURE_TILE = 512
-TEXTURE_FIRST_TILE = 0
-TEXTURE_TILES = 2
-_LAYOUT_KEY = "precompute.skin_layout"
+ATLAS_OPTIONS = {"skin_tile": TEXTURE_TILE, "eye_tile": 128, "mouth_tile": 128, "skin_tiles": 2}
+_ATLAS_KEY = "precompute.atlas"
 
 
 def skin_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` whose corners are all skin (face + head_neck masks) -> (F,) int."""
-    m = model.vertex_masks
-    skin = m["face"] | m["head_neck"]
-    return np.flatnonzero(skin[model.triangles].all(1))
+    """Rows of ``model.triangles`` whose corners are all skin (``faceedit.render.atlas.skin_triangles``)."""
+    from faceedit.render.atlas import skin_triangles as rows
+
+    return rows(model)
 
 
 def caches_spec() -> dict:
     """What this code's caches are built with (JSON-safe); compared with a file's to find stale ones."""
     from faceedit.fit.solver import candidate_args
 
-    return {"version": CACHES_VERSION, "candidates": list(candidate_args()),
-            "texture": [TEXTURE_FIRST_TILE, TEXTURE_TILES, TEXTURE_TILE]}
+    return {"version": CACHES_VERSION, "candidates": list(candidate_args()), "atlas": dict(ATLAS_OPTIONS)}
 
 
 def _same(a, b) -> bool:
@@ -58,7 +57,7 @@ def stored_caches(model) -> dict | None:
         return None
     meta, arrays = stored
     spec = caches_spec()
-    if not all(_same(meta.get(k), v) for k, v in spec.items()):
+    if not all(_same(meta.get(k), v) for k, v in spec.items()) or not isinstance(meta.get("atlas_parts"), list):
         return None
     return arrays
 
@@ -72,63 +71,74 @@ def caches_state(model) -> str:
 
 def build_caches(model) -> tuple[dict, dict]:
     """Compute the caches -> ``(meta, {name: array})`` for ``store.save_model(..., caches=)``."""
-    from faceedit.fit.solver import candidate_args
     from faceedit.fit import contour as C
+    from faceedit.fit.solver import candidate_args
 
     cand = C.contour_candidates(model, *candidate_args())
-    layout = model._cache.get(_LAYOUT_KEY) or _build_layout(model)
+    atlas = texture_atlas(model)
+    parts = [[p.name, int(p.rows.size), int(p.layout.texel_index.size), [int(p.offset[0]), int(p.offset[1])],
+              int(p.layout.first), int(p.layout.count), [int(p.layout.shape[0]), int(p.layout.shape[1])]]
+             for p in atlas.parts]
     arrays = {
         "candidate_ids": cand.ids.astype(np.int32),
         "candidate_stencil_ids": cand.stencil_ids.astype(np.int32),
         "candidate_stencil_triangles": cand.stencil_triangles.astype(np.int32),
-        "texture_triangle_rows": layout_rows(model, layout).astype(np.int32),
-        "texture_texel_index": layout.texel_index.astype(np.int32),
-        "texture_texel_triangle": layout.texel_triangle.astype(np.int32),
-        "texture_texel_bary": layout.texel_bary.astype(np.float32),
+        "atlas_rows": atlas.rows.astype(np.int32),
+        "atlas_corner_px": np.asarray(atlas.corner_px, np.float64),
+        "atlas_texel_index": atlas.texel_index.astype(np.int32),
+        "atlas_texel_triangle": atlas.texel_triangle.astype(np.int32),
+        "atlas_texel_bary": atlas.texel_bary.astype(np.float32),
+        "atlas_mirror": np.asarray(atlas.mirror, np.float32),
     }
-    model._cache[_LAYOUT_KEY] = layout
-    return caches_spec(), arrays
+    return dict(caches_spec(), atlas_shape=[int(atlas.shape[0]), int(atlas.shape[1])], atlas_parts=parts), arrays
 
 
-def layout_rows(model, layout) -> np.ndarray:
-    """The rows of ``model.triangles`` that ``layout.triangles`` are, in its order (F,)."""
-    skin = skin_triangles(model)
-    tris = model.triangles[skin]
-    tile = np.floor(np.asarray(model.uv_coords, np.float64)[model.triangle_uvs[skin]][:, :, 0].mean(1))
-    keep = (tile >= layout.first) & (tile < layout.first + layout.count)
-    rows = skin[keep]
-    if not np.array_equal(model.triangles[rows], layout.triangles) or len(rows) != len(tris[keep]):
-        raise AssertionError("internal: the texture layout's triangles are not the model's skin")
-    return rows
-
-
-def _build_layout(model):
+def _atlas_from_arrays(model, meta: dict, arrays: dict):
+    """The :class:`~faceedit.render.atlas.Atlas` that ``build_caches`` stored (parts rebuilt from
+    the atlas arrays: each part is a run of its triangles and texels)."""
+    from faceedit.render.atlas import Atlas, AtlasPart
     from faceedit.render.texture import TextureLayout
 
-    skin = skin_triangles(model)
-    return TextureLayout.build(model.triangles[skin], model.uv_coords, model.triangle_uvs[skin],
-                               first_tile=TEXTURE_FIRST_TILE, tile_count=TEXTURE_TILES, tile_size=TEXTURE_TILE)
+    rows = arrays["atlas_rows"].astype(np.int64)
+    tris = np.asarray(model.triangles, np.int64)[rows]
+    cpx = np.asarray(arrays["atlas_corner_px"], np.float64)
+    index = arrays["atlas_texel_index"].astype(np.int64)
+    ttri = arrays["atlas_texel_triangle"].astype(np.int64)
+    bary = np.asarray(arrays["atlas_texel_bary"], np.float32)
+    h, w = meta["atlas_shape"]
+    parts, f0, t0 = [], 0, 0
+    for name, n_rows, n_texels, (ox, oy), first, count, (ph, pw) in meta["atlas_parts"]:
+        fs, ts = slice(f0, f0 + n_rows), slice(t0, t0 + n_texels)
+        yy, xx = np.divmod(index[ts], w)
+        lay = TextureLayout(triangles=tris[fs], first=int(first), count=int(count), shape=(int(ph), int(pw)),
+                            texel_index=(yy - oy) * pw + (xx - ox), texel_triangle=ttri[ts] - f0,
+                            texel_bary=bary[ts], corner_px=cpx[fs] - np.array([ox, oy], np.float64))
+        parts.append(AtlasPart(str(name), rows[fs], lay, (int(ox), int(oy))))
+        f0, t0 = f0 + n_rows, t0 + n_texels
+    return Atlas(triangles=tris, rows=rows, corner_px=cpx, shape=(int(h), int(w)), texel_index=index,
+                 texel_triangle=ttri, texel_bary=bary, parts=parts, mirror=np.asarray(arrays["atlas_mirror"], np.float32))
+
+
+def texture_atlas(model):
+    """The editor's texture :class:`~faceedit.render.atlas.Atlas` (``ATLAS_OPTIONS``): from the
+    model file when stored, else built; once per model (thread-safe enough: two threads may
+    both build it, one result is kept)."""
+    cached = model._cache.get(_ATLAS_KEY)
+    if cached is not None:
+        return cached
+    arrays = stored_caches(model)
+    if arrays is None:
+        from faceedit.render.atlas import atlas_for
+
+        atlas = atlas_for(model, **ATLAS_OPTIONS)
+    else:
+        atlas = _atlas_from_arrays(model, model._cache[CACHES_KEY][0], arrays)
+    return model._cache.setdefault(_ATLAS_KEY, atlas)
 
 
 def skin_texture_layout(model):
-    """The skin's UV :class:`~faceedit.render.texture.TextureLayout` (from the model file when
-    stored, else built; once per model)."""
-    cached = model._cache.get(_LAYOUT_KEY)
-    if cached is not None:
-        return cached
-    from faceedit.render.texture import TextureLayout
-
-    arrays = stored_caches(model)
-    if arrays is None:
-        layout = _build_layout(model)
-    else:
-        layout = TextureLayout(
-            triangles=np.asarray(model.triangles, np.int64)[arrays["texture_triangle_rows"]],
-            first=TEXTURE_FIRST_TILE, count=TEXTURE_TILES, shape=(TEXTURE_TILE, TEXTURE_TILE * TEXTURE_TILES),
-            texel_index=arrays["texture_texel_index"].astype(np.int64),
-            texel_triangle=arrays["texture_texel_triangle"].astype(np.int64),
-            texel_bary=np.asarray(arrays["texture_texel_bary"], np.float32))
-    return model._cache.setdefault(_LAYOUT_KEY, layout)
+    """The skin's UV texture layout (tiles 0-1): the skin part of :func:`texture_atlas`."""
+    return texture_atlas(model).part("skin").layout
 
 
 def prepare_model(model, log: Callable[[str, float], None] | None = None, texture: bool = True) -> str:
@@ -152,9 +162,9 @@ def prepare_model(model, log: Callable[[str, float], None] | None = None, textur
     if not texture:
         return state
     t = time.perf_counter()
-    skin_texture_layout(model)
+    texture_atlas(model)
     if log:
-        log("texture layout" + (" (from the model file)" if arrays is not None else " (computed)"), time.perf_counter() - t)
+        log("texture atlas" + (" (from the model file)" if arrays is not None else " (computed)"), time.perf_counter() - t)
     return state
 
 

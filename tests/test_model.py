@@ -570,7 +570,7 @@ def test_cli_model_info(model_path, capsys, monkeypatch, tmp_path):
     out = capsys.readouterr().out
     assert "vertices:        26719" in out and "identity modes:  100" in out and "expressions:     53" in out
     assert "landmarks:       68" in out and "format:          faceedit-model version 2" in out
-    assert "start-up caches: version 1: candidate_ids" in out
+    assert "start-up caches: version 2: atlas_corner_px" in out and "candidate_ids" in out
     assert str(model_path.resolve()) in out
     monkeypatch.setenv("FACEEDIT_MODEL", str(tmp_path / "none.npz"))
     assert cli_main(["model", "info"]) == 1

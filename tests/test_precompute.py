@@ -52,16 +52,23 @@ def test_stored_caches_equal_the_computed_ones(stored, model_path):
     computed = _computed(model_path)
     log = []
     assert P.prepare_model(stored, lambda step, s: log.append(step)) == "stored"
-    assert log == ["fitter caches (from the model file)", "texture layout (from the model file)"]
+    assert log == ["fitter caches (from the model file)", "texture atlas (from the model file)"]
     assert P.prepare_model(computed) == "missing"
     key = C.candidates_key(*candidate_args())
     a, b = stored._cache[key], computed._cache[key]
     for name in ("ids", "stencil_ids", "stencil_triangles"):
         assert np.array_equal(getattr(a, name), getattr(b, name))
-    la, lb = P.skin_texture_layout(stored), P.skin_texture_layout(computed)
-    assert la.shape == lb.shape == (512, 1024) and la.texel_index.size > 100_000
-    for name in ("triangles", "texel_index", "texel_triangle", "texel_bary"):
-        assert np.array_equal(getattr(la, name), getattr(lb, name)), name
+    aa, ab = P.texture_atlas(stored), P.texture_atlas(computed)
+    assert aa.shape == ab.shape and aa.texel_index.size > 100_000
+    for name in ("triangles", "rows", "corner_px", "texel_index", "texel_triangle", "texel_bary", "mirror"):
+        assert np.array_equal(getattr(aa, name), getattr(ab, name)), name
+    assert [p.name for p in aa.parts] == [p.name for p in ab.parts] == ["skin", "eyes", "mouth"]
+    for pa, pb in zip(aa.parts, ab.parts):
+        assert pa.offset == pb.offset and np.array_equal(pa.rows, pb.rows)
+        for name in ("triangles", "texel_index", "texel_triangle", "texel_bary", "corner_px"):
+            assert np.array_equal(getattr(pa.layout, name), getattr(pb.layout, name)), (pa.name, name)
+        assert (pa.layout.shape, pa.layout.first, pa.layout.count) == (pb.layout.shape, pb.layout.first, pb.layout.count)
+    assert P.skin_texture_layout(stored) is aa.part("skin").layout
     lm = read_landmarks(FIXTURES / "einstein.pts")
     fa, fb = fit_face(stored, lm), fit_face(computed, lm)
     assert np.array_equal(fa.identity, fb.identity) and fa.energy == fb.energy

@@ -1,8 +1,12 @@
-"""What several subcommands share: the IMAGE argument (a photo file, or ``demo``)."""
+"""What several subcommands share: the IMAGE argument (a photo file, or ``demo``), ``--variants``,
+and reading a photo with its landmarks (given or detected)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from faceedit.demo import DEMO_NAME, resolve_image
 
@@ -16,3 +20,36 @@ def image_path(value: str | None) -> Path | None:
     anything else -> that path (``~`` expanded); None stays None.  The one resolver every
     command uses, so ``demo`` works wherever an IMAGE is accepted."""
     return None if value is None else resolve_image(value)
+
+
+def add_variants_option(parser) -> None:
+    """``--variants N``: how many shape-predictor runs the detected landmarks average
+    (:mod:`faceedit.landmarks.refine`; 1 = dlib's single prediction)."""
+    from faceedit.landmarks.refine import DEFAULT_VARIANTS, MAX_VARIANTS
+
+    parser.add_argument(
+        "--variants", type=int, choices=range(1, MAX_VARIANTS + 1), default=DEFAULT_VARIANTS, metavar="N",
+        help=f"average the landmarks over N predictions (1-{MAX_VARIANTS}: the photo, its mirror image, "
+             f"shifted and scaled face boxes; 1 = a single prediction; default {DEFAULT_VARIANTS}, "
+             "chosen by measurement on HELEN test)",
+    )
+
+
+def photo_and_landmarks(photo: Path, landmarks_file: Path | None, variants: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
+    (checked against the photo: warnings on standard error, refused when no point lies on it) or
+    detected (the main subject, ``variants`` predictions averaged)."""
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.landmarks.detect import detect_faces, detect_landmarks
+    from faceedit.landmarks.validate import check_landmarks
+
+    rgb = load_image(photo).rgb
+    if landmarks_file is None:
+        return rgb, np.asarray(detect_landmarks(rgb, variants=variants).landmarks, np.float64)
+    landmarks = read_landmarks(landmarks_file)
+    boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
+    for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
+                                   source=str(landmarks_file), photo=f"the photo {photo}"):
+        print(f"faceedit: warning: {warning}", file=sys.stderr)
+    return rgb, landmarks

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from faceedit.cli.common import IMAGE_HELP, image_path as resolve_image_arg
-from faceedit.cli.options import add_variants_option
+from faceedit.cli.common import add_variants_option
 
 HELP = "find the face and its 68 landmarks in a photo"
 DESCRIPTION = """\

@@ -26,7 +26,8 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
-from faceedit.precompute import TEXTURE_TILE, skin_triangles
+from faceedit.precompute import TEXTURE_TILE
+from faceedit.render.atlas import interior_triangles, skin_triangles
 from faceedit.startup_log import STARTUP
 from faceedit.session import (
     EXPRESSION,
@@ -39,27 +40,6 @@ from faceedit.session import (
 )
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
-
-
-def interior_triangles(model) -> np.ndarray:
-    """Rows of ``model.triangles`` of the eyeballs and the mouth interior (teeth, gums, tongue,
-    mouth socket).  The back of each eyeball (facing away from +z by more than ~107 degrees in
-    the neutral mesh, never seen through the eyelids even when the eyes turn) is left out: it
-    costs render time and is always hidden."""
-    m = model.vertex_masks
-    tris = model.triangles
-    mouth = np.zeros(model.n_vertices, bool)
-    for name in ("teeth", "gums_tongue", "mouth_socket"):
-        if name in m:
-            mouth |= m[name]
-    keep = mouth[tris].all(1)
-    v = np.asarray(model.neutral, np.float64)
-    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    for name in ("eyeball_left", "eyeball_right"):
-        if name in m:
-            keep |= m[name][tris].all(1) & (facing > -0.3)
-    return np.flatnonzero(keep)
 
 
 def matching_face_index(faces, box, min_iou: float = 0.3) -> int | None:
@@ -491,10 +471,15 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (from the model file, or built once: ``faceedit.precompute``)."""
-        from faceedit.precompute import skin_texture_layout
+        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas)."""
+        return self.texture_atlas().part("skin").layout
 
-        return skin_texture_layout(self.model)
+    def texture_atlas(self):
+        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (from the model
+        file when stored, else built once: ``faceedit.precompute.texture_atlas``)."""
+        from faceedit.precompute import texture_atlas
+
+        return texture_atlas(self.model)
 
     def _ensure_texture(self) -> None:
         fit = self.session.fit
@@ -515,14 +500,13 @@ class EditorController(QObject):
         skin = model.triangles[self._skin]
 
         def work(report, should_cancel):
-            from faceedit.render.texture import project_texture, vertex_colors
+            from faceedit.render.fill import filled_skin_and_interior
 
             report("Projecting the photo onto the mesh…", -1.0)
-            layout = self.texture_layout()
+            atlas = self.texture_atlas()
             v = model.vertices(fit.identity, fit.expression)
             occluders = np.concatenate([skin, interior])
-            tex = project_texture(photo, v, fit.pose, layout, occluders=occluders)
-            colors, _ = vertex_colors(photo, v, interior, fit.pose, occluders=occluders)
+            tex, colors = filled_skin_and_interior(photo, v, fit.pose, atlas, interior, occluders)
             return TextureResult(fit, tex, colors)
 
         def done(result):
