@@ -47,13 +47,16 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
 
     app = make_app()
     t_app = time.perf_counter()
-    from faceedit.startup_log import STARTUP
-
+    try:
+        from faceedit.startup_log import STARTUP
+    except ImportError:  # before issue 13
+        STARTUP = None
     win = create_window()
     win.show()
     app.processEvents()
     t_shown = time.perf_counter()
-    STARTUP.mark("window shown")  # as run_editor does
+    if STARTUP is not None:
+        STARTUP.mark("window shown")  # as run_editor does
     win.dialogs.responder = lambda kind, title, text: print(f"dialog: {title}: {text}", file=sys.stderr) or True
     target = Path(photo) if photo else demo_path()
     win.open_path(target)
@@ -63,8 +66,9 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     second_ms = None
     if second:
         t = time.perf_counter()
-        win.open_path(Path(second))
-        ok = win.controller.wait_settled(120) and ok
+        if not Path(second).is_file() or not win.open_path(Path(second)):
+            raise SystemExit(f"cannot open the second photo {second}")
+        ok = win.controller.wait_settled(120) and ok and win.controller.session.image_path == Path(second)
         second_ms = round((time.perf_counter() - t) * 1000, 1)
     print(json.dumps({
         "photo": str(target), "settled": ok,
@@ -73,7 +77,7 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
         "second_photo_ms": second_ms,
-        "startup_log": STARTUP.lines(),
+        "startup_log": STARTUP.lines() if STARTUP is not None else [],
     }))
     win.dialogs.responder = lambda *a: True
     win.close()
