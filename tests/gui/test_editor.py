@@ -54,7 +54,7 @@ def test_fit_panel_times_the_fit_alone_and_about_lists_the_start_up_steps(fitted
     assert panel.fields["time"].text() == f"{fit.fit_ms:.0f} ms"
     text = win.about_text()
     assert "Start-up of this session:" in text
-    for step in ("fitter caches (from the model file)", "texture layout (from the model file)", "dlib models",
+    for step in ("fitter caches (from the model file)", "texture atlas (from the model file)", "dlib models",
                  "first photo detected, fitted"):
         assert step in text, step
     win.about()
