@@ -54,7 +54,7 @@ def _from_project(path: Path, model):
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from faceedit.fit import fit_face, prepare
+    from faceedit.fit import fit_face
     from faceedit.io.images import image_format_for, save_image
     from faceedit.model import load_model
     from faceedit.render.frontalize import frontalize
@@ -67,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
         raise FaceEditError(f"--size {args.size}: use 32 to 4096 px")
     args.image = image_path(args.image)
     model = load_model(args.model) if args.model else load_model()
-    prepare(model)
+    from faceedit.precompute import prepare_model
+
+    prepare_model(model, texture=False)  # the fitter's caches, from the model file when stored
     expression = None
     warnings: list[str] = []
     if args.image.suffix.lower() == ".faceedit":
