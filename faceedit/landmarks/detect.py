@@ -199,20 +199,39 @@ def load_models():
         return _models
 
 
+def model_file(name: str) -> str | None:
+    """The path of ``face_recognition_models``' ``models/<name>``, or None when not installed.
+
+    Found without importing that package: its ``__init__`` imports ``pkg_resources``, which
+    costs ~0.1-0.3 s of every start."""
+    import importlib.util
+    from pathlib import Path
+
+    try:
+        spec = importlib.util.find_spec("face_recognition_models")
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    for folder in spec.submodule_search_locations:
+        path = Path(folder) / "models" / name
+        if path.is_file():
+            return str(path)
+    return None
+
+
 def _load_models():
     try:
         import dlib
     except ImportError:
         raise ModelError("dlib is not installed; install it with `pip install dlib-bin`") from None
-    try:
-        import face_recognition_models
-    except ImportError:
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    if location is None:
         raise ModelError(
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
-    predictor = _load_dlib_model(dlib.shape_predictor, face_recognition_models.pose_predictor_model_location(),
-                                 "the 68-point landmark model")
+    predictor = _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
     return dlib.get_frontal_face_detector(), predictor
 
 
@@ -231,11 +250,12 @@ def load_cnn_detector():
     with _load_lock:
         if _cnn is None:
             import dlib
-            import face_recognition_models
 
-            _cnn = _load_dlib_model(dlib.cnn_face_detection_model_v1,
-                                    face_recognition_models.cnn_face_detector_model_location(),
-                                    "the CNN face detector model")
+            location = model_file("mmod_human_face_detector.dat")
+            if location is None:
+                raise ModelError("the CNN face detector model is not installed; install it with "
+                                 "`pip install face-recognition-models`")
+            _cnn = _load_dlib_model(dlib.cnn_face_detection_model_v1, location, "the CNN face detector model")
         return _cnn
 
 
