@@ -198,6 +198,9 @@ def parse_obj_topology(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         elif line.startswith(b"usemtl "):
             material_starts.append(len(faces))
             materials.append(line[7:].strip().decode(errors="replace"))
+    if not faces:  # no polygons (e.g. a point cloud): no triangles
+        empty = np.zeros((0, 3), np.int32)
+        return empty, empty.copy(), np.zeros((0, 2), np.float32), np.zeros(0, np.int16), materials
     uv = np.array(b" ".join(uvs).split(), dtype=np.float32)
     uv = uv.reshape(len(uvs), -1)[:, :2] if uvs else np.zeros((0, 2), np.float32)
     corners = np.array([len(f.split()) for f in faces], np.int64)
@@ -297,6 +300,7 @@ class _RandomAccess:
         else:
             self._zip = zipfile.ZipFile(path)
             for info in self._zip.infolist():
+                _check_member(path, info.filename, _zip_is_link(info))
                 if not info.is_dir():
                     self.sizes[info.filename] = info.compress_size
 
@@ -323,6 +327,24 @@ class _RandomAccess:
     def close(self) -> None:
         if self._zip is not None:
             self._zip.close()
+
+
+def _zip_is_link(info: zipfile.ZipInfo) -> bool:
+    """A zip entry stored as a Unix symbolic link."""
+    return (info.external_attr >> 16) & 0o170000 == 0o120000
+
+
+def _check_member(archive: Path, name: str, is_link: bool) -> None:
+    """Refuse an archive member that could reach outside the archive's folder when unpacked
+    (an absolute name, a ``..`` part) or that is a link: a model archive holds plain files only.
+    FaceEdit never unpacks to disk, but such an archive is not the ICT-FaceKit one."""
+    parts = PurePosixPath(name.replace("\\", "/")).parts
+    if name.startswith(("/", "\\")) or ".." in parts or (parts and parts[0].endswith(":")):
+        raise ModelError(f"{archive} is refused: its member {name!r} points outside the archive's folder "
+                         "(an absolute or '..' path); use the ICT-FaceKit archive as published")
+    if is_link:
+        raise ModelError(f"{archive} is refused: its member {name!r} is a link, not a file; a face model "
+                         "archive holds plain files only (use the ICT-FaceKit archive as published)")
 
 
 def _model_folder(names: Iterable[str], path: Path) -> str:
@@ -356,6 +378,7 @@ def _tar_items(path: Path, emit: Callable[[_Item], bool]) -> None:
         buffered = io.BufferedReader(counting, buffer_size=1 << 20)
         with tarfile.open(fileobj=buffered, mode="r|*") as tf:
             for member in tf:
+                _check_member(path, member.name, member.issym() or member.islnk())
                 name = member.name[2:] if member.name.startswith("./") else member.name
                 if not member.isfile() or not name.endswith((".obj", ".json")):
                     continue
@@ -375,8 +398,8 @@ class _Index:
 def _parse_index(data: bytes, where: str) -> _Index:
     try:
         index = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelError(f"{INDEX_FILE} in {where} is not valid JSON: {exc}") from exc
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: JSONDecodeError, 4300+ digits
+        raise ModelError(f"{INDEX_FILE} in {where} is not valid JSON: {str(exc)[:200]}") from None
     if not isinstance(index, dict):
         raise ModelError(f"{INDEX_FILE} in {where} is not a JSON object")
     names = index.get("expressions")
@@ -389,7 +412,8 @@ def _parse_index(data: bytes, where: str) -> _Index:
     if dupes:
         raise ModelError(f"{INDEX_FILE} in {where} names these expressions twice: {', '.join(dupes)}")
     lms = index.get("idx_to_landmark_verts")
-    if not isinstance(lms, list) or len(lms) != 68 or not all(isinstance(i, int) and not isinstance(i, bool) for i in lms):
+    if not isinstance(lms, list) or len(lms) != 68 or not all(
+            isinstance(i, int) and not isinstance(i, bool) and abs(i) < 2**62 for i in lms):
         count = len(lms) if isinstance(lms, list) else 0
         raise ModelError(f"{INDEX_FILE} in {where} must list 68 integer landmark vertices, it lists {count}")
     return _Index(tuple(names), np.asarray(lms, np.int64))
@@ -545,8 +569,10 @@ def read_ict(source: str | Path, progress: Progress | None = None) -> FaceModel:
             return _read_random_access(path, progress)
         if tarfile.is_tarfile(path):
             return _read_tar(path, progress)
-    except ModelError:
-        raise
+    except ModelError as exc:
+        if str(path) in str(exc):
+            raise
+        raise ModelError(f"{path}: {exc}") from exc  # a message about one file inside: name the source too
     except _READ_ERRORS as exc:
         raise ModelError(f"cannot read face model source {path}: {exc}") from exc
     raise ModelError(
