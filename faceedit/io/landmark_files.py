@@ -142,6 +142,8 @@ def parse_landmarks_json(text: str, source: str = "<text>") -> np.ndarray:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise LandmarkFileError(f"{source} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except (ValueError, RecursionError) as exc:  # a number of 4300+ digits, nesting too deep
+        raise LandmarkFileError(f"{source} is not a landmark file FaceEdit can read ({str(exc)[:120]})") from None
     if not isinstance(doc, dict) or doc.get("format") != JSON_FORMAT:
         raise LandmarkFileError(
             f"{source} is not a FaceEdit landmark file (expected a JSON object with \"format\": "
@@ -161,10 +163,14 @@ def parse_landmarks_json(text: str, source: str = "<text>") -> np.ndarray:
             not isinstance(p, (list, tuple)) or len(p) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
         ):
-            raise LandmarkFileError(f"{source}: point {k} must be a pair of numbers [x, y], got {p!r}")
-        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-            raise LandmarkFileError(f"{source}: point {k} is not finite ({p!r})")
-        points[k] = p
+            raise LandmarkFileError(f"{source}: point {k} must be a pair of numbers [x, y], got {str(p)[:80]}")
+        try:
+            x, y = float(p[0]), float(p[1])
+        except OverflowError:  # an integer beyond float range
+            x = y = math.inf
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise LandmarkFileError(f"{source}: point {k} is not finite ({str(p)[:80]})")
+        points[k] = x, y
     return points
 
 
