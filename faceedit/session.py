@@ -309,10 +309,22 @@ def _encode_png(rgb: np.ndarray) -> bytes:
 
 
 def _decode_png(data: bytes) -> np.ndarray:
+    """An embedded photo's bytes -> (H,W,3) uint8; ValueError (before decoding) when it has more
+    pixels than ``load_image`` accepts (a decompression bomb)."""
+    import warnings as _warnings
+
     from PIL import Image
 
-    with Image.open(io.BytesIO(data)) as im:
-        return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
+    from faceedit.io.images import MAX_PIXELS
+
+    with _warnings.catch_warnings():
+        _warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # the check below replaces it
+        with Image.open(io.BytesIO(data)) as im:
+            w, h = im.size
+            if w * h > MAX_PIXELS:
+                raise ValueError(f"it is {w}x{h} px ({w * h / 1e6:.0f} megapixels), more than FaceEdit's "
+                                 f"{MAX_PIXELS / 1e6:.0f}-megapixel limit")
+            return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
 
 
 def _sha256_file(path: Path) -> str | None:
@@ -435,9 +447,9 @@ def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
         raise _damaged(path, str(exc)) from exc
     try:
         manifest = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (ValueError, RecursionError) as exc:  # not UTF-8, not JSON, nested too deep, 4300+ digits
         z.close()
-        raise _damaged(path, f"unreadable {MANIFEST_NAME}: {exc}") from exc
+        raise _damaged(path, f"unreadable {MANIFEST_NAME}: {str(exc)[:200]}") from None
     if not isinstance(manifest, dict) or manifest.get("format") != PROJECT_FORMAT:
         z.close()
         raise ProjectFileError(f"{path} is not a FaceEdit project (its {MANIFEST_NAME} has another format).")
@@ -520,13 +532,15 @@ def load_project(
                 raise ValueError("weights must be an object")
             for name, w in weights.items():
                 if name in session._name_index:
+                    if isinstance(w, bool) or not np.isfinite(float(w)):
+                        raise ValueError(f"the weight of {name!r} is not a number")
                     session.overrides[name] = float(np.clip(float(w), 0.0, 1.0))
                 else:
                     warnings.append(f"the installed face model has no expression {name!r}; its weight was dropped")
         except ProjectFileError:
             raise
-        except (TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise _damaged(path, str(exc)) from exc
+        except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
+            raise _damaged(path, str(exc)[:200]) from exc
         fit_doc = manifest.get("fit")
         if fit_doc is not None:
             try:
