@@ -14,6 +14,7 @@ Layout of ``DATASET_DIR``:
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,8 +81,8 @@ def _read_json(path: Path):
     """The parsed JSON of ``path``, or DatasetError."""
     try:
         return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path} is not a readable JSON file: {exc}") from exc
+    except (OSError, ValueError, RecursionError) as exc:  # ValueError: not UTF-8 / not JSON / 4300+ digits
+        raise DatasetError(f"{path} is not a readable JSON file: {str(exc)[:200]}") from None
 
 
 def read_poses(path: Path) -> dict[str, GroundTruthPose]:
@@ -94,9 +95,12 @@ def read_poses(path: Path) -> dict[str, GroundTruthPose]:
         try:
             name = str(entry["name"])
             pose = GroundTruthPose(float(entry["yaw_deg"]), float(entry["pitch_deg"]), float(entry["roll_deg"]))
-        except (TypeError, KeyError, ValueError) as exc:
+            if not all(math.isfinite(a) for a in (pose.yaw_deg, pose.pitch_deg, pose.roll_deg)):
+                raise ValueError("an angle is not finite")
+        except (TypeError, KeyError, ValueError, OverflowError) as exc:
             raise DatasetError(
-                f"{path}: entry {i} must have name, yaw_deg, pitch_deg and roll_deg (numbers); got {entry!r}"
+                f"{path}: entry {i} must have name, yaw_deg, pitch_deg and roll_deg (finite numbers); "
+                f"got {str(entry)[:200]}"
             ) from exc
         if name in poses:
             raise DatasetError(f"{path}: image {name!r} is listed twice")
