@@ -1,6 +1,7 @@
 # FaceEdit — one entry point for set-up, running and testing.
 #   make run [IMAGE=photo.jpg]   create .venv if needed, install the face model, start the editor
 #   make test                    create .venv if needed, run the whole test suite headless (Xvfb)
+#   make fuzz                    the reader fuzz tests with random seeds and 40x their CI budget (~15 min)
 
 PYTHON ?= python3
 VENV ?= .venv
@@ -10,7 +11,7 @@ MODEL_ARCHIVE ?= $(SHARED)/models/ict-facekit.tar.xz
 TEST_MODEL := build/test-model/ict-facekit.npz
 IMAGE ?=
 
-.PHONY: install model run test bench clean
+.PHONY: install model run test fuzz bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +39,11 @@ test: install $(TEST_MODEL)
 	@command -v xvfb-run >/dev/null || { echo "error: xvfb-run not found: apt-get install xvfb xauth (see README)"; exit 1; }
 	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) FACEEDIT_NO_SKIP=1 QT_QPA_PLATFORM=xcb \
 	  xvfb-run -a -s "-screen 0 1600x1000x24" $(BIN)/python -m pytest -q
+
+# Longer fuzzing of every reader (tests/test_fuzz_readers.py): random seeds, 40x the CI example budget.
+fuzz: install $(TEST_MODEL)
+	FACEEDIT_FUZZ=long FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) FACEEDIT_NO_SKIP=1 \
+	  $(BIN)/python -m pytest -q tests/test_fuzz_readers.py tests/test_corpus.py
 
 bench: install $(TEST_MODEL)
 	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) $(BIN)/python benchmarks/bench_fit.py

@@ -29,6 +29,7 @@ import io
 import json
 import os
 import zipfile
+import zlib
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -442,7 +443,7 @@ def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
     except KeyError:
         z.close()
         raise ProjectFileError(f"{path} is a zip file but not a FaceEdit project (it has no {MANIFEST_NAME}).") from None
-    except (zipfile.BadZipFile, OSError, EOFError, zipfile.LargeZipFile) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, zipfile.LargeZipFile, zlib.error) as exc:
         z.close()
         raise _damaged(path, str(exc)) from exc
     try:
