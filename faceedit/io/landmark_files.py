@@ -42,6 +42,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -97,13 +98,13 @@ def parse_pts(text: str, source: str = "<text>") -> np.ndarray:
         for n, s in lines[:open_at]:
             key, sep, value = s.partition(":")
             if not sep:
-                raise LandmarkFileError(f"{source}: line {n}: expected 'key: value' in the header, got {s!r}")
+                raise LandmarkFileError(f"{source}: line {n}: expected 'key: value' in the header, got {_quote(s)}")
             if key.strip().lower() == "n_points":
                 try:
                     declared = int(value.strip())
                 except ValueError:
                     raise LandmarkFileError(
-                        f"{source}: line {n}: n_points must be a whole number, got {value.strip()!r}"
+                        f"{source}: line {n}: n_points must be a whole number, got {_quote(value.strip())}"
                     ) from None
         close_at = next((k for k in range(open_at + 1, len(lines)) if lines[k][1] == "}"), None)
         if close_at is None:
@@ -111,7 +112,7 @@ def parse_pts(text: str, source: str = "<text>") -> np.ndarray:
                                     "(the file may be truncated)")
         extra = lines[close_at + 1:]
         if extra:
-            raise LandmarkFileError(f"{source}: line {extra[0][0]}: unexpected text after '}}': {extra[0][1]!r}")
+            raise LandmarkFileError(f"{source}: line {extra[0][0]}: unexpected text after '}}': {_quote(extra[0][1])}")
         body = lines[open_at + 1:close_at]
         if not body:
             raise LandmarkFileError(f"{source} has no points between '{{' and '}}'")
@@ -119,13 +120,13 @@ def parse_pts(text: str, source: str = "<text>") -> np.ndarray:
     for k, (n, s) in enumerate(body):
         fields = s.replace(",", " ").split()
         if len(fields) != 2:
-            raise LandmarkFileError(f"{source}: line {n}: expected two numbers 'x y', got {s!r}")
+            raise LandmarkFileError(f"{source}: line {n}: expected two numbers 'x y', got {_quote(s)}")
         try:
             x, y = float(fields[0]), float(fields[1])
         except ValueError:
-            raise LandmarkFileError(f"{source}: line {n}: cannot read {s!r} as two numbers 'x y'") from None
+            raise LandmarkFileError(f"{source}: line {n}: cannot read {_quote(s)} as two numbers 'x y'") from None
         if not (math.isfinite(x) and math.isfinite(y)):
-            raise LandmarkFileError(f"{source}: line {n}: point {k} is not finite ({s!r})")
+            raise LandmarkFileError(f"{source}: line {n}: point {k} is not finite ({_quote(s)})")
         points[k] = x, y
     if declared is not None and declared != len(points):
         raise LandmarkFileError(
@@ -174,6 +175,11 @@ def parse_landmarks_json(text: str, source: str = "<text>") -> np.ndarray:
     return points
 
 
+def _quote(text: str, limit: int = 60) -> str:
+    """``repr`` of a line of the file for a message, cut to ``limit`` characters."""
+    return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
 def landmark_format_for(path: str | os.PathLike) -> str:
     """The landmark file type (``".pts"`` or ``".json"``) of ``path``; LandmarkFileError if neither."""
     return _suffix(Path(path))
@@ -198,6 +204,8 @@ def _read_text(path: Path) -> str:
         raise LandmarkFileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if path.is_dir():
         raise LandmarkFileError(f"{path} is a folder, not a landmark file")
+    if not stat.S_ISREG(path.stat().st_mode):  # a pipe or device could block or never end
+        raise LandmarkFileError(f"{path} is not a regular file (a pipe or device), not a landmark file")
     if size > MAX_FILE_BYTES:
         raise LandmarkFileError(f"{path} is {size} bytes, far too large to be a landmark file")
     try:

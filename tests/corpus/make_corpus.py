@@ -335,6 +335,21 @@ def _(d):
     return write(d, "xyz.pts", "".join(f"{x} {y} 0\n" for x, y in ibug_points()))
 
 
+@case("landmarks", "pts_very_long_line", LandmarkFileError, "line")
+def _(d):
+    text = pts_text(ibug_points()).splitlines()
+    text[20] = "1.0 " * 50_000  # the message quotes the line cut short
+    return write(d, "long_line.pts", "\n".join(text) + "\n")
+
+
+@case("landmarks", "pts_is_a_pipe", LandmarkFileError, "not a regular file")
+def _(d):
+    import os
+
+    os.mkfifo(d / "pipe.pts")  # reading it would block for ever
+    return d / "pipe.pts"
+
+
 @case("landmarks", "wrong_extension", LandmarkFileError, "unknown landmark file type")
 def _(d):
     return write(d, "points.txt", pts_text(ibug_points()))
