@@ -564,6 +564,9 @@ def read_ict(source: str | Path, progress: Progress | None = None) -> FaceModel:
     path = Path(source).expanduser()
     if not path.exists():
         raise ModelError(f"face model source not found: {path}")
+    if not (path.is_dir() or path.is_file()):  # a pipe or device: reading could block for ever
+        raise ModelError(f"{path} is not a folder or a file (a pipe or device); give the ICT Face Model "
+                         "folder, .zip or .tar.* archive")
     try:
         if path.is_dir() or zipfile.is_zipfile(path):
             return _read_random_access(path, progress)

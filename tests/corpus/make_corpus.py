@@ -609,6 +609,14 @@ def _(d):
     return write(d, "ict-facekit.zip", "<html>404 Not Found</html>\n")
 
 
+@case("model_install", "source_is_a_pipe", ModelError, "pipe")
+def _(d):
+    import os
+
+    os.mkfifo(d / "ict-facekit.tar.xz")  # tarfile.is_tarfile blocked for ever on it
+    return d / "ict-facekit.tar.xz"
+
+
 @case("model_install", "truncated_tar_xz", ModelError, "")
 def _(d):
     from datapaths import MODEL_ARCHIVE
