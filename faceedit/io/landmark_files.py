@@ -164,13 +164,13 @@ def parse_landmarks_json(text: str, source: str = "<text>") -> np.ndarray:
             not isinstance(p, (list, tuple)) or len(p) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
         ):
-            raise LandmarkFileError(f"{source}: point {k} must be a pair of numbers [x, y], got {str(p)[:80]}")
+            raise LandmarkFileError(f"{source}: point {k} must be a pair of numbers [x, y], got {_quote(str(p))}")
         try:
             x, y = float(p[0]), float(p[1])
         except OverflowError:  # an integer beyond float range
             x = y = math.inf
         if not (math.isfinite(x) and math.isfinite(y)):
-            raise LandmarkFileError(f"{source}: point {k} is not finite ({str(p)[:80]})")
+            raise LandmarkFileError(f"{source}: point {k} is not finite ({_quote(str(p))})")
         points[k] = x, y
     return points
 

@@ -387,6 +387,13 @@ def _(d):
     return write(d, "b.json", json.dumps({"format": "faceedit-landmarks", "version": 1, "points": pts}))
 
 
+@case("landmarks", "json_point_text_with_newline", LandmarkFileError, "pair of numbers")
+def _(d):
+    pts = ibug_points().tolist()
+    pts[0] = "12\n34"  # the message quotes it on one line
+    return write(d, "nl.json", json.dumps({"format": "faceedit-landmarks", "version": 1, "points": pts}))
+
+
 @case("landmarks", "json_huge_integer", LandmarkFileError, "")
 def _(d):
     pts = ibug_points().tolist()
@@ -462,6 +469,13 @@ def _(d):
 @case("project", "zip_without_manifest", None, "no project.json")
 def _(d):
     return write(d, "photos.faceedit", project_with(drop=("project.json",)))
+
+
+@case("project", "zip_header_name_length_damaged", None, "damaged")
+def _(d):
+    data = bytearray(valid_project_bytes())
+    data[26:28] = (200).to_bytes(2, "little")  # the first local header's name length: zipfile quotes 200 raw bytes
+    return write(d, "header.faceedit", bytes(data))
 
 
 @case("project", "manifest_not_json", None, "damaged")
@@ -683,6 +697,14 @@ def _(d):
     for name, data in ict_members(prefix="ICT-FaceKit-master/FaceXModel/").items():
         write(d, name, data)
     return d / "ICT-FaceKit-master"
+
+
+@case("model_install", "zip_member_without_name", ModelError, "without a name")
+def _(d):
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as z:
+        z.writestr(zipfile.ZipInfo("\x00"), b"")  # zipfile cuts the name at NUL: "" (IndexError in is_dir)
+    return write(d, "noname.zip", out.getvalue())
 
 
 @case("model_install", "tar_dotdot_members", ModelError, "outside")
