@@ -338,6 +338,8 @@ def _check_member(archive: Path, name: str, is_link: bool) -> None:
     """Refuse an archive member that could reach outside the archive's folder when unpacked
     (an absolute name, a ``..`` part) or that is a link: a model archive holds plain files only.
     FaceEdit never unpacks to disk, but such an archive is not the ICT-FaceKit one."""
+    if not name.strip("/"):
+        raise ModelError(f"{archive} is refused: it has a member without a name (a damaged archive)")
     parts = PurePosixPath(name.replace("\\", "/")).parts
     if name.startswith(("/", "\\")) or ".." in parts or (parts and parts[0].endswith(":")):
         raise ModelError(f"{archive} is refused: its member {name!r} points outside the archive's folder "
