@@ -377,6 +377,35 @@ def test_model_archive_listings(archive):
     assert sorted(os.listdir(_WORK)) == before  # nothing unpacked
 
 
+def _small_store() -> bytes:
+    """A compiled-model .npz with every array present but a 3-vertex mesh (never a valid model)."""
+    meta = {"format": "faceedit-model", "version": 1, "name": "tiny", "source": "", "expression_names": ["jawOpen"],
+            "masks": ["face"]}
+    arrays = {"neutral": np.zeros((3, 3), np.float32), "identity_basis": np.zeros((1, 3, 3), np.float32),
+              "expression_basis": np.zeros((1, 3, 3), np.float32), "triangles": np.array([[0, 1, 2]]),
+              "uv_coords": np.zeros((3, 2), np.float32), "triangle_uvs": np.array([[0, 1, 2]]),
+              "landmark_vertices": np.zeros(68, np.int64), "symmetry": np.arange(3),
+              **{k: np.zeros(8, np.int64) for k in ("jawline_right", "jawline_left", "jawline_right_extended",
+                                                   "jawline_left_extended")},
+              "mask_face": np.ones(3, bool), "meta": np.frombuffer(json.dumps(meta).encode(), np.uint8)}
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+_STORE = _small_store()
+
+
+@budget(100)
+@given(byte_mutation(_STORE))
+def test_model_store_bytes(data):
+    from faceedit.model.store import load_model
+
+    p = put("store.npz", data)
+    model = outcome(lambda: load_model(p), "store.npz")
+    assert model is None or model.n_vertices == 3
+
+
 # -- images and dataset poses ---------------------------------------------------------------------
 _JPEG = encoded(noise_rgb(64, 48), "JPEG")
 _PNG = encoded(noise_rgb(64, 48), "PNG")
