@@ -35,7 +35,7 @@ import tarfile
 import zipfile
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,8 @@ import numpy as np
 from PIL import Image
 
 from faceedit.errors import FaceEditError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError
+from faceedit.evaluation.dataset import DatasetError
+from faceedit.session import ProjectFileError
 
 
 @dataclass
@@ -450,94 +452,94 @@ def project_with(manifest_update: dict | None = None, files: dict[str, bytes] | 
     return out.getvalue()
 
 
-@case("project", "truncated_project", None, "")
+@case("project", "truncated_project", ProjectFileError, "")
 def _(d):
     data = valid_project_bytes()
     return write(d, "cut.faceedit", data[: len(data) // 2])
 
 
-@case("project", "not_a_zip", None, "not a faceedit project")
+@case("project", "not_a_zip", ProjectFileError, "not a faceedit project")
 def _(d):
     return write(d, "notes.faceedit", "just some notes\n" * 10)
 
 
-@case("project", "empty_project", None, "empty")
+@case("project", "empty_project", ProjectFileError, "empty")
 def _(d):
     return write(d, "empty.faceedit", b"")
 
 
-@case("project", "zip_without_manifest", None, "no project.json")
+@case("project", "zip_without_manifest", ProjectFileError, "no project.json")
 def _(d):
     return write(d, "photos.faceedit", project_with(drop=("project.json",)))
 
 
-@case("project", "zip_header_name_length_damaged", None, "damaged")
+@case("project", "zip_header_name_length_damaged", ProjectFileError, "damaged")
 def _(d):
     data = bytearray(valid_project_bytes())
     data[26:28] = (200).to_bytes(2, "little")  # the first local header's name length: zipfile quotes 200 raw bytes
     return write(d, "header.faceedit", bytes(data))
 
 
-@case("project", "manifest_not_json", None, "damaged")
+@case("project", "manifest_not_json", ProjectFileError, "damaged")
 def _(d):
     return write(d, "bad.faceedit", project_with(raw_manifest=b'{"format": "faceedit-project", "version": 1,'))
 
 
-@case("project", "manifest_other_format", None, "not a faceedit project")
+@case("project", "manifest_other_format", ProjectFileError, "not a faceedit project")
 def _(d):
     return write(d, "other.faceedit", project_with({"format": "something-else"}))
 
 
-@case("project", "newer_version", None, "newer faceedit")
+@case("project", "newer_version", ProjectFileError, "newer faceedit")
 def _(d):
     return write(d, "future.faceedit", project_with({"version": 99}))
 
 
-@case("project", "version_as_string", None, "damaged")
+@case("project", "version_as_string", ProjectFileError, "damaged")
 def _(d):
     return write(d, "v.faceedit", project_with({"version": "1"}))
 
 
-@case("project", "landmarks_wrong_shape", None, "damaged")
+@case("project", "landmarks_wrong_shape", ProjectFileError, "damaged")
 def _(d):
     return write(d, "lm.faceedit", project_with({"landmarks": [[1, 2]] * 67}))
 
 
-@case("project", "lock_index_infinite", None, "damaged")
+@case("project", "lock_index_infinite", ProjectFileError, "damaged")
 def _(d):
     return write(d, "locks.faceedit", project_with(raw_manifest=json.dumps(
         json.loads(zipfile.ZipFile(io.BytesIO(valid_project_bytes())).read("project.json")) | {"locked": [1e400]}
     ).encode()))
 
 
-@case("project", "weight_nan", None, "damaged")
+@case("project", "weight_nan", ProjectFileError, "damaged")
 def _(d):
     m = json.loads(zipfile.ZipFile(io.BytesIO(valid_project_bytes())).read("project.json"))
     m["weights"] = {N_EXPR_NAMES[0]: float("nan")}
     return write(d, "nan.faceedit", project_with(raw_manifest=json.dumps(m).encode()))  # json writes NaN
 
 
-@case("project", "manifest_deep_nesting", None, "damaged")
+@case("project", "manifest_deep_nesting", ProjectFileError, "damaged")
 def _(d):
     return write(d, "deep.faceedit", project_with(raw_manifest=b"[" * 100_000 + b"]" * 100_000))
 
 
-@case("project", "embedded_photo_missing", None, "embedded photo")
+@case("project", "embedded_photo_missing", ProjectFileError, "embedded photo")
 def _(d):
     return write(d, "nophoto.faceedit", project_with(drop=("photo.png",)))
 
 
-@case("project", "embedded_photo_not_png", None, "embedded photo")
+@case("project", "embedded_photo_not_png", ProjectFileError, "embedded photo")
 def _(d):
     return write(d, "garbled.faceedit", project_with(files={"photo.png": b"not a png at all"}))
 
 
-@case("project", "embedded_photo_bomb_header", None, "")
+@case("project", "embedded_photo_bomb_header", ProjectFileError, "")
 def _(d):
     return write(d, "bomb.faceedit", project_with(files={"photo.png": png_header_only(40000, 40000)}))
 
 
-@case("project", "embedded_photo_bomb_110mp", None, "megapixels")
+@case("project", "embedded_photo_bomb_110mp", ProjectFileError, "megapixels")
 def _(d):
     # 11000 x 10000 px of one colour: ~100 kB compressed, 330 MB decoded; under Pillow's own
     # error threshold (2 x 89 Mpx), over FaceEdit's 100 Mpx limit
@@ -546,14 +548,14 @@ def _(d):
     return write(d, "bomb110.faceedit", project_with(files={"photo.png": buf.getvalue()}))
 
 
-@case("project", "referenced_photo_missing", None, "not found")
+@case("project", "referenced_photo_missing", ProjectFileError, "not found")
 def _(d):
     return write(d, "moved.faceedit", project_with(
         {"image": {"width": 200, "height": 160, "embedded": None, "path": str(d / "gone.jpg"),
                    "relative_path": "gone.jpg", "sha256": None}}, drop=("photo.png",)))
 
 
-@case("project", "image_entry_not_object", None, "damaged")
+@case("project", "image_entry_not_object", ProjectFileError, "damaged")
 def _(d):
     return write(d, "img.faceedit", project_with({"image": ["photo.png"]}))
 
@@ -786,45 +788,45 @@ def _dataset(d: Path, n: int = 2) -> Path:
     return root
 
 
-@case("dataset", "dataset_missing", None, "does not exist")
+@case("dataset", "dataset_missing", DatasetError, "does not exist")
 def _(d):
     return d / "faces"
 
 
-@case("dataset", "dataset_is_a_file", None, "not a folder")
+@case("dataset", "dataset_is_a_file", DatasetError, "not a folder")
 def _(d):
     return write(d, "faces.zip", b"PK")
 
 
-@case("dataset", "dataset_image_without_pts", None, "no .pts")
+@case("dataset", "dataset_image_without_pts", DatasetError, "no .pts")
 def _(d):
     root = _dataset(d)
     (root / "face1.pts").unlink()
     return root
 
 
-@case("dataset", "pose_json_not_json", None, "not a readable json")
+@case("dataset", "pose_json_not_json", DatasetError, "not a readable json")
 def _(d):
     root = _dataset(d)
     write(root, "pose.json", "[{\"name\": \"face0\", ")
     return root
 
 
-@case("dataset", "pose_json_non_finite", None, "pose.json")
+@case("dataset", "pose_json_non_finite", DatasetError, "pose.json")
 def _(d):
     root = _dataset(d)
     write(root, "pose.json", '[{"name": "face0", "yaw_deg": NaN, "pitch_deg": 0, "roll_deg": Infinity}]')
     return root
 
 
-@case("dataset", "pose_json_deep_nesting", None, "pose.json")
+@case("dataset", "pose_json_deep_nesting", DatasetError, "pose.json")
 def _(d):
     root = _dataset(d)
     write(root, "pose.json", "[" * 100_000 + "]" * 100_000)
     return root
 
 
-@case("dataset", "dataset_json_bad_convention", None, "contour_convention")
+@case("dataset", "dataset_json_bad_convention", DatasetError, "contour_convention")
 def _(d):
     root = _dataset(d)
     write(root, "dataset.json", '{"contour_convention": "2.5d"}')
@@ -885,20 +887,6 @@ PENDING = {
                      "locked by another process, rows of the wrong types",
     "batch_manifest": "batch manifests (a later issue): missing columns, unreadable paths",
 }
-
-
-def _fill_error_types() -> None:
-    """Cases registered with ``error=None`` but a ``says`` phrase expect the reader's own error type."""
-    from faceedit.evaluation.dataset import DatasetError
-    from faceedit.session import ProjectFileError
-
-    own = {"project": ProjectFileError, "dataset": DatasetError}
-    for k, c in enumerate(CASES):
-        if c.error is None and c.check is None:
-            CASES[k] = Case(c.reader, c.name, c.build, own[c.reader], c.says, None)
-
-
-_fill_error_types()
 
 
 def build_all(out: Path) -> list[tuple[Case, Path]]:
