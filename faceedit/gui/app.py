@@ -55,6 +55,11 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
     the window to this PNG once the photo is fitted, then quit (status 1 if that failed)."""
     app = make_app()
     window = create_window(model_path)
+    failures: list = []
+    if screenshot is not None:  # before anything is opened: an error then is printed, not a modal box
+        window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
+                                                              print(f"faceedit: {title}: {text}", file=sys.stderr)
+                                                              or True)
     window.show()
     if window.controller is not None:
         if method:
@@ -75,19 +80,17 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
             else:
                 window.open_path(target)
     if screenshot is not None:
-        return _screenshot_and_quit(app, window, Path(screenshot))
+        return _screenshot_and_quit(app, window, Path(screenshot), failures)
     return app.exec()
 
 
-def _screenshot_and_quit(app, window, path: Path, timeout_s: float = 120.0) -> int:
-    """Wait for the fit (or a failure), save the window picture, close."""
+def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: float = 120.0) -> int:
+    """Wait for the fit (or a failure: ``failures`` collects the dialogs shown), save the window
+    picture, close."""
     from PySide6.QtCore import QTimer
 
     status = {"code": 1}
     start = time.monotonic()
-    failures: list = []
-    window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
-                                                          print(f"faceedit: {title}: {text}", file=sys.stderr) or True)
 
     def poll():
         ctrl = window.controller
