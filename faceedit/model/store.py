@@ -66,6 +66,8 @@ def _not_installed(path: Path) -> ModelNotInstalledError:
 
 
 def _damaged(path: Path, why: object) -> ModelError:
+    why = " ".join(str(why).split())  # one line, and short: zip errors can quote raw header bytes
+    why = why if len(why) <= 200 else why[:200] + "..."
     return ModelError(f"the face model file {path} is damaged ({why}); install it again with `faceedit model install`")
 
 

@@ -755,6 +755,16 @@ def _(d):
     return write(d, "ict-facekit.npz", buf.getvalue()[:-30])
 
 
+@case("model_store", "store_header_name_length_damaged", ModelError, "damaged")
+def _(d):
+    buf = io.BytesIO()
+    meta = {"format": "faceedit-model", "version": 1, "expression_names": [], "masks": []}
+    np.savez(buf, neutral=np.zeros((3, 3), np.float32), meta=np.frombuffer(json.dumps(meta).encode(), np.uint8))
+    data = bytearray(buf.getvalue())
+    data[26:28] = (200).to_bytes(2, "little")  # the first local header's name length: zipfile quotes raw bytes
+    return write(d, "ict-facekit.npz", bytes(data))
+
+
 @case("model_store", "store_other_format", ModelError, "not a faceedit model file")
 def _(d):
     buf = io.BytesIO()
