@@ -2,6 +2,13 @@
 it says what went wrong and, where possible, what to do about it."""
 
 
+def one_line(text: object, limit: int = 200) -> str:
+    """``text`` on one line, cut to ``limit`` characters: for quoting a library's reason (zip errors
+    can quote raw header bytes) inside a message."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[:limit] + "..."
+
+
 class FaceEditError(Exception):
     """Base class of every error FaceEdit reports to a user."""
 

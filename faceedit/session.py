@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from faceedit import __version__
-from faceedit.errors import FaceEditError
+from faceedit.errors import FaceEditError, one_line
 from faceedit.io.atomic import atomic_write
 
 N_LANDMARKS = 68
@@ -402,10 +402,8 @@ def save_project(session: Session, path: str | Path, embed_image: bool | None = 
 
 
 def _damaged(path: Path, why: str) -> ProjectFileError:
-    why = " ".join(str(why).split())  # one line, and short: zip errors can quote raw header bytes
-    why = why if len(why) <= 200 else why[:200] + "..."
     return ProjectFileError(
-        f"The project file {path} is damaged ({why}) and cannot be opened. "
+        f"The project file {path} is damaged ({one_line(why)}) and cannot be opened. "
         "Open a backup copy, or start again from the photo."
     )
 

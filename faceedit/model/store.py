@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from faceedit.errors import ModelError, ModelNotInstalledError
+from faceedit.errors import ModelError, ModelNotInstalledError, one_line
 from faceedit.io.atomic import atomic_write
 from faceedit.model.face_model import FaceModel
 from faceedit.paths import MODEL_ENV, compiled_model_path
@@ -66,9 +66,8 @@ def _not_installed(path: Path) -> ModelNotInstalledError:
 
 
 def _damaged(path: Path, why: object) -> ModelError:
-    why = " ".join(str(why).split())  # one line, and short: zip errors can quote raw header bytes
-    why = why if len(why) <= 200 else why[:200] + "..."
-    return ModelError(f"the face model file {path} is damaged ({why}); install it again with `faceedit model install`")
+    return ModelError(f"the face model file {path} is damaged ({one_line(why)}); "
+                      "install it again with `faceedit model install`")
 
 
 def _read_meta(z, path: Path) -> dict:
