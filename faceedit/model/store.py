@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from faceedit.errors import ModelError, ModelNotInstalledError
+from faceedit.errors import ModelError, ModelNotInstalledError, one_line
 from faceedit.io.atomic import atomic_write
 from faceedit.model.face_model import FaceModel
 from faceedit.paths import MODEL_ENV, compiled_model_path
@@ -87,7 +87,8 @@ def _not_installed(path: Path) -> ModelNotInstalledError:
 
 
 def _damaged(path: Path, why: object) -> ModelError:
-    return ModelError(f"the face model file {path} is damaged ({why}); install it again with `faceedit model install`")
+    return ModelError(f"the face model file {path} is damaged ({one_line(why)}); "
+                      "install it again with `faceedit model install`")
 
 
 def _read_meta(z, path: Path) -> dict:
