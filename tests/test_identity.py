@@ -157,12 +157,14 @@ def test_manifest_reads_lfw_dev_in_place():
     ("identity,path,role\nA,a.jpg,reference\n", "line 2: role 'reference' is not one of gallery, probe"),
     ("identity,path,role,yaw\nA,a.jpg,probe,left\n", "line 2: yaw 'left' is not a number"),
     ("identity,path,role\nA,missing.jpg,gallery\nA,a.jpg,probe\n", "do not exist, first"),
-    ("identity,path,role\nA,a.jpg,gallery\nB,a.jpg,probe\n", "have probes but no gallery photo: B"),
+    ("identity,path,role\nA,a.jpg,gallery\nB,b.jpg,probe\n", "have probes but no gallery photo: B"),
+    ("identity,path,role\nA,a.jpg,gallery\nA,b.jpg,probe\nA,a.jpg,probe\n", "line 4: the image 'a.jpg' is listed twice"),
     ("identity,path,role\nA,a.jpg,gallery\n", "no probe rows"),
     ("identity,path,role\n,a.jpg,gallery\n", "line 2: the identity and path must not be empty"),
 ])
 def test_manifest_errors_name_the_file(tmp_path, content, message):
     (tmp_path / "a.jpg").write_bytes(b"only the manifest is read here")
+    (tmp_path / "b.jpg").write_bytes(b"only the manifest is read here")
     m = tmp_path / "m.csv"
     m.write_text(content)
     with pytest.raises(ManifestError) as err:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import math
 import os
@@ -130,6 +131,12 @@ class IdentitySettings:
 # --------------------------------------------------------------------------- manifest
 
 
+def _show(value, n: int = 60) -> str:
+    """``value`` for an error message: repr (one line, control characters escaped), cut to ``n`` chars."""
+    r = repr(value)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
 def _yaw_cell(text: str, where: str) -> float | None:
     t = (text or "").strip()
     if not t:
@@ -137,9 +144,9 @@ def _yaw_cell(text: str, where: str) -> float | None:
     try:
         v = float(t)
     except ValueError:
-        raise ManifestError(f"{where}: yaw {t!r} is not a number (degrees)") from None
+        raise ManifestError(f"{where}: yaw {_show(t)} is not a number (degrees)") from None
     if not math.isfinite(v):
-        raise ManifestError(f"{where}: yaw {t!r} is not a finite number (degrees)")
+        raise ManifestError(f"{where}: yaw {_show(t)} is not a finite number (degrees)")
     return v
 
 
@@ -151,10 +158,10 @@ def _box_cells(row: dict, where: str) -> tuple[float, float, float, float] | Non
         x, y, w, h = (float(c) for c in cells)
     except ValueError:
         raise ManifestError(f"{where}: the face box {', '.join(BOX_COLUMNS)} must be four numbers (px), "
-                            f"got {cells}") from None
+                            f"got {_show(cells)}") from None
     if not all(math.isfinite(v) for v in (x, y, w, h)) or w < 2 or h < 2:
         raise ManifestError(f"{where}: the face box must be finite with width and height of at least 2 px, "
-                            f"got {cells}")
+                            f"got {_show(cells)}")
     return (x, y, x + w, y + h)
 
 
@@ -167,7 +174,10 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
     or a missing column, an empty identity/path, an unknown role, a bad yaw or box, an image that
     does not exist, an identity with probes but no gallery photo, no probe at all, a bad limit.
     """
-    path = Path(path).expanduser()
+    try:
+        path = Path(path).expanduser()
+    except RuntimeError:  # "~nobody/m.csv": no such user's home; reported as missing below
+        path = Path(path)
     if limit is not None and int(limit) < 1:
         raise ManifestError(f"--limit must be at least 1 identity, got {limit}")
     if not path.exists():
@@ -178,18 +188,31 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ManifestError(f"manifest {path} cannot be read as UTF-8 text: {exc}") from None
-    reader = csv.DictReader(text.splitlines())
-    header = [h.strip() for h in (reader.fieldnames or [])]
+    # newline="": csv sees the file's own line ends (a quoted field may hold one; line_num stays true)
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
+        header = [h.strip() for h in (reader.fieldnames or [])]
+    except csv.Error as exc:
+        raise ManifestError(f"manifest {path} line 1: not a readable CSV header ({exc})") from None
     reader.fieldnames = header
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ManifestError(
             f"manifest {path} lacks the column(s) {', '.join(missing)} (its header is "
-            f"{','.join(header) if header else 'empty'}); it needs identity,path,role and optionally yaw"
+            f"{_show(','.join(header), 120) if header else 'empty'}); it needs identity,path,role and optionally yaw"
         )
     root = path.parent
     entries: list[ManifestEntry] = []
-    for line, row in enumerate(reader, start=2):
+    seen: dict[Path, int] = {}
+    rows = iter(reader)
+    while True:
+        try:
+            row = next(rows)
+        except StopIteration:
+            break
+        except csv.Error as exc:  # e.g. a field longer than csv's limit (a huge line)
+            raise ManifestError(f"{path} line {reader.line_num}: not a readable CSV row ({exc})") from None
+        line = reader.line_num
         where = f"{path} line {line}"
         identity = (row.get("identity") or "").strip()
         rel = (row.get("path") or "").strip()
@@ -197,11 +220,18 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
         if not identity or not rel:
             raise ManifestError(f"{where}: the identity and path must not be empty")
         if role not in ROLES:
-            raise ManifestError(f"{where}: role {row.get('role')!r} is not one of {', '.join(ROLES)}")
+            raise ManifestError(f"{where}: role {_show(row.get('role'))} is not one of {', '.join(ROLES)}")
         yaw = _yaw_cell(row.get("yaw") or "", where) if "yaw" in header else None
         box = _box_cells(row, where)
-        img = Path(rel).expanduser()
+        try:
+            img = Path(rel).expanduser()
+        except RuntimeError:  # "~nobody/x.jpg": no such user's home
+            img = Path(rel)
         img = img if img.is_absolute() else root / img
+        if img in seen:  # a probe twice counts twice; a gallery photo as its own probe always matches
+            raise ManifestError(f"{where}: the image {_show(rel)} is listed twice (also line {seen[img]}); "
+                                "each photo must appear once")
+        seen[img] = line
         entries.append(ManifestEntry(identity, img, role, yaw, box, line))
     if not entries:
         raise ManifestError(f"manifest {path} has a header but no rows")
@@ -212,21 +242,37 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
                 keep.append(e.identity)
         keep_set = set(keep[: int(limit)])
         entries = [e for e in entries if e.identity in keep_set]
-    missing_files = [e for e in entries if not e.path.is_file()]
+    missing_files = [e for e in entries if not _is_file(e.path)]
     if missing_files:
         first = missing_files[0]
+        folder = ": a folder, not an image" if _is_dir(first.path) else ""
         raise ManifestError(
-            f"manifest {path}: {len(missing_files)} image(s) do not exist, first {first.path} (line {first.row}); "
-            "paths are relative to the manifest's folder"
+            f"manifest {path}: {len(missing_files)} image(s) do not exist, first {_show(str(first.path), 200)} "
+            f"(line {first.row}{folder}); paths are relative to the manifest's folder"
         )
     with_gallery = {e.identity for e in entries if e.role == "gallery"}
     orphans = sorted({e.identity for e in entries if e.role == "probe"} - with_gallery)
     if orphans:
         raise ManifestError(f"manifest {path}: {len(orphans)} identity(ies) have probes but no gallery photo: "
-                            f"{', '.join(orphans[:5])}{' ...' if len(orphans) > 5 else ''}")
+                            f"{', '.join(o if o.isprintable() and len(o) <= 40 else _show(o, 40) for o in orphans[:5])}{' ...' if len(orphans) > 5 else ''}")
     if not any(e.role == "probe" for e in entries):
         raise ManifestError(f"manifest {path} has no probe rows (role=probe)")
     return entries
+
+
+def _is_file(p: Path) -> bool:
+    """``p.is_file()``, False (not an error) for a name the OS refuses (too long, a NUL byte)."""
+    try:
+        return p.is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def _is_dir(p: Path) -> bool:
+    try:
+        return p.is_dir()
+    except (OSError, ValueError):
+        return False
 
 
 def yaw_bin_label(yaw: float | None) -> str:

@@ -18,10 +18,11 @@ Readers (``READERS``, ``reader(path, ctx)``):
   ``ctx.installed``, a copy of a good compiled model that must stay byte-identical
 - ``model_store`` faceedit.model.store.load_model (the compiled .npz)
 - ``dataset``     faceedit.evaluation.dataset.load_dataset (evaluation folders)
+- ``identity_manifest`` faceedit.evaluation.identity.read_manifest (the ``faceedit eval-identity`` CSV)
 
 Readers that do not exist on this branch yet have their place in ``PENDING``: add their
-reader to ``READERS`` and their cases to ``CASES`` when they land (the identity-eval manifest
-CSV, the wrinkle table, batch manifests).
+reader to ``READERS`` and their cases to ``CASES`` when they land (the wrinkle table, batch
+manifests).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from PIL import Image
 
 from faceedit.errors import FaceEditError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError
 from faceedit.evaluation.dataset import DatasetError
+from faceedit.evaluation.identity import ManifestError, read_manifest
 from faceedit.session import ProjectFileError
 
 
@@ -843,6 +845,133 @@ def _(d):
     return root
 
 
+# --------------------------------------------------------------------------- identity-eval manifests
+def _manifest(d: Path, text: str | bytes, name: str = "manifest.csv") -> Path:
+    """``text`` as ``d/name`` beside two small photos ``a.png`` / ``b.png`` (read only by path)."""
+    for k, img in enumerate(("a.png", "b.png")):
+        write(d, img, encoded(noise_rgb(64, 48, seed=k), "PNG"))
+    return write(d, name, text)
+
+
+GOOD_MANIFEST = "identity,path,role,yaw\nAnn,a.png,gallery,0\nAnn,b.png,probe,30\n"
+
+
+@case("identity_manifest", "manifest_missing_columns", ManifestError, "lacks the column(s) role")
+def _(d):
+    return _manifest(d, "identity,path,yaw\nAnn,a.png,0\n")
+
+
+@case("identity_manifest", "manifest_empty", ManifestError, "header is empty")
+def _(d):
+    return _manifest(d, b"")
+
+
+@case("identity_manifest", "manifest_binary_bytes", ManifestError, "cannot be read as utf-8")
+def _(d):
+    return _manifest(d, encoded(noise_rgb(32, 32), "PNG"))
+
+
+@case("identity_manifest", "manifest_nul_bytes", ManifestError, "lacks the column(s)")
+def _(d):
+    return _manifest(d, b"\0" * 64 + b"\n" + b"\0,\0,\0\n")
+
+
+@case("identity_manifest", "manifest_bad_role", ManifestError, "role 'reference' is not one of gallery, probe")
+def _(d):
+    return _manifest(d, "identity,path,role\nAnn,a.png,reference\nAnn,b.png,probe\n")
+
+
+@case("identity_manifest", "manifest_yaw_text", ManifestError, "yaw 'left' is not a number")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace(",30", ",left"))
+
+
+@case("identity_manifest", "manifest_yaw_nan", ManifestError, "yaw 'nan' is not a finite number")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace(",30", ",nan"))
+
+
+@case("identity_manifest", "manifest_yaw_inf", ManifestError, "is not a finite number")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace(",30", ",1e400"))
+
+
+@case("identity_manifest", "manifest_box_text", ManifestError, "face box")
+def _(d):
+    return _manifest(d, "identity,path,role,face_x,face_y,face_w,face_h\nAnn,a.png,gallery,1,2,x,4\n"
+                        "Ann,b.png,probe,,,,\n")
+
+
+@case("identity_manifest", "manifest_image_missing", ManifestError, "do not exist, first")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace("b.png", "holiday/b.png"))
+
+
+@case("identity_manifest", "manifest_image_is_a_folder", ManifestError, "a folder, not an image")
+def _(d):
+    (d / "photos").mkdir()
+    return _manifest(d, GOOD_MANIFEST.replace("b.png", "photos"))
+
+
+@case("identity_manifest", "manifest_image_name_too_long", ManifestError, "do not exist")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace("b.png", "b" * 5000 + ".png"))
+
+
+@case("identity_manifest", "manifest_image_unknown_user_home", ManifestError, "do not exist")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.replace("b.png", "~no-such-user-faceedit/b.png"))
+
+
+@case("identity_manifest", "manifest_probe_without_gallery", ManifestError, "probes but no gallery photo: Bob")
+def _(d):
+    return _manifest(d, "identity,path,role\nAnn,a.png,gallery\nBob,b.png,probe\n")
+
+
+@case("identity_manifest", "manifest_header_only", ManifestError, "has a header but no rows")
+def _(d):
+    return _manifest(d, "identity,path,role,yaw\r\n")
+
+
+@case("identity_manifest", "manifest_duplicate_rows", ManifestError, "line 3: the image 'a.png' is listed twice")
+def _(d):
+    return _manifest(d, "identity,path,role\nAnn,a.png,gallery\nAnn,a.png,gallery\nAnn,b.png,probe\n")
+
+
+@case("identity_manifest", "manifest_gallery_photo_as_probe", ManifestError, "listed twice (also line 2)")
+def _(d):
+    return _manifest(d, "identity,path,role\nAnn,a.png,gallery\nAnn,a.png,probe\n")
+
+
+@case("identity_manifest", "manifest_huge_line", ManifestError, "line 3: not a readable csv row")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST + "Ann," + "x" * 300_000 + ",probe\n")
+
+
+@case("identity_manifest", "manifest_huge_role", ManifestError, "is not one of gallery, probe")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST + "Ann,b.png,\"" + "probe\n" * 5000 + "\"\n")
+
+
+@case("identity_manifest", "manifest_utf16", ManifestError, "cannot be read as utf-8")
+def _(d):
+    return _manifest(d, GOOD_MANIFEST.encode("utf-16"))
+
+
+def _check_bom_quoted(entries, path):
+    assert [(e.identity, e.path.name, e.role, e.yaw, e.row) for e in entries] == [
+        ("Ann, the elder", "a.png", "gallery", None, 2), ("Ann, the elder", "b.png", "probe", -31.5, 4)]
+    assert entries[1].box == (10.0, 12.0, 60.0, 52.0)
+    assert all(e.path.parent == path.parent and e.path.is_file() for e in entries)
+
+
+@case("identity_manifest", "manifest_bom_quoted_valid", None, check=_check_bom_quoted)
+def _(d):  # Excel's UTF-8 CSV: a BOM, quoted header and fields, CRLF, a quoted comma, a blank line, extra column
+    return _manifest(d, "\ufeff\"identity\",\"path\",\"role\",\"yaw\",face_x,face_y,face_w,face_h,note\r\n"
+                        "\"Ann, the elder\",\"a.png\",Gallery,,,,,,\"x\"\r\n\r\n"
+                        "\"Ann, the elder\", b.png ,probe,\"-31.5\",10,12,50,40,\r\n".encode("utf-8"))
+
+
 # --------------------------------------------------------------------------- readers
 def _read_image(path: Path, ctx: Context):
     from faceedit.io.images import load_image
@@ -880,6 +1009,10 @@ def _read_dataset(path: Path, ctx: Context):
     return load_dataset(path)
 
 
+def _read_identity_manifest(path: Path, ctx: Context):
+    return read_manifest(path)
+
+
 READERS: dict[str, Callable[[Path, Context], Any]] = {
     "image": _read_image,
     "landmarks": _read_landmarks,
@@ -887,12 +1020,11 @@ READERS: dict[str, Callable[[Path, Context], Any]] = {
     "model_install": _install,
     "model_store": _read_store,
     "dataset": _read_dataset,
+    "identity_manifest": _read_identity_manifest,
 }
 
 #: readers arriving on other branches or in later issues: add a reader above and cases when they land
 PENDING = {
-    "identity_manifest": "faceedit/evaluation/identity.py, the identity-eval manifest CSV (branch ident8): "
-                         "missing columns, unreadable paths, non-numeric yaw/box",
     "wrinkle_table": "the expression-wrinkle table (SQLite; a later issue): not SQLite, a newer schema, "
                      "locked by another process, rows of the wrong types",
     "batch_manifest": "batch manifests (a later issue): missing columns, unreadable paths",
