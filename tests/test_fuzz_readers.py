@@ -435,6 +435,53 @@ def test_dataset_pose_documents(doc):
         assert all(math.isfinite(v) for pose in poses.values() for v in (pose.yaw_deg, pose.pitch_deg, pose.roll_deg))
 
 
+# -- identity-eval manifest ------------------------------------------------------------------------
+_IDENT = _WORK / "identity"
+_IDENT.mkdir()
+for _k, _img in enumerate(("a.png", "b.png", "c.png")):
+    (_IDENT / _img).write_bytes(encoded(noise_rgb(64, 48, seed=_k), "PNG"))
+(_IDENT / "photos").mkdir()
+MANIFEST_BASE = ("identity,path,role,yaw,face_x,face_y,face_w,face_h\n"
+                 "Ann,a.png,gallery,0,1,2,30,40\nAnn,b.png,probe,-35.5,,,,\nBob,c.png,gallery,,4,5,20,20\n")
+
+
+def _check_manifest(entries):
+    from faceedit.evaluation.identity import ROLES
+
+    if entries is None:
+        return
+    assert entries and all(e.role in ROLES and e.identity and e.path.is_file() for e in entries)
+    assert all(e.yaw is None or math.isfinite(e.yaw) for e in entries)
+    assert all(e.box is None or (all(map(math.isfinite, e.box)) and e.box[2] > e.box[0] and e.box[3] > e.box[1])
+               for e in entries)
+    assert len({e.path for e in entries}) == len(entries)
+    gallery = {e.identity for e in entries if e.role == "gallery"}
+    assert any(e.role == "probe" for e in entries) and all(e.identity in gallery for e in entries if e.role == "probe")
+
+
+def test_manifest_mutation_base_is_valid():
+    from faceedit.evaluation.identity import read_manifest
+
+    p = _IDENT / "base.csv"
+    p.write_text(MANIFEST_BASE)
+    assert [e.role for e in read_manifest(p)] == ["gallery", "probe", "gallery"]
+
+
+@budget(300)
+@given(st.one_of(st.binary(max_size=1000),
+                 text_mutation(MANIFEST_BASE).map(lambda t: t.encode("utf-8", "surrogatepass")),
+                 # cells as tokens: mutated with the commas as spaces, then put back
+                 text_mutation(MANIFEST_BASE.replace(",", " ")).map(
+                     lambda t: t.replace(" ", ",").encode("utf-8", "surrogatepass")),
+                 byte_mutation(MANIFEST_BASE.encode())))
+def test_identity_manifest_bytes(data):
+    from faceedit.evaluation.identity import read_manifest
+
+    p = _IDENT / "manifest.csv"
+    p.write_bytes(data)
+    _check_manifest(outcome(lambda: read_manifest(p), "manifest.csv"))
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _cleanup():
     yield

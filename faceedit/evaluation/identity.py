@@ -172,7 +172,7 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
     identities (in order of first appearance) with all their photos.  Raises
     :class:`ManifestError`, naming the file (and line), for: a missing/unreadable file, no header
     or a missing column, an empty identity/path, an unknown role, a bad yaw or box, an image that
-    does not exist, an identity with probes but no gallery photo, no probe at all, a bad limit.
+    does not exist (or is a folder), an image listed twice, an identity with probes but no gallery photo, no probe at all, a bad limit.
     """
     try:
         path = Path(path).expanduser()
