@@ -172,7 +172,8 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
     identities (in order of first appearance) with all their photos.  Raises
     :class:`ManifestError`, naming the file (and line), for: a missing/unreadable file, no header
     or a missing column, an empty identity/path, an unknown role, a bad yaw or box, an image that
-    does not exist (or is a folder), an image listed twice, an identity with probes but no gallery photo, no probe at all, a bad limit.
+    does not exist (or is a folder), an image listed twice, an identity with probes but no gallery
+    photo, no probe at all, a bad limit.
     """
     try:
         path = Path(path).expanduser()
@@ -253,8 +254,9 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
     with_gallery = {e.identity for e in entries if e.role == "gallery"}
     orphans = sorted({e.identity for e in entries if e.role == "probe"} - with_gallery)
     if orphans:
+        names = ", ".join(o if o.isprintable() and len(o) <= 40 else _show(o, 40) for o in orphans[:5])
         raise ManifestError(f"manifest {path}: {len(orphans)} identity(ies) have probes but no gallery photo: "
-                            f"{', '.join(o if o.isprintable() and len(o) <= 40 else _show(o, 40) for o in orphans[:5])}{' ...' if len(orphans) > 5 else ''}")
+                            f"{names}{' ...' if len(orphans) > 5 else ''}")
     if not any(e.role == "probe" for e in entries):
         raise ManifestError(f"manifest {path} has no probe rows (role=probe)")
     return entries
