@@ -36,3 +36,7 @@ class Cancelled(FaceEditError):
 
 class FrontalizeError(FaceEditError):
     """A fit cannot be frontalized (another model's fit, another image's fit, a pose too far turned)."""
+
+
+class BatchError(FaceEditError):
+    """A batch cannot start: its source (folder or CSV manifest), output folder or operations are wrong."""

@@ -38,18 +38,11 @@ def add_variants_option(parser) -> None:
 def photo_and_landmarks(photo: Path, landmarks_file: Path | None, variants: int | None) -> tuple[np.ndarray, np.ndarray]:
     """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
     (checked against the photo: warnings on standard error, refused when no point lies on it) or
-    detected (the main subject, ``variants`` predictions averaged)."""
-    from faceedit.io.images import load_image
-    from faceedit.io.landmark_files import read_landmarks
-    from faceedit.landmarks.detect import detect_faces, detect_landmarks
-    from faceedit.landmarks.validate import check_landmarks
+    detected (the main subject, ``variants`` predictions averaged).  The engine's
+    :func:`faceedit.landmarks.photo.read_photo_landmarks`, with its warnings printed."""
+    from faceedit.landmarks.photo import read_photo_landmarks
 
-    rgb = load_image(photo).rgb
-    if landmarks_file is None:
-        return rgb, np.asarray(detect_landmarks(rgb, variants=variants).landmarks, np.float64)
-    landmarks = read_landmarks(landmarks_file)
-    boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
-    for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
-                                   source=str(landmarks_file), photo=f"the photo {photo}"):
+    read = read_photo_landmarks(photo, landmarks_file, variants)
+    for warning in read.warnings:
         print(f"faceedit: warning: {warning}", file=sys.stderr)
-    return rgb, landmarks
+    return read.rgb, read.landmarks
