@@ -38,9 +38,15 @@ class BatchOptions:
     mesh_format: str = ".obj"
     model: str | None = None
 
+    def __post_init__(self) -> None:
+        if self.variants is None:  # the detection default, spelled out (a rerun compares options)
+            from faceedit.landmarks.refine import DEFAULT_VARIANTS
+
+            self.variants = DEFAULT_VARIANTS
+
     def key(self) -> dict:
         """What the outputs depend on (a record made with other options is not reused)."""
-        return {"operations": [list(o) for o in self.operations], "method": self.method, "variants": self.variants,
+        return {"operations": sorted([o[0], o[1] or ""] for o in self.operations), "method": self.method, "variants": self.variants,
                 "landmarks": self.landmarks, "size": self.size, "background": self.background,
                 "neutral": self.neutral, "mesh_format": self.mesh_format}
 

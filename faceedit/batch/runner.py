@@ -112,6 +112,12 @@ def run_batch(jobs: list[Job], out: str | os.PathLike, options: BatchOptions, *,
         interrupted = True
     finally:
         results.close()  # cancels what has not started, waits for what runs (their records are kept)
+    for job in todo:  # photos a pool worker finished after the stop was asked for: recorded on disk
+        if job.index not in records:
+            record = complete_record(out, job.rel, key, output_paths(out, job.rel, options))
+            if record is not None:
+                records[job.index] = record
+                processed += 1
     rows = [records[j.index]["row"] for j in jobs if j.index in records]
     written = write_results(out, rows)
     failures = write_failures(out, rows)
