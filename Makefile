@@ -10,7 +10,7 @@ MODEL_ARCHIVE ?= $(SHARED)/models/ict-facekit.tar.xz
 TEST_MODEL := build/test-model/ict-facekit.npz
 IMAGE ?=
 
-.PHONY: install model run test bench clean
+.PHONY: install model run test bench wheel-check validate-desktop clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +41,11 @@ test: install $(TEST_MODEL)
 
 bench: install $(TEST_MODEL)
 	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) $(BIN)/python benchmarks/bench_fit.py
+
+# The wheel builds with `python -m build`, installs in a fresh venv and runs `faceedit fit` on a
+# fixture outside the source tree (a few minutes: not part of `make test`).
+wheel-check: $(TEST_MODEL)
+	PYTHON=$(PYTHON) packaging/wheel_check.sh $(SHARED) $(CURDIR)/$(TEST_MODEL)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache
