@@ -12,7 +12,7 @@ TMP=$(mktemp -d /tmp/faceedit-wheel.XXXXXX)
 trap 'rm -rf "$TMP"' EXIT
 start=$(date +%s)
 $PYTHON -m venv "$TMP/buildenv"
-"$TMP/buildenv/bin/python" -m pip install -q build setuptools wheel
+"$TMP/buildenv/bin/python" -m pip install -q --upgrade build "setuptools>=68" wheel
 # a clean copy of the committed tree: no .venv, build/ or egg-info of the checkout leaks in
 git -C "$ROOT" archive --format=tar HEAD | (mkdir "$TMP/src" && tar -x -C "$TMP/src")
 "$TMP/buildenv/bin/python" -m build --wheel --no-isolation --outdir "$TMP/dist" "$TMP/src" >"$TMP/build.log" 2>&1 \
