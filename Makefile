@@ -10,7 +10,7 @@ MODEL_ARCHIVE ?= $(SHARED)/models/ict-facekit.tar.xz
 TEST_MODEL := build/test-model/ict-facekit.npz
 IMAGE ?=
 
-.PHONY: install model run test bench wheel-check validate-desktop clean
+.PHONY: install model run test bench wheel-check bundle clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +46,10 @@ bench: install $(TEST_MODEL)
 # fixture outside the source tree (a few minutes: not part of `make test`).
 wheel-check: $(TEST_MODEL)
 	PYTHON=$(PYTHON) packaging/wheel_check.sh $(SHARED) $(CURDIR)/$(TEST_MODEL)
+
+# A self-contained folder (PyInstaller) with the editor and the CLI, and its smoke test (slow: not in `make test`).
+bundle: install $(TEST_MODEL)
+	packaging/build_bundle.sh $(CURDIR)/$(BIN)/python $(SHARED) $(CURDIR)/$(TEST_MODEL)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache
