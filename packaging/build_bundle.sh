@@ -9,7 +9,7 @@
 set -eu
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=${1:-$ROOT/.venv/bin/python}
-SHARED=${2:-$ROOT/../shared}
+SHARED=$(cd "${2:-$ROOT/../shared}" && pwd)
 MODEL=${3:-$ROOT/build/test-model/ict-facekit.npz}
 WORK=$ROOT/build/bundle
 start=$(date +%s)

@@ -5,7 +5,7 @@
 #   packaging/wheel_check.sh [SHARED_DIR] [MODEL.npz]      (make wheel-check)
 set -eu
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-SHARED=${1:-$ROOT/../shared}
+SHARED=$(cd "${1:-$ROOT/../shared}" && pwd)
 MODEL=${2:-$ROOT/build/test-model/ict-facekit.npz}
 PYTHON=${PYTHON:-python3}
 TMP=$(mktemp -d /tmp/faceedit-wheel.XXXXXX)
