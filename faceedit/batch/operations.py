@@ -24,7 +24,7 @@ class BatchOptions:
 
     ``operations``: ``[(name, arg or None)]`` in the order they run; ``method``: the fit's contour
     method; ``variants``: landmark detection's predictions; ``landmarks``: "auto" (a given file
-    when there is one) or "detect"; ``size``/``background``/``neutral``: frontalization;
+    when there is one) or "detect"; ``detector``: "auto", "hog" or "cnn" (``detect_landmarks``); ``size``/``background``/``neutral``: frontalization;
     ``mesh_format``: ".obj", ".ply" or ".glb"; ``model``: the compiled model's path (None = the
     installed one, ``$FACEEDIT_MODEL``)."""
 
@@ -32,6 +32,7 @@ class BatchOptions:
     method: str = "adaptive"
     variants: int | None = None
     landmarks: str = "auto"
+    detector: str = "auto"
     size: int = 512
     background: str = "none"
     neutral: bool = False
@@ -47,7 +48,7 @@ class BatchOptions:
     def key(self) -> dict:
         """What the outputs depend on (a record made with other options is not reused)."""
         return {"operations": sorted([o[0], o[1] or ""] for o in self.operations), "method": self.method, "variants": self.variants,
-                "landmarks": self.landmarks, "size": self.size, "background": self.background,
+                "landmarks": self.landmarks, "detector": self.detector, "size": self.size, "background": self.background,
                 "neutral": self.neutral, "mesh_format": self.mesh_format}
 
     def to_dict(self) -> dict:

@@ -78,9 +78,9 @@ def _run(job: dict, opts: BatchOptions, out: Path, model, row: dict, warnings: l
 
     t = time.perf_counter()
     landmarks_file = Path(job["landmarks"]) if job["landmarks"] and opts.landmarks == "auto" else None
-    read = read_photo_landmarks(Path(job["photo"]), landmarks_file, opts.variants)
+    read = read_photo_landmarks(Path(job["photo"]), landmarks_file, opts.variants, opts.detector)
     warnings.extend(read.warnings)
-    cols: dict = {"landmarks_source": "detected" if read.detected else str(landmarks_file),
+    cols: dict = {"landmarks_source": f"detected ({read.detector})" if read.detected else str(landmarks_file),
                   "load_ms": 1000 * (time.perf_counter() - t)}
     fit = None
     if any(OPERATIONS[name].needs_fit for name, _ in opts.operations):

@@ -41,9 +41,10 @@ def register(subparsers) -> None:
                    help="frontal background: none (RGBA .png, default) or photo (.jpg)")
     p.add_argument("--neutral", action="store_true", help="frontalize with neutral geometry")
     p.add_argument("--mesh-format", choices=MESH_SUFFIXES, default=".obj", help="mesh output format (default .obj)")
-    from faceedit.cli.common import add_variants_option
+    from faceedit.cli.common import add_detector_option, add_variants_option
 
     add_variants_option(p)
+    add_detector_option(p)
     p.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise FaceEditError(f"--workers {args.workers}: use 1 or more")
     options = BatchOptions(parse_operations(args.do), method=args.method, variants=args.variants,
-                           landmarks=args.landmarks, size=args.size, background=args.background,
+                           landmarks=args.landmarks, detector=args.detector, size=args.size, background=args.background,
                            neutral=args.neutral, mesh_format=args.mesh_format,
                            model=str(args.model.resolve()) if args.model else None)
     if options.model is None:  # resolved here, so every worker (also a Dask worker) loads the same file
