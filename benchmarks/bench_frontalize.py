@@ -61,7 +61,7 @@ def cmd_speed(args) -> int:
     frontal_parts(model, tile)
     print(f"frontal_parts(model, {tile}) (atlas + mirror map, once per model and tile): "
           f"{1000 * (time.perf_counter() - t):.0f} ms")
-    totals, cpus, renders, steps = [], [], [], {}
+    totals, cpus, renders, rcpus, steps = [], [], [], [], {}
     for path, rgb, lm in _photos(args.limit):
         fit = fit_face(model, lm)
         frontalize(rgb, model, fit)  # warm
@@ -73,14 +73,16 @@ def cmd_speed(args) -> int:
                 steps.setdefault(k, []).append(v)
         expr = fit.expression.copy()
         expr[0] = min(1.0, expr[0] + 0.3)
-        _, rwall, _ = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)
+        _, rwall, rcpu = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)
         renders += rwall
+        rcpus += rcpu
         print(f"{path.name:28s} {rgb.shape[1]}x{rgb.shape[0]} yaw {fit.pose.yaw:+6.1f}  frontalize "
               f"{statistics.median(wall):6.1f} ms wall / {statistics.median(cpu):6.1f} ms cpu; slider re-render "
               f"{statistics.median(rwall):6.1f} ms; filled {100 * r.filled_fraction:.0f}%")
     print(f"\n{len(totals) // args.repeats} photos x {args.repeats}: frontalize 512 px median {statistics.median(totals):.1f} ms "
           f"wall (p90 {np.percentile(totals, 90):.1f}), {statistics.median(cpus):.1f} ms cpu; "
-          f"slider re-render median {statistics.median(renders):.1f} ms")
+          f"slider re-render median {statistics.median(renders):.1f} ms wall, {statistics.median(rcpus):.1f} ms cpu")
+    print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f}")
     print("median per step (ms): " + ", ".join(f"{k} {statistics.median(v):.1f}" for k, v in steps.items()))
     print(f"target <= 60 ms median: {'met' if statistics.median(totals) <= 60 else 'MISSED'}")
     return 0
@@ -229,7 +231,7 @@ def cmd_editor(args) -> int:
         return (shown[-1] - t) * 1000 if shown else float("nan")
 
     rng = np.random.default_rng(0)
-    drop_ms, slider_ms = [], []
+    drop_ms, slider_ms, drop_cpu, slider_cpu = [], [], [], []
     s = ctrl.session
     for k in range(args.repeats):
         ctrl.wait_settled(60)
@@ -237,18 +239,23 @@ def cmd_editor(args) -> int:
             QCoreApplication.processEvents()
         i = [8, 4, 12, 33, 48][k % 5]
         shown.clear()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         ctrl.begin_drag(i)
         ctrl.end_drag(i, s.landmarks[i] + rng.uniform(-4, 4, 2))
         ctrl.wait_settled(60)
         drop_ms.append(wait_shown(t))
+        drop_cpu.append(1000 * (time.process_time() - c))
         shown.clear()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         ctrl.set_weight("jawOpen", float(rng.uniform(0.1, 0.6)))
         ctrl.end_weight_drag()
         slider_ms.append(wait_shown(t))
+        slider_cpu.append(1000 * (time.process_time() - c))
     print(f"landmark drop -> frontal image shown: median {statistics.median(drop_ms):.0f} ms "
           f"(n={len(drop_ms)}, max {max(drop_ms):.0f}); slider move -> shown: median {statistics.median(slider_ms):.0f} ms")
+    print(f"process CPU until shown (all threads: fit, 3D view texture and redraw, frontal): drop median "
+          f"{statistics.median(drop_cpu):.0f} ms, slider median {statistics.median(slider_cpu):.0f} ms; "
+          f"load average {os.getloadavg()[0]:.1f}")
     print(f"target <= 150 ms after a fit: {'met' if statistics.median(drop_ms) <= 150 else 'MISSED'}")
     win.close()
     return 0

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from faceedit.startup_log import STARTUP
+
 START = time.perf_counter()
 
 
@@ -16,10 +18,12 @@ def make_app(argv: list[str] | None = None):
 
     app = QApplication.instance()
     if app is None:
+        t = time.perf_counter()
         app = QApplication(list(argv) if argv is not None else sys.argv[:1])
         app.setApplicationName("FaceEdit")
         app.setOrganizationName("FaceEdit")
         app.setApplicationDisplayName("FaceEdit")
+        STARTUP.step("Qt application", time.perf_counter() - t)
     return app
 
 
@@ -27,15 +31,21 @@ def create_window(model_path: str | Path | None = None, recent=None):
     """The main window, with the installed (or given) model, or in the "no model" state
     when it is missing or damaged."""
     from faceedit.errors import ModelError
-    from faceedit.gui.main_window import MainWindow
     from faceedit.model import load_model
 
+    t = time.perf_counter()
     try:
         model = load_model(model_path)
         error = None
     except ModelError as exc:
         model, error = None, exc
-    return MainWindow(model=model, model_error=error, recent=recent)
+    STARTUP.step("load the compiled model", time.perf_counter() - t)
+    t = time.perf_counter()
+    from faceedit.gui.main_window import MainWindow
+
+    window = MainWindow(model=model, model_error=error, recent=recent)
+    STARTUP.step("build the window (Qt widgets, pyvista 3D view)", time.perf_counter() - t)
+    return window
 
 
 def demo_path() -> Path | None:
@@ -55,7 +65,13 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
     the window to this PNG once the photo is fitted, then quit (status 1 if that failed)."""
     app = make_app()
     window = create_window(model_path)
+    failures: list = []
+    if screenshot is not None:  # before anything is opened: an error then is printed, not a modal box
+        window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
+                                                              print(f"faceedit: {title}: {text}", file=sys.stderr)
+                                                              or True)
     window.show()
+    STARTUP.mark("window shown")
     if window.controller is not None:
         if method:
             window.controller.session.set_method(method)
@@ -79,20 +95,20 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
                     window.recent.add(target)
             else:
                 window.open_path(target)
+        else:
+            window.controller.warm_up()  # ready for the first photo dropped on the window
     if screenshot is not None:
-        return _screenshot_and_quit(app, window, Path(screenshot))
+        return _screenshot_and_quit(app, window, Path(screenshot), failures)
     return app.exec()
 
 
-def _screenshot_and_quit(app, window, path: Path, timeout_s: float = 120.0) -> int:
-    """Wait for the fit (or a failure), save the window picture, close."""
+def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: float = 120.0) -> int:
+    """Wait for the fit (or a failure: ``failures`` collects the dialogs shown), save the window
+    picture, close."""
     from PySide6.QtCore import QTimer
 
     status = {"code": 1}
     start = time.monotonic()
-    failures: list = []
-    window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
-                                                          print(f"faceedit: {title}: {text}", file=sys.stderr) or True)
 
     def poll():
         ctrl = window.controller

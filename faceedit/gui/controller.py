@@ -26,7 +26,9 @@ from PySide6.QtGui import QUndoStack
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
 from faceedit.gui.workers import Task, TaskRunner
+from faceedit.precompute import TEXTURE_TILE
 from faceedit.render.atlas import interior_triangles, skin_triangles
+from faceedit.startup_log import STARTUP
 from faceedit.session import (
     EXPRESSION,
     FIT,
@@ -73,7 +75,7 @@ class EditorController(QObject):
     projectPathChanged = Signal(object)    # Path or None
     idle = Signal()                        # nothing is running any more
 
-    TEXTURE_TILE = 512
+    TEXTURE_TILE = TEXTURE_TILE  # px per UV tile of the skin texture (faceedit.precompute)
     #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
     detect_variants: int | None = None
     LIVE_OPTIONS: ClassVar[dict] = {"max_rounds": 1, "refit_iter": 12, "max_iter": 60}  # FitOptions while dragging
@@ -94,8 +96,11 @@ class EditorController(QObject):
         self._open_task: Task | None = None
         self._texture_task: Task | None = None
         self._dragging = False
-        self._layout = None
-        self._layout_lock = threading.Lock()
+        self._warm: threading.Thread | None = None
+        self._prepare_lock = threading.Lock()
+        self._prepared = False
+        self._dlib_loaded = False
+        self._first_texture_logged = False
         self._skin = skin_triangles(model)
         self._interior = interior_triangles(model)
         self.last_fit_ms = 0.0
@@ -143,6 +148,53 @@ class EditorController(QObject):
                 self.texture = tex
                 self.textureChanged.emit(tex)
 
+    # -- start-up ---------------------------------------------------------------------------
+    def prepare_engine(self, dlib: bool = True) -> None:
+        """Once per controller (thread-safe; call it off the UI thread): the fitter's caches and the
+        texture layout (read from the model file when stored, ``faceedit.precompute.prepare_model``;
+        a file without current caches is brought up to date), then (``dlib``) dlib's models.  Each
+        step's time goes to the start-up log (``faceedit.startup_log.STARTUP``, shown in About).
+        The detection task runs it first and a fit without detection the first part, so the first
+        photo's fit and texture pay none of it and nothing competes with the detection."""
+        state = None
+        with self._prepare_lock:
+            if not self._prepared:
+                from faceedit.precompute import prepare_model
+
+                state = prepare_model(self.model, STARTUP.step)
+                self._prepared = True
+            if dlib and not self._dlib_loaded:
+                from faceedit.errors import FaceEditError
+                from faceedit.landmarks.detect import load_models
+
+                try:
+                    t = time.perf_counter()
+                    load_models()
+                    STARTUP.step("dlib models", time.perf_counter() - t)
+                except FaceEditError:
+                    pass  # the detection reports it
+                self._dlib_loaded = True
+        if state not in (None, "stored"):
+            from faceedit.precompute import ensure_cached_file
+
+            ensure_cached_file(self.model, STARTUP.mark)
+
+    def warm_up(self) -> threading.Thread:
+        """:meth:`prepare_engine` in a background thread (the editor starts it when it opens
+        without a photo, so the first one dropped on it is fitted at once)."""
+        if self._warm is None:
+            def work():
+                try:
+                    self.prepare_engine()
+                except Exception:  # noqa: BLE001 - the detection and the fit build what they need
+                    import logging
+
+                    logging.getLogger("faceedit.startup").exception("warm-up failed")
+
+            self._warm = threading.Thread(target=work, name="faceedit-warm-up", daemon=True)
+            self._warm.start()
+        return self._warm
+
     # -- opening ----------------------------------------------------------------------------
     def open_image(self, path: str | Path, landmarks: np.ndarray | None = None) -> bool:
         """Load a photo (errors go to ``failed``) and start detection + fit in the background.
@@ -184,6 +236,7 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_landmarks, refine_face
 
             report("Finding the face…", -1.0)
+            self.prepare_engine()
             det = detect_landmarks(rgb, variants=variants)
             found = det.faces if det.faces else (det.face,)
             # every face refined alike, so a click on another box gets landmarks as good as the first
@@ -368,6 +421,7 @@ class EditorController(QObject):
 
             if not live:
                 report(f"Fitting ({method})…", -1.0)
+            self.prepare_engine(dlib=False)
             return fit_face(model, landmarks, method, options=options, init=init, progress=progress,
                             should_cancel=should_cancel)
 
@@ -417,17 +471,15 @@ class EditorController(QObject):
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
-        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas, built once)."""
+        """The skin's UV texture layout (tiles 0-1; the skin part of the texture atlas)."""
         return self.texture_atlas().part("skin").layout
 
     def texture_atlas(self):
-        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (built once, thread-safe)."""
-        from faceedit.render.atlas import atlas_for
+        """The texture atlas (skin tiles 0-1, eyeballs, mouth) with its mirror map (from the model
+        file when stored, else built once: ``faceedit.precompute.texture_atlas``)."""
+        from faceedit.precompute import texture_atlas
 
-        with self._layout_lock:
-            if self._layout is None:
-                self._layout = atlas_for(self.model, skin_tiles=2, skin_tile=self.TEXTURE_TILE)
-            return self._layout
+        return texture_atlas(self.model)
 
     def _ensure_texture(self) -> None:
         fit = self.session.fit
@@ -467,6 +519,9 @@ class EditorController(QObject):
                 self.texture = result
                 self.textureChanged.emit(result)
                 self.progress.emit("Ready", 1.0)
+                if not self._first_texture_logged:
+                    self._first_texture_logged = True
+                    STARTUP.mark(f"first photo detected, fitted ({result.fit.fit_ms:.0f} ms) and textured")
             self._notify_busy()
 
         def failed(exc):
@@ -482,6 +537,11 @@ class EditorController(QObject):
         self._notify_busy()
 
     # -- edits (undoable) --------------------------------------------------------------------
+    @property
+    def dragging(self) -> bool:
+        """A landmark drag is on (its fits are live previews; the drop brings the settling fit)."""
+        return self._dragging
+
     def begin_drag(self, index: int) -> bool:
         """A landmark drag starts; False when it is locked (the view must not move it)."""
         s = self.session
