@@ -11,7 +11,7 @@ MODEL_ARCHIVE ?= $(SHARED)/models/ict-facekit.tar.xz
 TEST_MODEL := build/test-model/ict-facekit.npz
 IMAGE ?=
 
-.PHONY: install model run test fuzz bench clean
+.PHONY: install model run test fuzz bench wheel-check bundle clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,15 @@ fuzz: install $(TEST_MODEL)
 
 bench: install $(TEST_MODEL)
 	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) $(BIN)/python benchmarks/bench_fit.py
+
+# The wheel builds with `python -m build`, installs in a fresh venv and runs `faceedit fit` on a
+# fixture outside the source tree (a few minutes: not part of `make test`).
+wheel-check: $(TEST_MODEL)
+	PYTHON=$(PYTHON) packaging/wheel_check.sh $(SHARED) $(CURDIR)/$(TEST_MODEL)
+
+# A self-contained folder (PyInstaller) with the editor and the CLI, and its smoke test (slow: not in `make test`).
+bundle: install $(TEST_MODEL)
+	packaging/build_bundle.sh $(CURDIR)/$(BIN)/python $(SHARED) $(CURDIR)/$(TEST_MODEL)
 
 clean:
 	rm -rf build $(VENV) .pytest_cache

@@ -58,28 +58,22 @@ def photo_and_start(photo: Path, landmarks_file: Path | None, variants: int | No
     """:func:`photo_and_landmarks` with the detector choice and the manual start: ``pins`` ``(5, 2)`` px
     (``faceedit.fit.pins``; needs ``model``) -> ``(rgb, landmarks, source, detector)``: ``source`` says in
     words where the landmarks come from, ``detector`` which detector found the face ("hog", "cnn",
-    None when not detected)."""
+    None when not detected).  Files and detection go through the engine's
+    :func:`faceedit.landmarks.photo.read_photo_landmarks`; its warnings are printed here."""
     from faceedit.errors import FaceEditError
     from faceedit.io.images import load_image
-    from faceedit.io.landmark_files import read_landmarks
-    from faceedit.landmarks.detect import detect_faces, detect_landmarks
-    from faceedit.landmarks.validate import check_landmarks
+    from faceedit.landmarks.photo import read_photo_landmarks
 
-    rgb = load_image(photo).rgb
     if pins is not None:
         from faceedit.fit.pins import landmarks_from_pins
 
+        rgb = load_image(photo).rgb
         h, w = rgb.shape[:2]
         outside = [k for k, (x, y) in enumerate(pins) if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5)]
         if outside:
             raise FaceEditError(f"--pins: pin {outside[0] + 1} lies outside the {w}x{h} photo {photo}")
         return rgb, landmarks_from_pins(model, pins), "landmarks from five pins (the mean face posed to them)", None
-    if landmarks_file is None:
-        det = detect_landmarks(rgb, variants=variants, detector=detector)
-        return rgb, np.asarray(det.landmarks, np.float64), det.summary(), det.detector
-    landmarks = read_landmarks(landmarks_file)
-    boxes = [f.box for f in detect_faces(rgb, variants=1)]  # only the boxes are needed
-    for warning in check_landmarks(landmarks, (rgb.shape[1], rgb.shape[0]), boxes,
-                                   source=str(landmarks_file), photo=f"the photo {photo}"):
+    read = read_photo_landmarks(photo, landmarks_file, variants, detector)
+    for warning in read.warnings:
         print(f"faceedit: warning: {warning}", file=sys.stderr)
-    return rgb, landmarks, f"landmark file {landmarks_file}", None
+    return read.rgb, read.landmarks, read.source, read.detector
