@@ -29,7 +29,6 @@ turn anything else into a :class:`ProjectFileError` that says what to do.
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import io
 import json
 import os
@@ -46,6 +45,7 @@ import numpy as np
 from faceedit import __version__
 from faceedit.errors import FaceEditError, one_line
 from faceedit.io.atomic import atomic_write
+from faceedit.io.digest import file_digest
 from faceedit.landmarks.detect import Face
 
 N_LANDMARKS = 68
@@ -393,11 +393,7 @@ def _decode_png(data: bytes) -> np.ndarray:
 
 def _sha256_file(path: Path) -> str | None:
     try:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-        return h.hexdigest()
+        return file_digest(path)
     except OSError:
         return None
 

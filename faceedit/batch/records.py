@@ -9,13 +9,13 @@ every output it lists is there with the same checksum (checked, not assumed); an
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 from pathlib import Path
 
 from faceedit.errors import BatchError
 from faceedit.io.atomic import atomic_write
+from faceedit.io.digest import file_digest
 
 STATE_DIR = ".faceedit-batch"
 RESULTS_CSV = "results.csv"
@@ -34,17 +34,9 @@ def record_path(out: Path, rel: str) -> Path:
     return out / STATE_DIR / "records" / (rel + ".json")
 
 
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def write_record(out: Path, rel: str, row: dict, files: list[Path], key: dict) -> dict:
     """Write the photo's record (after its outputs) and return it."""
-    record = {"row": row, "key": key, "outputs": {p.relative_to(out).as_posix(): sha256(p) for p in files}}
+    record = {"row": row, "key": key, "outputs": {p.relative_to(out).as_posix(): file_digest(p) for p in files}}
     path = record_path(out, rel)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, "w") as f:
@@ -62,7 +54,7 @@ def complete_record(out: Path, rel: str, key: dict, expected: list[Path]) -> dic
         if sorted(listed) != sorted(p.relative_to(out).as_posix() for p in expected):
             return None
         for name, digest in listed.items():
-            if sha256(out / name) != digest:
+            if file_digest(out / name) != digest:
                 return None
         return record
     except (OSError, ValueError, KeyError, TypeError, AttributeError):

@@ -48,6 +48,7 @@ import numpy as np
 from faceedit.errors import FaceEditError, NoFaceError
 from faceedit.evaluation.dataset import DatasetError
 from faceedit.evaluation.embedding import CHIP_PADDING
+from faceedit.io.digest import file_digest
 
 CONDITIONS = ("original", "frontal", "frontal_neutral")
 CONDITION_TITLES = {
@@ -291,14 +292,6 @@ def yaw_bin_label(yaw: float | None) -> str:
 # --------------------------------------------------------------------------- cache
 
 
-def _file_digest(path: Path) -> str:
-    h = hashlib.sha1()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def model_fingerprint(model) -> str:
     """A short digest of a FaceModel's geometry (neutral mesh and bases), for cache keys."""
     h = hashlib.sha1()
@@ -333,7 +326,7 @@ class EmbeddingCache:
     def load(self, image: Path) -> tuple[str | None, dict]:
         if self.root is None:
             return None, {}
-        digest = _file_digest(image)
+        digest = file_digest(image, "sha1")
         p = self.root / f"{digest}.json"
         try:
             data = json.loads(p.read_text(encoding="utf-8"))
