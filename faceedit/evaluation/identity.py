@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from faceedit.io.paths import is_dir as _is_dir
+from faceedit.io.paths import is_file as _is_file
 from faceedit.errors import FaceEditError, NoFaceError
 from faceedit.evaluation.dataset import DatasetError
 from faceedit.evaluation.embedding import CHIP_PADDING
@@ -260,21 +262,6 @@ def read_manifest(path: str | Path, limit: int | None = None) -> list[ManifestEn
     if not any(e.role == "probe" for e in entries):
         raise ManifestError(f"manifest {path} has no probe rows (role=probe)")
     return entries
-
-
-def _is_file(p: Path) -> bool:
-    """``p.is_file()``, False (not an error) for a name the OS refuses (too long, a NUL byte)."""
-    try:
-        return p.is_file()
-    except (OSError, ValueError):
-        return False
-
-
-def _is_dir(p: Path) -> bool:
-    try:
-        return p.is_dir()
-    except (OSError, ValueError):
-        return False
 
 
 def yaw_bin_label(yaw: float | None) -> str:

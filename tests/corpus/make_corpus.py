@@ -19,10 +19,10 @@ Readers (``READERS``, ``reader(path, ctx)``):
 - ``model_store`` faceedit.model.store.load_model (the compiled .npz)
 - ``dataset``     faceedit.evaluation.dataset.load_dataset (evaluation folders)
 - ``identity_manifest`` faceedit.evaluation.identity.read_manifest (the ``faceedit eval-identity`` CSV)
+- ``batch_source`` faceedit.batch.read_source (``faceedit batch SOURCE``: a folder or a CSV manifest)
 
 Readers that do not exist on this branch yet have their place in ``PENDING``: add their
-reader to ``READERS`` and their cases to ``CASES`` when they land (the wrinkle table, batch
-manifests).
+reader to ``READERS`` and their cases to ``CASES`` when they land (the wrinkle table).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from faceedit.errors import FaceEditError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError
+from faceedit.errors import BatchError, FaceEditError, ImageError, LandmarkFileError, ModelError, ModelNotInstalledError
 from faceedit.evaluation.dataset import DatasetError
 from faceedit.evaluation.identity import ManifestError, read_manifest
 from faceedit.session import ProjectFileError
@@ -972,6 +972,111 @@ def _(d):  # Excel's UTF-8 CSV: a BOM, quoted header and fields, CRLF, a quoted 
                         "\"Ann, the elder\", b.png ,probe,\"-31.5\",10,12,50,40,\r\n".encode("utf-8"))
 
 
+# --------------------------------------------------------------------------- batch sources
+def _batch(d: Path, text: str | bytes, name: str = "list.csv") -> Path:
+    """``text`` as ``d/name`` beside two small photos ``a.png`` / ``sub/b.jpg`` and ``a.pts``."""
+    write(d, "a.png", encoded(noise_rgb(64, 48, seed=0), "PNG"))
+    write(d / "sub", "b.jpg", encoded(noise_rgb(64, 48, seed=1), "JPEG"))
+    write(d, "a.pts", pts_text(ibug_points()))
+    return write(d, name, text)
+
+
+GOOD_BATCH = "path,landmarks\na.png,\nsub/b.jpg,a.pts\n"
+
+
+@case("batch_source", "batch_missing_path_column", BatchError, "needs a column named path or image or photo")
+def _(d):
+    return _batch(d, "file,landmarks\na.png,\n")
+
+
+@case("batch_source", "batch_empty", BatchError, "its header has: nothing")
+def _(d):
+    return _batch(d, b"")
+
+
+@case("batch_source", "batch_binary_bytes", BatchError, "cannot read the manifest as utf-8")
+def _(d):
+    return _batch(d, encoded(noise_rgb(32, 32), "PNG"))
+
+
+@case("batch_source", "batch_header_only", BatchError, "lists no photos")
+def _(d):
+    return _batch(d, "path,landmarks\r\n\r\n")
+
+
+@case("batch_source", "batch_photo_missing", BatchError, "first the photo on line 3: ")
+def _(d):
+    return _batch(d, GOOD_BATCH.replace("sub/b.jpg", "holiday/b.jpg"))
+
+
+@case("batch_source", "batch_photo_is_a_folder", BatchError, "a folder, not a file")
+def _(d):
+    return _batch(d, GOOD_BATCH.replace("sub/b.jpg", "sub"))
+
+
+@case("batch_source", "batch_photo_below_a_file", BatchError, "does not exist")
+def _(d):  # unreadable: chmod 000 does not stop root (the tests' user), a path through a file does
+    return _batch(d, GOOD_BATCH.replace("sub/b.jpg", "a.png/b.jpg"))
+
+
+@case("batch_source", "batch_photo_name_too_long", BatchError, "does not exist")
+def _(d):
+    return _batch(d, GOOD_BATCH.replace("sub/b.jpg", "b" * 5000 + ".jpg"))
+
+
+@case("batch_source", "batch_photo_unknown_user_home", BatchError, "does not exist")
+def _(d):
+    return _batch(d, GOOD_BATCH.replace("sub/b.jpg", "~no-such-user-faceedit/b.jpg"))
+
+
+@case("batch_source", "batch_landmarks_missing", BatchError, "first the landmark file on line 3")
+def _(d):
+    return _batch(d, GOOD_BATCH.replace("a.pts", "none.pts"))
+
+
+@case("batch_source", "batch_duplicate_rows", BatchError, "line 3: ./a.png is listed twice (first on line 2)")
+def _(d):
+    return _batch(d, "path\na.png\n./a.png\n")
+
+
+@case("batch_source", "batch_extra_cells", BatchError, "first the photo on line 3")
+def _(d):  # a row longer than the header (once an AttributeError); its extra cells are ignored
+    return _batch(d, "path\na.png,x,y\nmissing.jpg,z\n")
+
+
+@case("batch_source", "batch_huge_line", BatchError, "line 4: not a readable csv row")
+def _(d):
+    return _batch(d, GOOD_BATCH + "x" * 300_000 + ".png\n")
+
+
+def _check_batch_bom_quoted(jobs, path):
+    assert [(j.rel, Path(j.photo).name, j.landmarks and Path(j.landmarks).name) for j in jobs] == [
+        ("a.png", "a.png", "a.pts"), ("sub/b.jpg", "b.jpg", "a.pts")]
+    assert all(Path(j.photo).parent in (path.parent, path.parent / "sub") for j in jobs)
+
+
+@case("batch_source", "batch_bom_quoted_valid", None, check=_check_batch_bom_quoted)
+def _(d):  # Excel's UTF-8 CSV: a BOM, quoted header and fields, CRLF, a blank line, an extra column, short rows
+    return _batch(d, "\ufeff\"Path\",\"note\",\"Landmarks\"\r\n\"a.png\",\"x, y\"\r\n\r\n"
+                     " sub/b.jpg ,\"two\r\nlines\",\"a.pts\"\r\n".encode("utf-8"))
+
+
+@case("batch_source", "batch_folder_without_photos", BatchError, "no photos")
+def _(d):
+    root = d / "holiday"
+    write(root, "notes.txt", "no photos here")
+    write(root / ".hidden", "x.jpg", encoded(noise_rgb(16, 16), "JPEG"))
+    return root
+
+
+@case("batch_source", "batch_fifo", BatchError, "not a regular file")
+def _(d):
+    import os
+
+    os.mkfifo(d / "list.csv")
+    return d / "list.csv"
+
+
 # --------------------------------------------------------------------------- readers
 def _read_image(path: Path, ctx: Context):
     from faceedit.io.images import load_image
@@ -1013,6 +1118,12 @@ def _read_identity_manifest(path: Path, ctx: Context):
     return read_manifest(path)
 
 
+def _read_batch_source(path: Path, ctx: Context):
+    from faceedit.batch import read_source
+
+    return read_source(path)
+
+
 READERS: dict[str, Callable[[Path, Context], Any]] = {
     "image": _read_image,
     "landmarks": _read_landmarks,
@@ -1021,13 +1132,13 @@ READERS: dict[str, Callable[[Path, Context], Any]] = {
     "model_store": _read_store,
     "dataset": _read_dataset,
     "identity_manifest": _read_identity_manifest,
+    "batch_source": _read_batch_source,
 }
 
 #: readers arriving on other branches or in later issues: add a reader above and cases when they land
 PENDING = {
     "wrinkle_table": "the expression-wrinkle table (SQLite; a later issue): not SQLite, a newer schema, "
                      "locked by another process, rows of the wrong types",
-    "batch_manifest": "batch manifests (a later issue): missing columns, unreadable paths",
 }
 
 
