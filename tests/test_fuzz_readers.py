@@ -482,6 +482,49 @@ def test_identity_manifest_bytes(data):
     _check_manifest(outcome(lambda: read_manifest(p), "manifest.csv"))
 
 
+# -- batch source manifest ------------------------------------------------------------------------
+_BATCH = _WORK / "batch"
+(_BATCH / "sub").mkdir(parents=True)
+for _k, _img in enumerate(("a.png", "sub/b.jpg", "c.png")):
+    (_BATCH / _img).write_bytes(encoded(noise_rgb(32, 24, seed=_k), "PNG"))
+(_BATCH / "a.pts").write_text(pts_text(ibug_points()))
+(_BATCH / "photos").mkdir()
+BATCH_BASE = "path,landmarks,note\na.png,,x\nsub/b.jpg,a.pts,\"y, z\"\nc.png,./a.pts,\n"
+
+
+def _check_batch_jobs(jobs):
+    if jobs is None:
+        return
+    assert jobs and [j.index for j in jobs] == list(range(len(jobs)))
+    assert all(Path(j.photo).is_file() and (j.landmarks is None or Path(j.landmarks).is_file()) for j in jobs)
+    assert len({j.rel for j in jobs}) == len(jobs)  # outputs never overwrite each other
+    assert all(j.rel and not j.rel.startswith("/") and ".." not in j.rel.split("/") for j in jobs)
+
+
+def test_batch_mutation_base_is_valid():
+    from faceedit.batch import read_source
+
+    p = _BATCH / "base.csv"
+    p.write_text(BATCH_BASE)
+    jobs = read_source(p)
+    assert [(j.rel, j.landmarks and Path(j.landmarks).name) for j in jobs] == [
+        ("a.png", "a.pts"), ("sub/b.jpg", "a.pts"), ("c.png", "a.pts")]
+
+
+@budget(250)
+@given(st.one_of(st.binary(max_size=1000),
+                 text_mutation(BATCH_BASE).map(lambda t: t.encode("utf-8", "surrogatepass")),
+                 text_mutation(BATCH_BASE.replace(",", " ")).map(
+                     lambda t: t.replace(" ", ",").encode("utf-8", "surrogatepass")),
+                 byte_mutation(BATCH_BASE.encode())))
+def test_batch_manifest_bytes(data):
+    from faceedit.batch import read_source
+
+    p = _BATCH / "list.csv"
+    p.write_bytes(data)
+    _check_batch_jobs(outcome(lambda: read_source(p), "list.csv"))
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _cleanup():
     yield

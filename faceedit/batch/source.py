@@ -37,7 +37,9 @@ def read_source(source: str | os.PathLike, landmarks: str = "auto", exclude: str
     ``exclude`` skipped) or a ``.csv`` manifest (a ``path`` column, optional ``landmarks``;
     relative paths are relative to the CSV's folder).  ``landmarks``: "auto" = a photo's
     ``NAME.pts`` beside it when there is one (or the manifest's column), else detect;
-    "detect" = always detect.  Raises :class:`BatchError` naming the source."""
+    "detect" = always detect.  Raises :class:`BatchError` naming the source (and line) for an
+    empty folder, a missing source, a pipe, an unreadable manifest, no path column, no rows, a photo
+    listed twice, a listed photo or landmark file that does not exist (docs/FILE_FORMATS.md)."""
     if landmarks not in ("auto", "detect"):
         raise ValueError(f"landmarks must be 'auto' or 'detect', not {landmarks!r}")
     root = expand_user(source)

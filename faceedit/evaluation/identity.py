@@ -45,11 +45,11 @@ from pathlib import Path
 
 import numpy as np
 
-from faceedit.io.paths import is_dir as _is_dir
-from faceedit.io.paths import is_file as _is_file
 from faceedit.errors import FaceEditError, NoFaceError
 from faceedit.evaluation.dataset import DatasetError
 from faceedit.evaluation.embedding import CHIP_PADDING
+from faceedit.io.paths import is_dir as _is_dir
+from faceedit.io.paths import is_file as _is_file
 
 CONDITIONS = ("original", "frontal", "frontal_neutral")
 CONDITION_TITLES = {
