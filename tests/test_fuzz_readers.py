@@ -467,13 +467,18 @@ def test_manifest_mutation_base_is_valid():
     assert [e.role for e in read_manifest(p)] == ["gallery", "probe", "gallery"]
 
 
+def csv_bytes(base: str):
+    """Arbitrary bytes, or ``base`` (a CSV) with line, cell or byte mutations."""
+    return st.one_of(st.binary(max_size=1000),
+                     text_mutation(base).map(lambda t: t.encode("utf-8", "surrogatepass")),
+                     # cells as tokens: mutated with the commas as spaces, then put back
+                     text_mutation(base.replace(",", " ")).map(
+                         lambda t: t.replace(" ", ",").encode("utf-8", "surrogatepass")),
+                     byte_mutation(base.encode()))
+
+
 @budget(300)
-@given(st.one_of(st.binary(max_size=1000),
-                 text_mutation(MANIFEST_BASE).map(lambda t: t.encode("utf-8", "surrogatepass")),
-                 # cells as tokens: mutated with the commas as spaces, then put back
-                 text_mutation(MANIFEST_BASE.replace(",", " ")).map(
-                     lambda t: t.replace(" ", ",").encode("utf-8", "surrogatepass")),
-                 byte_mutation(MANIFEST_BASE.encode())))
+@given(csv_bytes(MANIFEST_BASE))
 def test_identity_manifest_bytes(data):
     from faceedit.evaluation.identity import read_manifest
 
@@ -512,11 +517,7 @@ def test_batch_mutation_base_is_valid():
 
 
 @budget(250)
-@given(st.one_of(st.binary(max_size=1000),
-                 text_mutation(BATCH_BASE).map(lambda t: t.encode("utf-8", "surrogatepass")),
-                 text_mutation(BATCH_BASE.replace(",", " ")).map(
-                     lambda t: t.replace(" ", ",").encode("utf-8", "surrogatepass")),
-                 byte_mutation(BATCH_BASE.encode())))
+@given(csv_bytes(BATCH_BASE))
 def test_batch_manifest_bytes(data):
     from faceedit.batch import read_source
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -14,33 +15,29 @@ def expand_user(p: str | Path) -> Path:
         return Path(p)
 
 
-def is_file(p: Path) -> bool:
-    """``p.is_file()``, False (not an error) for a name the OS refuses (too long, a NUL byte)."""
+def _quietly(check: Callable[[Path], bool], p: Path) -> bool:
+    """``check(p)``, False (not an error) for a name the OS refuses (too long, a NUL byte)."""
     try:
-        return p.is_file()
+        return check(p)
     except (OSError, ValueError):
         return False
+
+
+def is_file(p: Path) -> bool:
+    """``p.is_file()``; False for a name the OS refuses."""
+    return _quietly(Path.is_file, p)
 
 
 def is_dir(p: Path) -> bool:
-    """``p.is_dir()``, False (not an error) for a name the OS refuses."""
-    try:
-        return p.is_dir()
-    except (OSError, ValueError):
-        return False
+    """``p.is_dir()``; False for a name the OS refuses."""
+    return _quietly(Path.is_dir, p)
 
 
 def exists(p: Path) -> bool:
-    """``p.exists()``, False (not an error) for a name the OS refuses."""
-    try:
-        return p.exists()
-    except (OSError, ValueError):
-        return False
+    """``p.exists()``; False for a name the OS refuses."""
+    return _quietly(Path.exists, p)
 
 
 def is_regular_file(p: Path) -> bool:
     """A regular file (not a FIFO or device, which could block a reader or never end)."""
-    try:
-        return stat.S_ISREG(p.stat().st_mode)
-    except (OSError, ValueError):
-        return False
+    return _quietly(lambda q: stat.S_ISREG(q.stat().st_mode), p)
