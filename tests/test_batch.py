@@ -176,9 +176,10 @@ def test_stop_between_photos(tree, tmp_path, model_path):
 
 
 def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path, model_path):
+    sets = 5  # 20 photos: enough that the stop always comes before the last one (~4 photos/s on a quiet machine)
     workers = "2"  # a pool: the workers ignore the SIGINT, running photos finish, queued ones are cancelled
     src, out = tmp_path / "src", tmp_path / "out"
-    for i in range(2):
+    for i in range(sets):
         for name in FIXTURES:
             _link(src / f"set{i}" / name, name)
     proc = _cli([str(src), "--out", str(out), "--do", "fit", "--workers", workers], model_path)
@@ -188,11 +189,11 @@ def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path, model_path):
     assert proc.returncode == 130, stderr
     assert "run the same command again to continue" in stderr
     done = _rows(out)
-    assert 2 <= len(done) < 8 and all(r["status"] == "ok" for r in done.values())
+    assert 2 <= len(done) < 4 * sets and all(r["status"] == "ok" for r in done.values())
     assert not list(out.rglob("*.tmp"))
     summary = run_batch(read_source(src), out, BatchOptions([("fit", None)], model=str(model_path)), workers=1)
-    assert (summary.processed, summary.skipped, summary.failed) == (8 - len(done), len(done), 0)
-    assert len(_rows(out)) == 8
+    assert (summary.processed, summary.skipped, summary.failed) == (4 * sets - len(done), len(done), 0)
+    assert len(_rows(out)) == 4 * sets
 
 
 def test_hard_kill_then_resume(tmp_path, model_path):
