@@ -146,10 +146,16 @@ def test_local_cluster_gives_the_same_table(tree, tmp_path, model_path):
     assert run_batch(read_source(tree), dask, opts, dask="local", workers=2).skipped == 2
 
 
+def _default_sigint() -> None:
+    # as in a terminal: a test run started in the background (nohup, CI) inherits SIGINT ignored,
+    # and Python then never raises KeyboardInterrupt, so Ctrl+C could not be tested
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(args: list[str], model_path: Path) -> subprocess.Popen:
     env = {**os.environ, "FACEEDIT_MODEL": str(model_path)}
     return subprocess.Popen([sys.executable, "-m", "faceedit", "batch", *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_default_sigint)
 
 
 def _wait_for_records(out: Path, n: int, proc: subprocess.Popen, timeout: float = 60) -> None:
