@@ -45,18 +45,13 @@ def add_detector_option(parser) -> None:
     )
 
 
-def photo_and_landmarks(photo: Path, landmarks_file: Path | None, variants: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
-    (checked against the photo: warnings on standard error, refused when no point lies on it) or
-    detected (the main subject, ``variants`` predictions averaged)."""
-    rgb, landmarks, _, _ = photo_and_start(photo, landmarks_file, variants)
-    return rgb, landmarks
-
-
 def photo_and_start(photo: Path, landmarks_file: Path | None, variants: int | None, detector: str = "auto",
                     pins: np.ndarray | None = None, model=None) -> tuple[np.ndarray, np.ndarray, str, str | None]:
-    """:func:`photo_and_landmarks` with the detector choice and the manual start: ``pins`` ``(5, 2)`` px
-    (``faceedit.fit.pins``; needs ``model``) -> ``(rgb, landmarks, source, detector)``: ``source`` says in
+    """The photo ``(H,W,3) uint8`` and its 68 landmarks ``(68,2)`` px: read from ``landmarks_file``
+    (checked against the photo: warnings on standard error, refused when no point lies on it),
+    detected (the main subject with ``detector``, ``variants`` predictions averaged), or the manual
+    start from ``pins`` ``(5, 2)`` px (``faceedit.fit.pins``; needs ``model``)
+    -> ``(rgb, landmarks, source, detector)``: ``source`` says in
     words where the landmarks come from, ``detector`` which detector found the face ("hog", "cnn",
     None when not detected).  Files and detection go through the engine's
     :func:`faceedit.landmarks.photo.read_photo_landmarks`; its warnings are printed here."""

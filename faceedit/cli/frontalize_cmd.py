@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from faceedit.cli.common import IMAGE_HELP, add_variants_option, image_path, photo_and_landmarks
+from faceedit.cli.common import IMAGE_HELP, add_detector_option, add_variants_option, image_path, photo_and_start
 from faceedit.errors import FaceEditError, FrontalizeError
 
 DESCRIPTION = """\
@@ -32,6 +32,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-fill", action="store_true", help="leave the unseen side unfilled (for comparison)")
     p.add_argument("--out", type=Path, required=True, help="output image (.png; .jpg only with --background photo)")
     add_variants_option(p)
+    add_detector_option(p)
     p.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
     p.set_defaults(func=run)
 
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         if np.allclose(expression, fit.expression):
             expression = None
     else:
-        rgb, landmarks = photo_and_landmarks(args.image, args.landmarks, args.variants)
+        rgb, landmarks, _, _ = photo_and_start(args.image, args.landmarks, args.variants, args.detector)
         fit = fit_face(model, landmarks)
     try:
         result = frontalize(rgb, model, fit, neutral=args.neutral, size=args.size, background=args.background,
