@@ -265,6 +265,33 @@ def test_eval_on_helen_subset_writes_the_report(tmp_path, model):
         assert img["rows"]["detector refined"]["contour"] != img["rows"]["detector"]["contour"]
         assert img["rows"]["adaptive refined"]["contour"] != img["rows"]["adaptive"]["contour"]
         assert img["rows"]["detector refined"]["time_ms"] > img["rows"]["detector"]["time_ms"]
+    _rewrite_interrupted_keeps_the_old_report(res.paths, s, data["images"])
+
+
+def _rewrite_interrupted_keeps_the_old_report(paths, summary, images):
+    """A report rewrite that dies while writing (here: inside savefig, after part of the PNG is
+    out) leaves the previous figure whole and no temporary files behind."""
+    from matplotlib.figure import Figure
+
+    from faceedit.evaluation import report
+
+    old_png = paths["figure"].read_bytes()
+
+    def dying_savefig(self, fname, **kwargs):
+        fname.write(b"\x89PNG partial")
+        raise OSError("disk full")
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(Figure, "savefig", dying_savefig)
+    try:
+        with pytest.raises(OSError, match="disk full"):
+            report.write_report(paths["json"].parent, summary, images)
+    finally:
+        mp.undo()
+    assert paths["figure"].read_bytes() == old_png
+    assert json.loads(paths["json"].read_text())["summary"]["n_evaluated"] == summary["n_evaluated"]
+    leftovers = [p.name for p in paths["json"].parent.iterdir() if p.name.startswith(".")]
+    assert leftovers == []
 
 
 def test_eval_with_a_single_prediction_has_no_refined_rows(tmp_path):

@@ -20,6 +20,7 @@ import numpy as np
 from faceedit.evaluation import metrics
 from faceedit.evaluation.dataset import Dataset
 from faceedit.evaluation.runner import DETECTOR, EOS, refined_row
+from faceedit.io.atomic import atomic_write
 
 METRIC_TITLES = {
     "contour": "Contour error (iBUG 0-16 vs the fitted projected contour, Eq. 8-9)",
@@ -230,7 +231,8 @@ def plot_figure(summary: dict, path: Path, metric: str | None = None) -> None:
     ax.legend(fontsize="small")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(str(path))
+    with atomic_write(path, "wb") as out:
+        fig.savefig(out, format="png")
 
 
 def json_safe(obj):
@@ -250,12 +252,15 @@ def json_safe(obj):
 
 
 def write_report(out_dir: str | Path, summary: dict, records: list[dict]) -> dict[str, Path]:
-    """Write report.json (summary + per-image records), report.md and figure.png into ``out_dir``."""
+    """Write report.json (summary + per-image records), report.md and figure.png into ``out_dir``,
+    each atomically (an interrupted run leaves the previous report whole)."""
     out = Path(out_dir).expanduser()
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "report.json", "markdown": out / "report.md", "figure": out / "figure.png"}
-    paths["json"].write_text(json.dumps(json_safe({"summary": summary, "images": records}), indent=1,
-                                        allow_nan=False), encoding="utf-8")
-    paths["markdown"].write_text(report_markdown(summary), encoding="utf-8")
+    text = json.dumps(json_safe({"summary": summary, "images": records}), indent=1, allow_nan=False)
+    with atomic_write(paths["json"], "w", encoding="utf-8") as out:
+        out.write(text)
+    with atomic_write(paths["markdown"], "w", encoding="utf-8") as out:
+        out.write(report_markdown(summary))
     plot_figure(summary, paths["figure"])
     return paths
