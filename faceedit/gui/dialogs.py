@@ -23,8 +23,10 @@ from faceedit.errors import (
 # what to do after each kind of error (shown under the error's own message)
 ADVICE = {
     ImageError: "Choose a JPEG, PNG, BMP, TIFF or WebP photo of a face.",
-    NoFaceError: ("Try a photo where the face is larger, sharper and closer to frontal, or place the "
-                  "68 landmarks yourself with File > Import Landmarks (.pts)."),
+    NoFaceError: ("Place five pins yourself with Edit > Place Five Pins (Ctrl+Shift+P): both eyes, the nose "
+                  "tip and both mouth corners, and the fit starts from them. Or try a photo where the face "
+                  "is larger, sharper and closer to frontal, or import 68 landmarks with "
+                  "File > Import Landmarks (.pts)."),
     LandmarkFileError: "Choose a 68-point .pts file in the 300-W format (version/n_points header).",
     ModelNotInstalledError: ("Import the ICT-FaceKit model (a folder, .zip or .tar.xz of its FaceXModel files) "
                              "with File > Import Face Model, or run `faceedit model install PATH`."),

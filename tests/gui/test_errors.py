@@ -81,7 +81,9 @@ def test_face_less_photo_says_no_face_and_landmarks_can_be_imported(window, reco
     qtbot.waitUntil(lambda: bool(recorder.kinds("error")), timeout=30000)
     _, title, text = recorder.kinds("error")[0]
     assert title == "No face found"
-    assert "Import Landmarks" in text  # the way out
+    assert "Import Landmarks" in text  # the ways out, named as the menus name them
+    assert "Edit > Place Five Pins" in text
+    assert window.actions_by_name["place_pins"].text().replace("&", "").startswith("Place Five Pins")
     s = window.controller.session
     assert s.image is not None and s.landmarks is None and s.fit is None
     qtbot.waitUntil(lambda: not window.controller.busy, timeout=10000)
