@@ -110,14 +110,16 @@ def _write_landmarks(work, stem, options, arg):
 
 def _mesh_outputs(stem, options, arg):
     path = stem.with_name(stem.name + options.mesh_format)
-    return [path, path.with_suffix(".mtl")] if options.mesh_format == ".obj" else [path]
+    if options.mesh_format != ".obj":
+        return [path]
+    return [path, path.with_suffix(".mtl"), path.with_name(path.stem + "_skin.png")]
 
 
 def _write_mesh(work, stem, options, arg):
     from faceedit.fit.export import write_mesh
 
     t = time.perf_counter()
-    write_mesh(_mesh_outputs(stem, options, arg)[0], work.model, work.fit)
+    write_mesh(_mesh_outputs(stem, options, arg)[0], work.model, work.fit, work.rgb)
     return {"mesh_ms": 1000 * (time.perf_counter() - t)}
 
 

@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
             d["reliability"] = check.to_dict()
         write_json(args.json, d)
     if args.mesh:
-        write_mesh(args.mesh, model, result)
+        write_mesh(args.mesh, model, result, rgb)
     if args.overlay:
         save_image(args.overlay, draw_overlay(rgb, model, result))
     if state != "stored":

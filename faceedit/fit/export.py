@@ -12,21 +12,84 @@ from faceedit.fit.result import FitResult
 from faceedit.io.atomic import atomic_write
 
 
-def fitted_mesh(model, result: FitResult):
-    """The fitted mesh in model space (cm) as a :class:`faceedit.io.meshes.ExportMesh`
-    (all model triangles, one part, the model's UVs without texture)."""
+def face_texture(model, result: FitResult, photo: np.ndarray):
+    """What the editor's 3D view and every mesh export show: the photo (H,W,3) uint8 projected
+    onto the fitted mesh (the fit's own expression and pose) and filled
+    (``faceedit.render.fill.filled_skin_and_interior`` over ``faceedit.precompute.texture_atlas``)
+    -> (skin ``ProjectedTexture`` (UV tiles 0-1), per-vertex colours (N,3) uint8 of the eyes and
+    mouth interior)."""
+    from faceedit.precompute import texture_atlas
+    from faceedit.render.atlas import interior_triangles, skin_triangles
+    from faceedit.render.fill import filled_skin_and_interior
+
+    interior = model.triangles[interior_triangles(model)]
+    occluders = np.concatenate([model.triangles[skin_triangles(model)], interior])
+    v = model.vertices(result.identity, result.expression)
+    return filled_skin_and_interior(photo, v, result.pose, atlas=texture_atlas(model), interior=interior,
+                                    occluders=occluders)
+
+
+def expression_targets(model, identity: np.ndarray, expression: np.ndarray):
+    """The model's expression shapes as :class:`faceedit.io.meshes.MorphTargets` on this identity:
+    ``base`` (N,3) cm the identity with every expression weight 0, ``deltas`` (K,N,3) cm each
+    shape at weight 1 minus the base, ``names`` the model's (ARKit-named) shapes, ``weights``
+    (K,) = ``expression``.  For ICT's linear model the deltas are its expression basis itself
+    (added to any identity); a model with an identity-specific expression basis gives its own
+    differences."""
+    from faceedit.io.meshes import MorphTargets
+
+    base = model.vertices(identity, None)
+    basis = getattr(model, "expression_basis", None)
+    if basis is not None:
+        deltas = np.asarray(basis, np.float32)
+    else:
+        eye = np.eye(model.n_expression)
+        deltas = np.stack([model.vertices(identity, e) - base for e in eye])
+    return MorphTargets(base=base, deltas=deltas, names=tuple(model.expression_names),
+                        weights=np.asarray(expression, np.float64).ravel().copy())
+
+
+def fitted_mesh(model, result: FitResult, photo: np.ndarray | None = None, *, texture=None,
+                expression: np.ndarray | None = None, interior: bool = True):
+    """The fitted face as every export writes it -> :class:`faceedit.io.meshes.ExportMesh`:
+    ``vertices`` (N,3) cm the fitted identity with ``expression`` (default the fit's (53,)
+    weights); part ``skin`` (face + head/neck) textured with the filled photo texture, part
+    ``interior`` (eyeballs, teeth, gums, tongue, mouth socket; unless ``interior=False``) with
+    per-vertex colours from the same fill; the expression shapes as morph targets (the GLB
+    keeps them, with ``expression`` as the current weights).
+
+    ``texture``: a (skin ProjectedTexture, interior colours (N,3) uint8) pair as
+    :func:`face_texture` returns (the editor passes the one it shows); else computed from
+    ``photo`` (H,W,3) uint8.  Without either the mesh is untextured (plain colours)."""
     from faceedit.io.meshes import ExportMesh, MeshPart
+    from faceedit.render.atlas import interior_triangles, skin_triangles
 
-    vertices = model.vertices(result.identity, result.expression).astype(np.float64)
-    part = MeshPart("face", np.asarray(model.triangles, np.int64))
-    return ExportMesh(vertices, [part])
+    weights = result.expression if expression is None else np.asarray(expression, np.float64).ravel()
+    if texture is None and photo is not None:
+        texture = face_texture(model, result, photo)
+    skin = skin_triangles(model)
+    tris = np.asarray(model.triangles, np.int64)
+    if texture is not None:
+        skin_tex, colors = texture
+        parts = [MeshPart("skin", tris[skin], skin_tex.strip_uv(model.uv_coords), model.triangle_uvs[skin],
+                          skin_tex.image)]
+    else:
+        colors = None
+        parts = [MeshPart("skin", tris[skin])]
+    if interior:
+        parts.append(MeshPart("interior", tris[interior_triangles(model)], color=(235, 225, 215),
+                              vertex_colors=None if colors is None else np.asarray(colors, np.uint8)))
+    morph = expression_targets(model, result.identity, weights)
+    vertices = model.vertices(result.identity, weights).astype(np.float64)
+    return ExportMesh(vertices, parts, morph)
 
 
-def write_mesh(path: str | Path, model, result: FitResult) -> list[Path]:
-    """Write the fitted mesh (.obj, .ply or .glb by suffix); returns the files written."""
+def write_mesh(path: str | Path, model, result: FitResult, photo: np.ndarray | None = None) -> list[Path]:
+    """Write the fitted mesh (.obj, .ply or .glb by suffix) textured from ``photo`` (H,W,3) uint8
+    (see :func:`fitted_mesh`); returns the files written."""
     from faceedit.io.meshes import save_mesh
 
-    return save_mesh(path, fitted_mesh(model, result))
+    return save_mesh(path, fitted_mesh(model, result, photo))
 
 
 def write_json(path: str | Path, data: dict) -> Path:

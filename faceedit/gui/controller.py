@@ -496,17 +496,12 @@ class EditorController(QObject):
             self._texture_task.cancel()
         photo = self.session.image
         model = self.model
-        interior = model.triangles[self._interior]
-        skin = model.triangles[self._skin]
 
         def work(report, should_cancel):
-            from faceedit.render.fill import filled_skin_and_interior
+            from faceedit.fit.export import face_texture
 
             report("Projecting the photo onto the mesh…", -1.0)
-            atlas = self.texture_atlas()
-            v = model.vertices(fit.identity, fit.expression)
-            occluders = np.concatenate([skin, interior])
-            tex, colors = filled_skin_and_interior(photo, v, fit.pose, atlas, interior, occluders)
+            tex, colors = face_texture(model, fit, photo)
             return TextureResult(fit, tex, colors)
 
         def done(result):

@@ -759,22 +759,15 @@ class MainWindow(QMainWindow):
             self.export_mesh_to(path)
 
     def export_mesh(self):
-        """The mesh as shown -> ExportMesh (skin textured; eyes/mouth when they are shown)."""
-        from faceedit.gui.controller import interior_triangles, skin_triangles
-        from faceedit.io.meshes import ExportMesh, MeshPart
+        """The mesh as shown -> ExportMesh (``faceedit.fit.export.fitted_mesh``: the skin textured,
+        the eyes/mouth coloured when shown, the expression shapes as the GLB's morph targets)."""
+        from faceedit.fit.export import fitted_mesh
 
-        m = self.model
+        s = self.controller.session
         tex = self.controller.texture
-        skin = skin_triangles(m)
-        parts = []
-        if tex is not None:
-            parts.append(MeshPart("skin", m.triangles[skin], tex.texture.strip_uv(m.uv_coords),
-                                  m.triangle_uvs[skin], tex.texture.image))
-        else:
-            parts.append(MeshPart("skin", m.triangles[skin]))
-        if self.actions_by_name["interior3d"].isChecked():
-            parts.append(MeshPart("interior", m.triangles[interior_triangles(m)], color=(235, 225, 215)))
-        return ExportMesh(self.live_mesh.vertices.copy(), parts)
+        texture = None if tex is None else (tex.texture, tex.interior_colors)
+        return fitted_mesh(self.model, s.fit, texture=texture, expression=s.expression(),
+                           interior=self.actions_by_name["interior3d"].isChecked())
 
     def export_mesh_to(self, path: str | Path) -> list[Path]:
         from faceedit.io.meshes import save_mesh

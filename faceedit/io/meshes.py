@@ -1,11 +1,13 @@
-"""Write fitted meshes: Wavefront OBJ (+ MTL + PNG texture), PLY (vertex colours), glTF binary (GLB).
+"""Write fitted meshes: Wavefront OBJ (+ MTL + PNG texture), PLY (vertex colours), glTF binary (GLB,
+``faceedit.io.gltf``: with normals and, when the mesh carries them, named morph targets).
 
 Every file is written atomically (a temporary file beside it, then a rename), so an
 interrupted export never leaves a half-written file under the final name.  Units are the
 model's (cm), axes +y up, +z toward the viewer.
 
 A mesh to export is an :class:`ExportMesh`: shared vertices and one or more :class:`MeshPart`
-(e.g. the textured skin and an untextured eyes/mouth interior).
+(e.g. the textured skin and the eyes/mouth interior with per-vertex colours), optionally with
+:class:`MorphTargets` (the expression shapes, which only the GLB stores).
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ class MeshExportError(FaceEditError):
 class MeshPart:
     """Triangles (F,3) ids into the shared vertices; optionally textured: ``uv`` (T,2) in [0,1]
     (v up), ``triangle_uvs`` (F,3) ids into ``uv`` and ``texture`` (H,W,3) uint8 (row 0 at v = 1).
-    ``color`` (3,) uint8 is used when there is no texture."""
+    Without a texture: ``vertex_colors`` (N,3) uint8, one colour per shared vertex (only the part's
+    own vertices matter), else the plain ``color`` (3,) uint8."""
 
     name: str
     triangles: np.ndarray
@@ -40,6 +43,7 @@ class MeshPart:
     triangle_uvs: np.ndarray | None = None
     texture: np.ndarray | None = None
     color: tuple[int, int, int] = (200, 170, 150)
+    vertex_colors: np.ndarray | None = None
 
     @property
     def textured(self) -> bool:
@@ -47,11 +51,25 @@ class MeshPart:
 
 
 @dataclass
+class MorphTargets:
+    """Named shapes on the shared vertices: ``base`` (N,3) cm the mesh at all weights 0,
+    ``deltas`` (K,N,3) cm each shape's displacement, ``names`` (K,), ``weights`` (K,) the current
+    ones, so the mesh shown is ``base + weights @ deltas`` (the ExportMesh's ``vertices``)."""
+
+    base: np.ndarray
+    deltas: np.ndarray
+    names: tuple[str, ...]
+    weights: np.ndarray
+
+
+@dataclass
 class ExportMesh:
-    """``vertices`` (N,3) cm shared by ``parts``."""
+    """``vertices`` (N,3) cm shared by ``parts``; ``morph`` the shapes the GLB stores as morph
+    targets (None: a static mesh)."""
 
     vertices: np.ndarray
     parts: list[MeshPart] = field(default_factory=list)
+    morph: MorphTargets | None = None
 
     def check(self) -> None:
         """Raise MeshExportError when the arrays do not fit together."""
@@ -71,6 +89,24 @@ class ExportMesh:
                 tex = np.asarray(p.texture)
                 if tex.ndim != 3 or tex.shape[2] != 3 or tex.dtype != np.uint8:
                     raise MeshExportError(f"part {p.name!r}: the texture must be an (H, W, 3) uint8 image")
+            elif p.vertex_colors is not None:
+                c = np.asarray(p.vertex_colors)
+                if c.shape != v.shape or c.dtype != np.uint8:
+                    raise MeshExportError(f"part {p.name!r}: vertex_colors must be ({len(v)}, 3) uint8")
+        if self.morph is not None:
+            self._check_morph(v)
+
+    def _check_morph(self, v: np.ndarray) -> None:
+        m = self.morph
+        base = np.asarray(m.base)
+        d = np.asarray(m.deltas)
+        w = np.asarray(m.weights, np.float64).ravel()
+        k = len(m.names)
+        if base.shape != v.shape or d.shape != (k, *v.shape) or w.shape != (k,) or len(set(m.names)) != k:
+            raise MeshExportError(f"morph targets must be a ({len(v)}, 3) base, ({k}, {len(v)}, 3) deltas and "
+                                  f"{k} distinct names and weights, got {base.shape}, {d.shape}, {w.shape}")
+        if not (np.isfinite(base).all() and np.isfinite(d).all() and np.isfinite(w).all()):
+            raise MeshExportError("morph targets must be finite")
 
 
 # -- atomic writing -----------------------------------------------------------------------------
@@ -101,12 +137,22 @@ def _rows(fmt: str, arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _vertex_rows(mesh: ExportMesh, v: np.ndarray) -> bytes:
+    """The OBJ ``v`` lines: positions, plus ``r g b`` when a part has per-vertex colours."""
+    if not any(p.vertex_colors is not None and not p.textured for p in mesh.parts):
+        return _rows("v %.6f %.6f %.6f", v)
+    rgb = vertex_colors_of(mesh).astype(np.float64) / 255.0
+    return _rows("v %.6f %.6f %.6f %.4f %.4f %.4f", np.concatenate([v, rgb], axis=1))
+
+
 # -- OBJ -------------------------------------------------------------------------------------
 def write_obj(path: str | Path, mesh: ExportMesh) -> list[Path]:
     """Write ``path`` (.obj), ``<stem>.mtl`` and ``<stem>_<part>.png`` per textured part.
 
-    Vertex normals are written too (smooth shading in viewers).  Returns the paths written
-    (the OBJ last, so it never refers to files that do not exist yet).
+    Vertex normals are written too (smooth shading in viewers); when a part has per-vertex
+    colours, every ``v`` line carries ``r g b`` in [0, 1] (the common OBJ extension read by
+    Blender, MeshLab and trimesh; textured parts' vertices get their texture's colour).  Returns
+    the paths written (the OBJ last, so it never refers to files that do not exist yet).
     """
     from faceedit.render.texture import vertex_normals
 
@@ -124,6 +170,8 @@ def write_obj(path: str | Path, mesh: ExportMesh) -> list[Path]:
             tex_name = f"{stem}_{p.name}.png"
             written.append(atomic_write_bytes(path.with_name(tex_name), _png_bytes(p.texture)))
             mtl += ["Kd 1 1 1", f"map_Kd {tex_name}"]
+        elif p.vertex_colors is not None:
+            mtl.append("Kd 1 1 1")
         else:
             c = np.asarray(p.color, np.float64) / 255.0
             mtl.append(f"Kd {c[0]:.4f} {c[1]:.4f} {c[2]:.4f}")
@@ -131,7 +179,7 @@ def write_obj(path: str | Path, mesh: ExportMesh) -> list[Path]:
     written.append(atomic_write_bytes(mtl_path, ("\n".join(mtl) + "\n").encode()))
     out = [f"# FaceEdit mesh: {len(v)} vertices, {len(all_tris)} triangles, units cm, +y up\n".encode(),
            f"mtllib {mtl_path.name}\n".encode(), b"o face\n",
-           _rows("v %.6f %.6f %.6f", v), _rows("vn %.5f %.5f %.5f", normals)]
+           _vertex_rows(mesh, v), _rows("vn %.5f %.5f %.5f", normals)]
     uv_offset = 0
     for p in mesh.parts:
         tris = np.asarray(p.triangles, np.int64) + 1
@@ -154,7 +202,8 @@ def write_obj(path: str | Path, mesh: ExportMesh) -> list[Path]:
 # -- colours per vertex (PLY) --------------------------------------------------------------------
 def vertex_colors_of(mesh: ExportMesh) -> np.ndarray:
     """Per-vertex colours (N,3) uint8: textured parts sample their texture at each vertex's UVs
-    (averaged over the corners that use the vertex), other parts use their colour."""
+    (averaged over the corners that use the vertex), other parts use their vertex colours or their
+    colour."""
     n = len(mesh.vertices)
     acc = np.zeros((n, 3))
     cnt = np.zeros(n)
@@ -167,6 +216,8 @@ def vertex_colors_of(mesh: ExportMesh) -> np.ndarray:
             cols = np.clip(np.rint(uv[:, 0] * w - 0.5), 0, w - 1).astype(np.int64)
             rows = np.clip(np.rint((1.0 - uv[:, 1]) * h - 0.5), 0, h - 1).astype(np.int64)
             c = tex[rows, cols].astype(np.float64)
+        elif p.vertex_colors is not None:
+            c = np.asarray(p.vertex_colors, np.float64)[tris]
         else:
             c = np.broadcast_to(np.asarray(p.color, np.float64), (len(tris), 3))
         np.add.at(acc, tris, c)
@@ -198,38 +249,6 @@ def write_ply(path: str | Path, mesh: ExportMesh) -> list[Path]:
     return [atomic_write_bytes(path, header + vrec.tobytes() + frec.tobytes())]
 
 
-# -- glTF --------------------------------------------------------------------------------------
-def write_glb(path: str | Path, mesh: ExportMesh) -> list[Path]:
-    """glTF 2.0 binary (.glb) with embedded textures, via trimesh (one primitive per part)."""
-    import trimesh
-    from PIL import Image
-
-    from faceedit.render.texture import unweld_uv
-
-    mesh.check()
-    v = np.asarray(mesh.vertices, np.float64)
-    scene = trimesh.Scene()
-    for p in mesh.parts:
-        tris = np.asarray(p.triangles, np.int64)
-        if p.textured:
-            vid, uvid, new_tris = unweld_uv(tris, np.asarray(p.triangle_uvs, np.int64))
-            material = trimesh.visual.material.PBRMaterial(
-                name=p.name, baseColorTexture=Image.fromarray(np.ascontiguousarray(p.texture)),
-                metallicFactor=0.0, roughnessFactor=0.9)
-            visual = trimesh.visual.TextureVisuals(uv=np.asarray(p.uv, np.float64)[uvid], material=material)
-            part = trimesh.Trimesh(vertices=v[vid], faces=new_tris, visual=visual, process=False)
-        else:
-            used, inverse = np.unique(tris, return_inverse=True)
-            material = trimesh.visual.material.PBRMaterial(
-                name=p.name, baseColorFactor=[*np.asarray(p.color, np.uint8).tolist(), 255],
-                metallicFactor=0.0, roughnessFactor=0.9)
-            part = trimesh.Trimesh(vertices=v[used], faces=inverse.reshape(-1, 3),
-                                   visual=trimesh.visual.TextureVisuals(material=material), process=False)
-        scene.add_geometry(part, node_name=p.name, geom_name=p.name)
-    data = scene.export(file_type="glb")
-    return [atomic_write_bytes(path, data)]
-
-
 def mesh_format_for(path: str | Path) -> str:
     """The suffix (one of ``MESH_SUFFIXES``) ``save_mesh`` writes ``path`` as; MeshExportError
     naming the file otherwise (check before long work, as ``faceedit fit --mesh`` does)."""
@@ -250,4 +269,6 @@ def save_mesh(path: str | Path, mesh: ExportMesh) -> list[Path]:
         return write_obj(path, mesh)
     if suffix == ".ply":
         return write_ply(path, mesh)
+    from faceedit.io.gltf import write_glb
+
     return write_glb(path, mesh)
