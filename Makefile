@@ -35,7 +35,15 @@ $(TEST_MODEL): $(MODEL_ARCHIVE) | install
 	@test -f "$(MODEL_ARCHIVE)" || { echo "error: face model archive $(MODEL_ARCHIVE) is missing"; exit 1; }
 	$(BIN)/faceedit model install "$(MODEL_ARCHIVE)" --dest $@
 
-test: install $(TEST_MODEL)
+# The glTF consumers the tests run (tests/js: Khronos validator, three.js, playwright-core; no
+# browser download: Debian's chromium-headless-shell is used).
+JS := tests/js
+$(JS)/node_modules/.installed: $(JS)/package.json $(JS)/package-lock.json
+	@command -v npm >/dev/null || { echo "error: npm not found: apt-get install nodejs npm chromium-headless-shell (see README)"; exit 1; }
+	cd $(JS) && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+test: install $(TEST_MODEL) $(JS)/node_modules/.installed
 	@command -v xvfb-run >/dev/null || { echo "error: xvfb-run not found: apt-get install xvfb xauth (see README)"; exit 1; }
 	FACEEDIT_MODEL=$(CURDIR)/$(TEST_MODEL) FACEEDIT_NO_SKIP=1 QT_QPA_PLATFORM=xcb \
 	  xvfb-run -a -s "-screen 0 1600x1000x24" $(BIN)/python -m pytest -q
