@@ -40,6 +40,32 @@ def test_fit_command_writes_json_mesh_and_overlay(model_path, tmp_path, monkeypa
         assert np.abs(over - np.asarray(src.convert("RGB")).astype(int)).sum() > 0  # something was drawn
 
 
+def test_fit_command_meshes_carry_the_photo_texture_and_coloured_eyes(model, model_path, tmp_path, monkeypatch):
+    """--mesh X.obj / X.ply: the filled photo texture on the skin, the eyes and mouth in their
+    colours (not one flat beige); X.glb is checked by real consumers in test_gltf_consumers.py."""
+    import trimesh
+    from PIL import Image
+
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    img = shared_path("data", "fixtures", "lfpw_image_0010.jpg")
+    for name in ("face.obj", "face.ply"):
+        assert main(["fit", str(img), "--landmarks", str(img.with_suffix(".pts")), "--mesh", str(tmp_path / name)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["face.mtl", "face.obj", "face.ply", "face_skin.png"]
+    with Image.open(tmp_path / "face_skin.png") as im:
+        tex = np.asarray(im.convert("RGB")).astype(int)
+    assert im.size == (1024, 512) and tex.std() > 20 and (tex.max(2) - tex.min(2)).mean() > 15  # a colour photo
+    obj_lines = [line.split() for line in (tmp_path / "face.obj").read_text().splitlines() if line.startswith("v ")]
+    assert len(obj_lines) == model.n_vertices and all(len(v) == 7 for v in obj_lines)  # x y z r g b
+    obj_rgb = np.asarray([v[4:] for v in obj_lines], float)
+    ply = np.asarray(trimesh.load(tmp_path / "face.ply", process=False).visual.vertex_colors)[:, :3].astype(float)
+    for region in ("eyeball_left", "eyeball_right"):
+        ids = np.flatnonzero(model.vertex_masks[region])
+        for c in (obj_rgb[ids] * 255, ply[ids]):
+            lum = c.mean(1)
+            assert np.percentile(lum, 95) - np.percentile(lum, 5) > 40, region  # iris and sclera
+        np.testing.assert_allclose(obj_rgb[ids] * 255, ply[ids], atol=0.6)
+
+
 def test_fit_command_reports_a_bad_landmark_file(model_path, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
     bad = tmp_path / "bad.pts"

@@ -250,7 +250,23 @@ def test_exports_mesh_landmarks_and_overlay(fitted_window, tmp_path):
     assert sum(len(g.faces) for g in geom) == len(win.controller._skin) + len(win.controller._interior)
     tex = np.asarray(Image.open(tmp_path / "face_skin.png"))
     np.testing.assert_array_equal(tex, win.controller.texture.texture.image)
+    win.facs_panel.sliders["jawOpen"].slider.setValue(400)  # an edited expression
+    assert s.expression()[win.model.expression_index("jawOpen")] == pytest.approx(0.4)
     assert win.export_mesh_to(tmp_path / "face.glb") and (tmp_path / "face.glb").stat().st_size > 100_000
+    # the GLB: the texture shown, coloured eyes/mouth, the 53 shapes with the sliders' weights
+    import io
+
+    import pygltflib
+
+    g = pygltflib.GLTF2.load(str(tmp_path / "face.glb"))
+    gm = g.meshes[0]
+    assert gm.extras["targetNames"] == list(win.model.expression_names)
+    np.testing.assert_allclose(gm.weights, s.expression(), atol=1e-7)
+    assert all(len(p.targets) == 53 for p in gm.primitives) and gm.primitives[1].attributes.COLOR_0 is not None
+    view = g.bufferViews[g.images[0].bufferView]
+    png = g.binary_blob()[view.byteOffset:view.byteOffset + view.byteLength]
+    np.testing.assert_array_equal(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")),
+                                  win.controller.texture.texture.image)
     assert win.export_mesh_to(tmp_path / "face.ply")
     ply = trimesh.load(tmp_path / "face.ply", process=False)
     np.testing.assert_allclose(ply.vertices, win.live_mesh.vertices, atol=1e-5)
