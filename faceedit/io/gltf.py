@@ -25,8 +25,9 @@ import numpy as np
 #: (cm, max over x/y/z): 1 um, 10x above the rounding of ICT's 6-decimal OBJ files (~1e-6..1e-5
 #: cm, the bulk of the tiny deltas) and ~1/100 px on a 2000 px render of the face
 POSITION_EPS_CM = 1e-4
-#: same for the NORMAL target (unit-vector components: 1e-3 ~ 0.06 degrees)
-NORMAL_EPS = 1e-3
+#: same for the NORMAL target (unit-vector components): 2e-3 changes diffuse shading by at most
+#: half an 8-bit grey level
+NORMAL_EPS = 2e-3
 #: node scale: model cm -> glTF metres
 CM_TO_M = 0.01
 
@@ -58,6 +59,35 @@ class _Binary:
         return b"".join(self.chunks) + tail
 
 
+@dataclass
+class _Pool:
+    """Many accessors' data in one buffer view (the sparse indices, or the sparse values, of all
+    morph targets): fewer views, a smaller and faster JSON.  ``refs`` are the objects whose
+    ``bufferView`` is set when the pool is written."""
+
+    chunks: list[bytes] = field(default_factory=list)
+    size: int = 0
+    refs: list = field(default_factory=list)
+
+    def put(self, data: bytes, ref) -> int:
+        pad = (-self.size) % 4
+        if pad:
+            self.chunks.append(b"\0" * pad)
+            self.size += pad
+        offset = self.size
+        self.chunks.append(data)
+        self.size += len(data)
+        self.refs.append(ref)
+        return offset
+
+    def write(self, gltf, binary: _Binary) -> None:
+        if not self.refs:
+            return
+        view = binary.add(gltf, b"".join(self.chunks))
+        for ref in self.refs:
+            ref.bufferView = view
+
+
 def _accessor(gltf, binary: _Binary, array: np.ndarray, kind: str, component: int, target: int | None,
               minmax: bool = False, normalized: bool = False) -> int:
     """A dense accessor over ``array`` (n, k) or (n,) -> its index."""
@@ -75,7 +105,8 @@ def _accessor(gltf, binary: _Binary, array: np.ndarray, kind: str, component: in
     return len(gltf.accessors) - 1
 
 
-def _delta_accessor(gltf, binary: _Binary, delta: np.ndarray, rows: np.ndarray, minmax: bool) -> int:
+def _delta_accessor(gltf, binary: _Binary, pools: tuple[_Pool, _Pool], delta: np.ndarray, rows: np.ndarray,
+                    minmax: bool) -> int:
     """A morph-target accessor (VEC3 float, ``len(delta)`` elements) holding ``delta`` at ``rows`` and
     0 elsewhere: sparse over an implicit zero buffer, or dense when that is smaller (a shape
     moving nearly every vertex); no data at all for a shape that moves none of these vertices."""
@@ -91,11 +122,11 @@ def _delta_accessor(gltf, binary: _Binary, delta: np.ndarray, rows: np.ndarray, 
     if rows.size:
         values = np.ascontiguousarray(delta[rows], "<f4")
         idx = rows.astype("<u2" if index_type == _U16 else "<u4")
-        acc.sparse = g.Sparse(count=int(rows.size),
-                              indices=g.AccessorSparseIndices(bufferView=binary.add(gltf, idx.tobytes()),
-                                                              componentType=index_type, byteOffset=None),
-                              values=g.AccessorSparseValues(bufferView=binary.add(gltf, values.tobytes()),
-                                                            byteOffset=None))
+        indices = g.AccessorSparseIndices(componentType=index_type)
+        indices.byteOffset = pools[0].put(idx.tobytes(), indices)
+        vals = g.AccessorSparseValues()
+        vals.byteOffset = pools[1].put(values.tobytes(), vals)
+        acc.sparse = g.Sparse(count=int(rows.size), indices=indices, values=vals)
     if minmax:
         # over every element, the implicit zeros included (when some vertex is left out)
         lo = values.min(0) if rows.size else np.zeros(3, np.float32)
@@ -112,7 +143,7 @@ def _png(rgb: np.ndarray) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb)).save(buf, format="PNG", compress_level=6)
+    Image.fromarray(np.ascontiguousarray(rgb)).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
 
 
@@ -157,7 +188,8 @@ def _max_abs(x: np.ndarray) -> np.ndarray:
 
 
 def _vertex_sums(face_normals: np.ndarray, triangles: np.ndarray, n: int) -> np.ndarray:
-    """Area-weighted (unnormalized) vertex normals (n,3) float64 from the triangles' cross products."""
+    """Area-weighted (unnormalized) vertex normals (n,3) float64: each triangle's cross product
+    (F,3) added to its corners (F,3) (ids below ``n``)."""
     out = np.zeros((n, 3))
     flat = triangles.ravel()
     for d in range(3):
@@ -165,51 +197,50 @@ def _vertex_sums(face_normals: np.ndarray, triangles: np.ndarray, n: int) -> np.
     return out
 
 
-def _cross(v: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    a = v[triangles[:, 0]]
-    return np.cross(v[triangles[:, 1]] - a, v[triangles[:, 2]] - a)
+def _cross(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    return np.cross(p1 - p0, p2 - p0)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
-    length = np.linalg.norm(x, axis=1, keepdims=True)
+    length = np.linalg.norm(x, axis=-1, keepdims=True)
     return np.where(length > 1e-12, x / np.maximum(length, 1e-30), (0.0, 0.0, 1.0))
 
 
-def target_normal_deltas(base: np.ndarray, deltas: np.ndarray, triangles: np.ndarray,
-                         moved: list[np.ndarray]) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+def vertex_normal_targets(base: np.ndarray, deltas: np.ndarray | None, triangles: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray | None]:
     """Unit vertex normals of ``base`` (N,3) cm over ``triangles`` (F,3) (area-weighted, as
     ``faceedit.render.texture.vertex_normals``; vertices in no triangle (0,0,1)) -> (N,3) float32,
-    and per shape k the change of those normals when ``deltas[k]`` (N,3) is added at weight 1:
-    (vertex ids (n,), changes (n,3) float32).  ``moved[k]`` are the vertices shape k moves; only
-    the triangles touching them are re-evaluated."""
+    and each shape's change of them, ``deltas`` (K,N,3) cm added at weight 1 -> (K,N,3) float32
+    (zero away from the triangles a shape moves; None without deltas).  All shapes at once: only
+    the triangles with a corner a shape moves are re-evaluated for it."""
     n = len(base)
     v = np.asarray(base, np.float64)
-    fn = _cross(v, triangles)
-    sums = _vertex_sums(fn, triangles, n)
+    tris = np.asarray(triangles, np.int64)
+    fn = _cross(v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]])
+    sums = _vertex_sums(fn, tris, n)
     normals = _unit(sums)
-    out = []
-    if moved:
-        from scipy import sparse
+    if deltas is None:
+        return normals.astype(np.float32), None
+    from scipy import sparse
 
-        f = len(triangles)
-        incidence = sparse.csr_matrix((np.ones(3 * f, np.float32), triangles.ravel(), np.arange(0, 3 * f + 1, 3)),
-                                      shape=(f, n))  # (F,N): 1 at each triangle's corners
+    f = len(tris)
+    d = np.asarray(deltas, np.float32)
+    incidence = sparse.csr_matrix((np.ones(3 * f, np.float32), tris.ravel(), np.arange(0, 3 * f + 1, 3)),
+                                  shape=(f, n))  # (F,N): 1 at each triangle's corners
+    moved = _max_abs(d) > 0  # (K,N)
+    out = np.zeros(d.shape, np.float32)
     touched = np.zeros(n, bool)
-    for k, rows in enumerate(moved):
-        if not rows.size:
-            out.append((rows, np.zeros((0, 3), np.float32)))
+    for k in range(len(d)):
+        near = np.flatnonzero(incidence @ moved[k].astype(np.float32))  # triangles with a moved corner
+        if not near.size:
             continue
-        hit = np.zeros(n, np.float32)
-        hit[rows] = 1.0
-        near = np.flatnonzero(incidence @ hit)  # the triangles with a moved corner
-        tris = triangles[near]
-        vk = v.copy()
-        vk[rows] += deltas[k][rows]
-        change = _vertex_sums(_cross(vk, tris) - fn[near], tris, n)
+        t = tris[near]
+        vk = v + d[k]
+        change = _vertex_sums(_cross(vk[t[:, 0]], vk[t[:, 1]], vk[t[:, 2]]) - fn[near], t, n)
         touched[:] = False
-        touched[tris.ravel()] = True
+        touched[t.ravel()] = True
         ids = np.flatnonzero(touched)
-        out.append((ids, (_unit(sums[ids] + change[ids]) - normals[ids]).astype(np.float32)))
+        out[k, ids] = _unit(sums[ids] + change[ids]) - normals[ids]
     return normals.astype(np.float32), out
 
 
@@ -223,18 +254,17 @@ def glb_bytes(mesh) -> bytes:
     all_tris = np.concatenate([np.asarray(p.triangles, np.int64) for p in mesh.parts])
     gltf = g.GLTF2(asset=g.Asset(version="2.0", generator="FaceEdit"))
     binary = _Binary()
+    pools = (_Pool(), _Pool())
     if morph is not None:
         deltas = np.asarray(morph.deltas, np.float32)
-        moves = _max_abs(deltas) > POSITION_EPS_CM  # (K,N): decided per model vertex, so the
-        pos_rows = [np.flatnonzero(r) for r in moves]     # copies along UV seams never tear apart
-        normals, nrm_changes = target_normal_deltas(base, deltas, all_tris, pos_rows)
-        nrm_full = np.zeros_like(deltas)  # (K,N,3): the normal changes above NORMAL_EPS
-        for k, (ids, change) in enumerate(nrm_changes):
-            big = _max_abs(change) > NORMAL_EPS
-            nrm_full[k, ids[big]] = change[big]
+        # (K,N): decided per model vertex, so the copies along UV seams never tear apart
+        moves = _max_abs(deltas) > POSITION_EPS_CM
+        kept = np.where(moves[:, :, None], deltas, np.float32(0))
+        normals, nrm_full = vertex_normal_targets(base, kept, all_tris)
+        nrm_full[_max_abs(nrm_full) <= NORMAL_EPS] = 0.0  # (K,N,3): the normal changes kept
         nrm_moves = _max_abs(nrm_full) > 0
     else:
-        normals, _ = target_normal_deltas(base, None, all_tris, [])
+        normals, _ = vertex_normal_targets(base, None, all_tris)
     primitives = []
     for part in mesh.parts:
         vid, uv, tris = split_part(part)
@@ -252,16 +282,20 @@ def glb_bytes(mesh) -> bytes:
                            indices=_accessor(gltf, binary, tris.reshape(-1), "SCALAR", index_type,
                                              _ELEMENT_ARRAY_BUFFER))
         if morph is not None:
-            for k in range(len(pos_rows)):
+            for k in range(len(deltas)):
                 nd = nrm_full[k][vid]
                 prim.targets.append(g.Attributes(
-                    POSITION=_delta_accessor(gltf, binary, deltas[k][vid], np.flatnonzero(moves[k][vid]), minmax=True),
-                    NORMAL=_delta_accessor(gltf, binary, nd, np.flatnonzero(nrm_moves[k][vid]), minmax=False)))
+                    POSITION=_delta_accessor(gltf, binary, pools, kept[k][vid], np.flatnonzero(moves[k][vid]),
+                                              minmax=True),
+                    NORMAL=_delta_accessor(gltf, binary, pools, nd, np.flatnonzero(nrm_moves[k][vid]),
+                                            minmax=False)))
         primitives.append(prim)
     gmesh = g.Mesh(name="face", primitives=primitives)
     if morph is not None:
         gmesh.weights = [float(w) for w in morph.weights]
         gmesh.extras = {"targetNames": list(morph.names)}
+    for pool in pools:
+        pool.write(gltf, binary)
     gltf.meshes.append(gmesh)
     gltf.nodes.append(g.Node(name="face", mesh=0, scale=[CM_TO_M] * 3))
     gltf.scenes.append(g.Scene(nodes=[0]))
