@@ -13,7 +13,10 @@ times and the median kept:
 - glb: ``io.gltf.glb_bytes`` (normals, normal targets, sparse accessors, PNG, JSON);
 - write: the atomic write of the bytes.
 
-"editor" = mesh + glb + write (File > Export), "cli" = texture + that (``--mesh X.glb``).
+"editor" = mesh + glb + write (File > Export), "cli" = texture + that (``--mesh X.glb``), wall
+time (median of per-step medians) and the process's CPU time (``time.process_time``, less
+sensitive to other sessions on the shared cores; it can exceed the wall time where a library runs
+threads), with the 1-minute load average seen.
 Also the file size and how many morph-target elements the sparse accessors store.
 """
 
@@ -86,29 +89,37 @@ def main(argv=None) -> int:
         landmarks = read_landmarks(pts) if pts is not None else detect_landmarks(rgb).landmarks
         fit = fit_face(model, landmarks)
         times: dict[str, list[float]] = {"texture": [], "mesh": [], "glb": [], "write": []}
-        loads = []
+        loads, cpu_editor, cpu_cli = [], [], []
         for _ in range(args.repeats):
             loads.append(os.getloadavg()[0])
+            c0 = time.process_time()
             t0 = time.perf_counter()
             texture = face_texture(model, fit, rgb)
             t1 = time.perf_counter()
+            c1 = time.process_time()
             mesh = fitted_mesh(model, fit, texture=texture)
             t2 = time.perf_counter()
             data = glb_bytes(mesh)
             t3 = time.perf_counter()
             atomic_write_bytes(tmp / "face.glb", data)
             t4 = time.perf_counter()
+            c4 = time.process_time()
+            cpu_editor.append(1000 * (c4 - c1))
+            cpu_cli.append(1000 * (c4 - c0))
             for key, a, b in (("texture", t0, t1), ("mesh", t1, t2), ("glb", t2, t3), ("write", t3, t4)):
                 times[key].append(1000 * (b - a))
         med = {k: statistics.median(v) for k, v in times.items()}
         frac, targets = stored_fraction(data)
         row = {"photo": photo.name, "size": "x".join(map(str, rgb.shape[1::-1])), **{f"{k}_ms": round(v, 1) for k, v in med.items()},
                "editor_ms": round(med["mesh"] + med["glb"] + med["write"], 1),
-               "cli_ms": round(sum(med.values()), 1), "file_mb": round(len(data) / 1e6, 2),
+               "cli_ms": round(sum(med.values()), 1),
+               "editor_cpu_ms": round(statistics.median(cpu_editor), 1), "cli_cpu_ms": round(statistics.median(cpu_cli), 1),
+               "file_mb": round(len(data) / 1e6, 2),
                "targets": targets, "stored_fraction": round(frac, 3), "load": round(statistics.median(loads), 1)}
         rows.append(row)
         print(json.dumps(row), flush=True)
-    summary = {k: round(statistics.median(r[k] for r in rows), 1) for k in ("editor_ms", "cli_ms", "glb_ms", "texture_ms")}
+    summary = {k: round(statistics.median(r[k] for r in rows), 1)
+               for k in ("editor_ms", "cli_ms", "glb_ms", "texture_ms", "editor_cpu_ms", "cli_cpu_ms", "load")}
     summary["file_mb"] = round(statistics.median(r["file_mb"] for r in rows), 2)
     summary["max_cli_ms"] = max(r["cli_ms"] for r in rows)
     summary["max_editor_ms"] = max(r["editor_ms"] for r in rows)
