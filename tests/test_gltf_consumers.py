@@ -51,15 +51,9 @@ def cli_glb(model_path, tmp_path_factory):
     """The GLB ``faceedit fit PHOTO --mesh face.glb`` writes for a colour fixture photo."""
     out = tmp_path_factory.mktemp("consumers") / "face.glb"
     img = shared_path("data", "fixtures", "lfpw_image_0010.jpg")
-    env = os.environ.get("FACEEDIT_MODEL")
-    os.environ["FACEEDIT_MODEL"] = str(model_path)
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("FACEEDIT_MODEL", str(model_path))
         assert main(["fit", str(img), "--landmarks", str(img.with_suffix(".pts")), "--mesh", str(out)]) == 0
-    finally:
-        if env is None:
-            os.environ.pop("FACEEDIT_MODEL", None)
-        else:
-            os.environ["FACEEDIT_MODEL"] = env
     return out
 
 
