@@ -184,3 +184,47 @@ def test_inconsistent_morph_targets_are_refused(model, fitted, tmp_path):
     with pytest.raises(MeshExportError, match="morph targets"):
         save_mesh(tmp_path / "bad.glb", mesh)
     assert list(tmp_path.iterdir()) == []
+
+
+def synthetic_morph_mesh(model):
+    """The model's skin (untextured) and interior (plain colour) with three made-up shapes: one
+    moving every vertex (stored dense), one moving none (no data), one moving a single vertex."""
+    from faceedit.io.meshes import ExportMesh, MeshPart, MorphTargets
+    from faceedit.render.atlas import interior_triangles, skin_triangles
+
+    base = model.vertices(None, None)
+    deltas = np.zeros((3, *base.shape), np.float32)
+    deltas[0] = (0.0, 0.5, 0.0)
+    nose = int(model.landmark_vertices[30])
+    deltas[2, nose] = (0.0, 0.0, 0.8)
+    morph = MorphTargets(base=base, deltas=deltas, names=("up", "none", "nose"), weights=np.array([0.0, 0.0, 0.5]))
+    shown = base + 0.5 * deltas[2]
+    parts = [MeshPart("skin", model.triangles[skin_triangles(model)]),
+             MeshPart("interior", model.triangles[interior_triangles(model)], color=(200, 60, 60))]
+    return ExportMesh(shown, parts, morph)
+
+
+def test_dense_empty_and_single_vertex_targets_round_trip(model, tmp_path):
+    mesh = synthetic_morph_mesh(model)
+    path = save_mesh(tmp_path / "s.glb", mesh)[0]
+    g = pygltflib.GLTF2.load(str(path))
+    blob = g.binary_blob()
+    nose = int(model.landmark_vertices[30])
+    assert g.meshes[0].extras["targetNames"] == ["up", "none", "nose"] and g.meshes[0].weights == [0, 0, 0.5]
+    for part, prim in zip(mesh.parts, g.meshes[0].primitives):
+        vid, uv, _ = split_part(part)
+        assert uv is None and prim.attributes.TEXCOORD_0 is None and prim.attributes.COLOR_0 is None
+        up, none, single = (g.accessors[t["POSITION"]] for t in prim.targets)
+        assert up.sparse is None and up.bufferView is not None  # every vertex moves: dense
+        assert none.sparse is None and none.bufferView is None and none.min == none.max == [0, 0, 0]
+        for k, target in enumerate(prim.targets):
+            np.testing.assert_array_equal(read_accessor(g, blob, target["POSITION"]), mesh.morph.deltas[k][vid])
+        if nose in vid:
+            assert single.sparse.count == 1 and single.max == [0, 0, pytest.approx(0.8)]
+            # the nose's normal and its neighbours' turn; nothing else
+            n_single = read_accessor(g, blob, prim.targets[2]["NORMAL"])
+            assert 1 <= int((np.abs(n_single).max(1) > 0).sum()) < 40
+        # translating every vertex leaves the normals as they are
+        assert read_accessor(g, blob, prim.targets[0]["NORMAL"]).max() == 0
+    colour = g.materials[g.meshes[0].primitives[1].material].pbrMetallicRoughness.baseColorFactor
+    np.testing.assert_allclose(colour, [200 / 255, 60 / 255, 60 / 255, 1.0])

@@ -98,3 +98,13 @@ def test_threejs_loads_53_named_morph_targets_a_texture_and_vertex_colours(model
     mouth = changed[int(0.55 * n):int(0.8 * n), int(0.4 * n):int(0.6 * n)]
     assert mouth.mean() > 0.3 and not changed[:n // 4].any()  # the mouth opens, the forehead stays
     assert (np.abs(shots["before"] - shots["neutral"]).sum(2) > 30).sum() > 20  # the default weights are used
+
+
+def test_validator_accepts_dense_and_empty_targets_and_plain_colours(model, tmp_path):
+    from faceedit.io.meshes import save_mesh
+
+    from test_gltf import synthetic_morph_mesh
+
+    path = save_mesh(tmp_path / "synthetic.glb", synthetic_morph_mesh(model))[0]
+    issues = _run([_node(), "validate.mjs", str(path)], timeout=120)["issues"]
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"][:20]
