@@ -146,7 +146,7 @@ OPERATIONS: dict[str, Operation] = {op.name: op for op in (
               _landmarks_outputs, _write_landmarks),
     Operation("fit", "the fit (pose, identity, expression, residuals) as NAME.fit.json", True,
               _fit_outputs, _write_fit),
-    Operation("mesh", "the fitted mesh in model space (cm) as NAME.obj (or --mesh-format)", True,
+    Operation("mesh", "the fitted, textured mesh in model space (cm) as NAME.obj (or --mesh-format)", True,
               _mesh_outputs, _write_mesh),
     Operation("frontalize", "the frontal face as NAME.frontal.png (.jpg with --background photo)", True,
               _frontal_outputs, _write_frontal),
