@@ -206,13 +206,15 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return np.where(length > 1e-12, x / np.maximum(length, 1e-30), (0.0, 0.0, 1.0))
 
 
-def vertex_normal_targets(base: np.ndarray, deltas: np.ndarray | None, triangles: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray | None]:
+def vertex_normal_targets(base: np.ndarray, deltas: np.ndarray | None, triangles: np.ndarray,
+                          moved: np.ndarray | None = None, eps: float = 0.0
+                          ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Unit vertex normals of ``base`` (N,3) cm over ``triangles`` (F,3) (area-weighted, as
     ``faceedit.render.texture.vertex_normals``; vertices in no triangle (0,0,1)) -> (N,3) float32,
-    and each shape's change of them, ``deltas`` (K,N,3) cm added at weight 1 -> (K,N,3) float32
-    (zero away from the triangles a shape moves; None without deltas).  All shapes at once: only
-    the triangles with a corner a shape moves are re-evaluated for it."""
+    each shape's change of them, ``deltas`` (K,N,3) cm added at weight 1 -> (K,N,3) float32 (kept
+    where a component changes by more than ``eps``, zero elsewhere; None without deltas), and where
+    it was kept (K,N) bool.  ``moved`` (K,N) bool: the vertices each shape moves (default: its
+    non-zero deltas); only the triangles with a moved corner are re-evaluated for a shape."""
     n = len(base)
     v = np.asarray(base, np.float64)
     tris = np.asarray(triangles, np.int64)
@@ -220,28 +222,34 @@ def vertex_normal_targets(base: np.ndarray, deltas: np.ndarray | None, triangles
     sums = _vertex_sums(fn, tris, n)
     normals = _unit(sums)
     if deltas is None:
-        return normals.astype(np.float32), None
+        return normals.astype(np.float32), None, None
     from scipy import sparse
 
     f = len(tris)
     d = np.asarray(deltas, np.float32)
     incidence = sparse.csr_matrix((np.ones(3 * f, np.float32), tris.ravel(), np.arange(0, 3 * f + 1, 3)),
                                   shape=(f, n))  # (F,N): 1 at each triangle's corners
-    moved = _max_abs(d) > 0  # (K,N)
+    if moved is None:
+        moved = _max_abs(d) > 0
+    v32 = v.astype(np.float32)  # the moved positions in float32: ~1e-6 on the unit normals
     out = np.zeros(d.shape, np.float32)
+    kept = np.zeros(d.shape[:2], bool)
     touched = np.zeros(n, bool)
     for k in range(len(d)):
         near = np.flatnonzero(incidence @ moved[k].astype(np.float32))  # triangles with a moved corner
         if not near.size:
             continue
         t = tris[near]
-        vk = v + d[k]
+        vk = v32 + d[k]
         change = _vertex_sums(_cross(vk[t[:, 0]], vk[t[:, 1]], vk[t[:, 2]]) - fn[near], t, n)
         touched[:] = False
         touched[t.ravel()] = True
         ids = np.flatnonzero(touched)
-        out[k, ids] = _unit(sums[ids] + change[ids]) - normals[ids]
-    return normals.astype(np.float32), out
+        dn = _unit(sums[ids] + change[ids]) - normals[ids]
+        big = _max_abs(dn) > eps
+        out[k, ids[big]] = dn[big]
+        kept[k, ids[big]] = True
+    return normals.astype(np.float32), out, kept
 
 
 def glb_bytes(mesh) -> bytes:
@@ -260,11 +268,9 @@ def glb_bytes(mesh) -> bytes:
         # (K,N): decided per model vertex, so the copies along UV seams never tear apart
         moves = _max_abs(deltas) > POSITION_EPS_CM
         kept = np.where(moves[:, :, None], deltas, np.float32(0))
-        normals, nrm_full = vertex_normal_targets(base, kept, all_tris)
-        nrm_full[_max_abs(nrm_full) <= NORMAL_EPS] = 0.0  # (K,N,3): the normal changes kept
-        nrm_moves = _max_abs(nrm_full) > 0
+        normals, nrm_full, nrm_moves = vertex_normal_targets(base, kept, all_tris, moves, NORMAL_EPS)
     else:
-        normals, _ = vertex_normal_targets(base, None, all_tris)
+        normals, _, _ = vertex_normal_targets(base, None, all_tris)
     primitives = []
     for part in mesh.parts:
         vid, uv, tris = split_part(part)
