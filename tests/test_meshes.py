@@ -66,6 +66,14 @@ def test_ply_has_positions_and_texture_colours(face_mesh, model, tmp_path):
     assert tuple(col[neck]) == (30, 30, 220)
     tooth = int(np.unique(face_mesh.parts[1].triangles)[0])
     assert tuple(col[tooth]) == (240, 235, 220)
+    # unit normals, the same the OBJ writes (the nose tip's points forward)
+    from faceedit.render.texture import vertex_normals
+
+    normals = np.asarray(mesh.vertex_normals)
+    want = vertex_normals(face_mesh.vertices, np.concatenate([p.triangles for p in face_mesh.parts]))
+    used = np.unique(np.concatenate([p.triangles for p in face_mesh.parts]))
+    np.testing.assert_allclose(normals[used], want[used], atol=1e-5)
+    assert normals[nose, 2] > 0.8
 
 
 def test_glb_holds_both_parts_and_the_texture(face_mesh, tmp_path):

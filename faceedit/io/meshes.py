@@ -229,7 +229,10 @@ def vertex_colors_of(mesh: ExportMesh) -> np.ndarray:
 
 
 def write_ply(path: str | Path, mesh: ExportMesh) -> list[Path]:
-    """Binary little-endian PLY with float32 positions, uchar RGB colours and all triangles."""
+    """Binary little-endian PLY with float32 positions and unit normals, uchar RGB colours and all
+    triangles."""
+    from faceedit.render.texture import vertex_normals
+
     mesh.check()
     v = np.asarray(mesh.vertices, np.float32)
     col = vertex_colors_of(mesh)
@@ -237,11 +240,13 @@ def write_ply(path: str | Path, mesh: ExportMesh) -> list[Path]:
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment FaceEdit mesh, units cm, +y up\n"
         f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property float nx\nproperty float ny\nproperty float nz\n"
         "property uchar red\nproperty uchar green\nproperty uchar blue\n"
         f"element face {len(tris)}\nproperty list uchar int vertex_indices\nend_header\n"
     ).encode()
-    vrec = np.zeros(len(v), dtype=[("p", "<f4", 3), ("c", "u1", 3)])
+    vrec = np.zeros(len(v), dtype=[("p", "<f4", 3), ("n", "<f4", 3), ("c", "u1", 3)])
     vrec["p"] = v
+    vrec["n"] = vertex_normals(np.asarray(mesh.vertices, np.float64), tris.astype(np.int64))
     vrec["c"] = col
     frec = np.zeros(len(tris), dtype=[("n", "u1"), ("i", "<i4", 3)])
     frec["n"] = 3
