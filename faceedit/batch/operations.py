@@ -110,14 +110,16 @@ def _write_landmarks(work, stem, options, arg):
 
 def _mesh_outputs(stem, options, arg):
     path = stem.with_name(stem.name + options.mesh_format)
-    return [path, path.with_suffix(".mtl")] if options.mesh_format == ".obj" else [path]
+    if options.mesh_format != ".obj":
+        return [path]
+    return [path, path.with_suffix(".mtl"), path.with_name(path.stem + "_skin.png")]
 
 
 def _write_mesh(work, stem, options, arg):
     from faceedit.fit.export import write_mesh
 
     t = time.perf_counter()
-    write_mesh(_mesh_outputs(stem, options, arg)[0], work.model, work.fit)
+    write_mesh(_mesh_outputs(stem, options, arg)[0], work.model, work.fit, work.rgb)
     return {"mesh_ms": 1000 * (time.perf_counter() - t)}
 
 
@@ -144,7 +146,7 @@ OPERATIONS: dict[str, Operation] = {op.name: op for op in (
               _landmarks_outputs, _write_landmarks),
     Operation("fit", "the fit (pose, identity, expression, residuals) as NAME.fit.json", True,
               _fit_outputs, _write_fit),
-    Operation("mesh", "the fitted mesh in model space (cm) as NAME.obj (or --mesh-format)", True,
+    Operation("mesh", "the fitted, textured mesh in model space (cm) as NAME.obj (or --mesh-format)", True,
               _mesh_outputs, _write_mesh),
     Operation("frontalize", "the frontal face as NAME.frontal.png (.jpg with --background photo)", True,
               _frontal_outputs, _write_frontal),
