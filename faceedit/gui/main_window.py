@@ -760,14 +760,14 @@ class MainWindow(QMainWindow):
 
     def export_mesh(self):
         """The mesh as shown -> ExportMesh (``faceedit.fit.export.fitted_mesh``: the skin textured,
-        the eyes/mouth coloured when shown, the expression shapes as the GLB's morph targets)."""
+        the eyes and mouth interior coloured — always, also when the 3D view hides them, so an
+        opened mouth in a viewer is never a hole — the expression shapes as the GLB's morph targets)."""
         from faceedit.fit.export import fitted_mesh
 
         s = self.controller.session
         tex = self.controller.texture
         texture = None if tex is None else (tex.texture, tex.interior_colors)
-        return fitted_mesh(self.model, s.fit, texture=texture, expression=s.expression(),
-                           interior=self.actions_by_name["interior3d"].isChecked())
+        return fitted_mesh(self.model, s.fit, texture=texture, expression=s.expression())
 
     def export_mesh_to(self, path: str | Path) -> list[Path]:
         from faceedit.io.meshes import save_mesh

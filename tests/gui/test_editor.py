@@ -246,8 +246,15 @@ def test_exports_mesh_landmarks_and_overlay(fitted_window, tmp_path):
     assert names == ["face.mtl", "face.obj", "face_skin.png"]
     scene = trimesh.load(tmp_path / "face.obj")
     geom = list(scene.geometry.values()) if hasattr(scene, "geometry") else [scene]
-    # the skin and (shown by default) the eyes and mouth interior
+    # the skin and the eyes and mouth interior
     assert sum(len(g.faces) for g in geom) == len(win.controller._skin) + len(win.controller._interior)
+    # also when the 3D view hides the interior: an export never has a hole for a mouth
+    win.actions_by_name["interior3d"].setChecked(False)
+    written = win.export_mesh_to(tmp_path / "hidden.obj")
+    scene = trimesh.load(tmp_path / "hidden.obj")
+    geom = list(scene.geometry.values()) if hasattr(scene, "geometry") else [scene]
+    assert sum(len(g.faces) for g in geom) == len(win.controller._skin) + len(win.controller._interior)
+    win.actions_by_name["interior3d"].setChecked(True)
     tex = np.asarray(Image.open(tmp_path / "face_skin.png"))
     np.testing.assert_array_equal(tex, win.controller.texture.texture.image)
     win.facs_panel.sliders["jawOpen"].slider.setValue(400)  # an edited expression
