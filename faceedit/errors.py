@@ -47,3 +47,8 @@ class FrontalizeError(FaceEditError):
 
 class BatchError(FaceEditError):
     """A batch cannot start: its source (folder or CSV manifest), output folder or operations are wrong."""
+
+
+class ExpressionError(FaceEditError):
+    """An expression preset or weight set is unknown, damaged or does not fit the face model; or a
+    synthesis cannot run on the given photo and fit."""
