@@ -54,10 +54,11 @@ def similarity(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 def warp_background(photo: np.ndarray, src: np.ndarray, dst: np.ndarray, shape: tuple[int, int],
-                    per_side: int = 8) -> np.ndarray:
+                    per_side: int = 8, border: str = "similarity") -> np.ndarray:
     """Warp ``photo`` (H,W,3) so the anchors ``src`` (K,2) px (the face outline in the photo)
     land on ``dst`` (K,2) px (the outline in the output of ``shape`` (Ho, Wo)); the output border
-    follows the similarity that best maps src onto dst.  Piecewise-affine over the Delaunay
+    follows the similarity that best maps src onto dst (``border="fixed"``: the border stays where it
+    is, so a crop warped this way meets the rest of the photo exactly).  Piecewise-affine over the Delaunay
     triangulation of the output anchors -> (Ho,Wo,3) uint8, every pixel defined."""
     import cv2
     from scipy.spatial import Delaunay
@@ -65,10 +66,13 @@ def warp_background(photo: np.ndarray, src: np.ndarray, dst: np.ndarray, shape: 
     from faceedit.render.raster import rasterize_fast
 
     ho, wo = shape
-    m = similarity(src, dst)
-    a, t = m[:, :2], m[:, 2]
     border_dst = border_points((ho, wo), per_side)
-    border_src = (border_dst - t) @ np.linalg.inv(a).T
+    if border == "fixed":
+        border_src = border_dst
+    else:
+        m = similarity(src, dst)
+        a, t = m[:, :2], m[:, 2]
+        border_src = (border_dst - t) @ np.linalg.inv(a).T
     d_all = np.concatenate([dst, border_dst])
     s_all = np.concatenate([src, border_src])
     # the output corners must be inside the triangulation: they are anchors themselves
