@@ -4,7 +4,7 @@ with another expression.
 No Qt.  In the photo's own pose the face is re-rendered with the new geometry (the fit's identity
 kept exactly, the expression weights replaced) and the photo's own filled texture; the region
 around the face (chin, neck, hair) follows through an image-plane mesh anchored on the face
-outline and fixed on a crop around the face; pixels outside the changed region (where the
+outline and fixed on the border of a box around what moved; pixels outside the changed region (where the
 geometry moved, grown by a margin) stay the photo's, pixel for pixel, and the changed region is
 Poisson-blended into the photo at its border.  Frontal synthesis is frontalization with the new
 expression.  The steps, each its own function, join the frontalization's
@@ -20,7 +20,7 @@ expression.  The steps, each its own function, join the frontalization's
 - :func:`render_expression`, :func:`changed_region`, :func:`blend_into_photo`.
 
 A :class:`SynthesisCache` holds everything that depends on the photo and the fit only, so a
-slider move re-renders the crop around the face only.
+slider move re-renders only the box around the vertices that moved.
 """
 
 from __future__ import annotations
@@ -37,8 +37,10 @@ from faceedit.errors import Cancelled, ExpressionError, FrontalizeError
 QUALITIES = ("full", "preview")
 MOVE_PX = 0.3          # a point that moves less than this (photo px) has not moved
 MARGIN = 0.03          # the changed region reaches this fraction of the face size beyond the moved pixels
-CROP = 0.45            # the crop around the face (warp anchors fixed on its border): this fraction of the face size
-POISSON_CELL_PX = 6.0  # full quality: the Poisson correction is solved on cells about this many px wide
+POISSON_CELLS = 32.0   # full quality: the Poisson correction is solved on a grid about this many cells across the face
+PREVIEW_SCALE = 0.5    # the preview renders at this scale
+FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
+BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 
 # plausible mouth colours (RGB, at a skin brightness of SKIN_REFERENCE) where the photo shows none
 TEETH_RGB = (226.0, 214.0, 190.0)
@@ -70,9 +72,9 @@ class SynthesisCache:
 
     ``parts`` the atlas at the photo's scale (``faceedit.render.frontalize.FrontalParts``);
     ``texture`` its FilledTexture (mouth coloured, lids cleaned); ``v_fit`` (N,3) cm the photo's
-    geometry, ``xy_fit`` (N,2) its projection; ``crop`` (x0, y0, x1, y1) px the area that may
-    change; ``photo_crop`` the photo there; ``old_triangle`` (h,w) the atlas triangle the photo's
-    geometry shows at each crop pixel (-1); ``face_px`` the face size in px; ``teeth_from_photo``;
+    geometry, ``xy_fit`` (N,2) its projection; ``photo`` (H,W,3) a copy of the photo;
+    ``old_triangle`` (H,W) the atlas triangle the photo's geometry shows at each pixel (-1);
+    ``face_px`` the face size in px (landmark extent); ``teeth_from_photo``;
     ``frontal`` {size: FilledTexture} of the frontal atlas."""
 
     key: tuple
@@ -82,12 +84,13 @@ class SynthesisCache:
     v_id: np.ndarray
     v_fit: np.ndarray
     xy_fit: np.ndarray
-    crop: tuple[int, int, int, int]
-    photo_crop: np.ndarray
+    photo: np.ndarray
     old_triangle: np.ndarray
     face_px: float
     teeth_from_photo: bool
     frontal: dict = field(default_factory=dict)
+    band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
+    band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
     build_ms: float = 0.0
 
@@ -159,40 +162,46 @@ def open_mouth_area(landmarks: np.ndarray) -> float:
     return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
 
 
-def texel_photo_points(atlas, vertices: np.ndarray, pose, texels: np.ndarray) -> np.ndarray:
-    """Photo px (n,2) of the covered texels ``texels`` (indices into the atlas's covered-texel list)."""
-    from faceedit.render.texture import camera_points, texel_columns
-
-    xy, _ = camera_points(vertices, pose)
-    (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
-    c0, c1, c2, b0, b1, b2 = (a[texels] for a in (c0, c1, c2, b0, b1, b2))
-    return xy[c0] * b0[:, None] + xy[c1] * b1[:, None] + xy[c2] * b2[:, None]
-
-
-def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts):
-    """The photo projected on the atlas (``texture_with_confidence``), with the skin texels that the
-    photo shows inside the eye openings (iBUG 36-41, 42-47) or inside an open mouth (60-67) marked
-    unseen (they show eyeball or teeth colours, which a closing lid or lip must not carry) ->
-    ProjectedTexture (before the fill)."""
-    from faceedit.render.texture import texture_with_confidence
+def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
+    """(F,) bool: the drawn skin triangles of the atlas (eyelid and lip margins) that the fit puts
+    inside the photo's eye openings (iBUG 36-41, 42-47) or its open mouth (60-67), where the photo
+    shows the eyeball or the teeth, not skin."""
+    from faceedit.render.texture import camera_points
 
     atlas = parts.atlas
-    tex = texture_with_confidence(photo, vertices, fit.pose, atlas, occluders=parts.occluders)
+    xy, _ = camera_points(vertices, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     polygons = [lm[36:42], lm[42:48]]
     if open_mouth_area(lm) > 1.0:
         polygons.append(lm[60:68])
-    sk = parts.atlas.part_slice("skin")
-    tri = atlas.texel_triangle
-    skin_texels = np.flatnonzero((tri >= sk.start) & (tri < sk.stop))
-    flat = atlas.texel_index[skin_texels]
-    seen = tex.visible.reshape(-1)[flat]
-    skin_texels, flat = skin_texels[seen], flat[seen]
-    pts = texel_photo_points(atlas, vertices, fit.pose, skin_texels)
-    h, w = photo.shape[:2]
-    mask = _polygon_mask((h, w), polygons)
-    px = np.clip(np.rint(pts).astype(np.int64), 0, [w - 1, h - 1])
-    inside = flat[mask[px[:, 1], px[:, 0]]]
+    c = xy[atlas.triangles].mean(1)
+    lo = np.floor(np.concatenate(polygons).min(0)) - 2
+    hi = np.ceil(np.concatenate(polygons).max(0)) + 2
+    shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
+    mask = _polygon_mask(shape, [p - lo for p in polygons])
+    q = np.rint(c - lo).astype(np.int64)
+    ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    out[ok] = mask[q[ok, 1], q[ok, 0]]
+    sk = atlas.part_slice("skin")
+    keep = np.zeros_like(out)
+    keep[sk] = parts.draw[sk]
+    return out & keep
+
+
+def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray):
+    """The photo projected on the atlas (``texture_with_confidence``) with the ``band`` triangles
+    (:func:`band_triangles`) neither occluding (the eyeball and teeth behind them are the photo's)
+    nor seen (their texels show eyeball or teeth colours, which a closing lid or lip must not carry:
+    they are filled from the skin around) -> ProjectedTexture (before the fill)."""
+    from faceedit.render.texture import texture_with_confidence
+
+    atlas = parts.atlas
+    sk, ey = atlas.part_slice("skin"), atlas.part_slice("eyes")
+    rows = np.concatenate([np.arange(sk.start, sk.stop), np.arange(ey.start, ey.stop)])
+    occluders = atlas.triangles[rows[~band[rows]]]
+    tex = texture_with_confidence(photo, vertices, fit.pose, atlas, occluders=occluders)
+    inside = atlas.texel_index[band[atlas.texel_triangle]]
     tex.visible.reshape(-1)[inside] = False
     tex.confidence.reshape(-1)[inside] = 0.0
     tex.image.reshape(-1, 3)[inside] = 0
@@ -259,15 +268,22 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
     return bool(teeth_from_photo)
 
 
-def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts):
+def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None):
     """The filled atlas texture the synthesis draws: :func:`photo_texture` -> ``symmetric_fill`` ->
     :func:`colour_mouth` -> (FilledTexture, teeth_from_photo)."""
     from faceedit.render.fill import symmetric_fill
 
-    tex = photo_texture(photo, model, fit, vertices, parts)
+    if band is None:
+        band = band_triangles(parts, vertices, fit)
+    tex = photo_texture(photo, model, fit, vertices, parts, band)
     filled = symmetric_fill(tex, parts.atlas.mirror)
     used = colour_mouth(filled, tex, model, fit)
     return filled, used
+
+
+def _opening_px(landmarks: np.ndarray, groups) -> float:
+    lm = np.asarray(landmarks, np.float64)
+    return float(np.mean([np.ptp(lm[g, 1]) for g in groups]))
 
 
 def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> SynthesisCache:
@@ -277,114 +293,189 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     from faceedit.render.texture import camera_points
 
     t0 = time.perf_counter()
-    face_px = 16.0 * float(fit.pose.scale)
-    parts = frontal_parts(model, skin_tile_for(face_px))
+    parts = frontal_parts(model, skin_tile_for(16.0 * float(fit.pose.scale)))
     atlas = parts.atlas
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
-    filled, teeth = build_texture(photo, model, fit, v_fit, parts)
+    band = band_triangles(parts, v_fit, fit)
+    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band)
     xy, z = camera_points(v_fit, fit.pose)
+    lm = np.asarray(fit.target_landmarks, np.float64)
+    face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
     h, w = photo.shape[:2]
-    drawn = atlas.triangles[parts.draw].reshape(-1)
-    lo, hi = xy[drawn].min(0), xy[drawn].max(0)
-    size = float(max(hi - lo))
-    pad = CROP * size
-    x0, y0 = int(max(0, np.floor(lo[0] - pad))), int(max(0, np.floor(lo[1] - pad)))
-    x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
-    if x1 - x0 < 8 or y1 - y0 < 8:
-        raise ExpressionError("the fitted face lies outside the photo: fit this photo again")
-    off = np.array([x0, y0], np.float64)
-    cull = _cull(parts, v_fit, fit, xy)
-    r = render_textured(xy - off, z, atlas.triangles, atlas.corner_px, filled.image, (y1 - y0, x1 - x0), cull=cull)
-    return SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
-                          texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, crop=(x0, y0, x1, y1),
-                          photo_crop=np.ascontiguousarray(photo[y0:y1, x0:x1]), old_triangle=r.triangle,
-                          face_px=size, teeth_from_photo=teeth, build_ms=(time.perf_counter() - t0) * 1000.0)
+    # how far a band triangle must move before it is drawn (skin over the eye / mouth)
+    band_move = np.zeros(atlas.triangles.shape[0])
+    eye_open = max(1.0, _opening_px(lm, (slice(37, 42), slice(43, 48))))
+    mouth_open = max(1.0, _opening_px(lm, (slice(61, 68),)))
+    c = xy[atlas.triangles].mean(1)
+    mouth_side = np.linalg.norm(c - lm[60:68].mean(0), axis=1) < np.linalg.norm(c - lm[36:48].mean(0), axis=1)
+    band_move[band] = np.where(mouth_side[band], BAND_MOVE * mouth_open, BAND_MOVE * eye_open)
+    cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
+                           texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
+                           old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
+                           band=band, band_move=band_move)
+    cull = _cull(cache, v_fit, fit, xy)
+    r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, (h, w), cull=cull)
+    cache.old_triangle = r.triangle
+    cache.build_ms = (time.perf_counter() - t0) * 1000.0
+    return cache
 
 
-def _cull(parts, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
+def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
     """(F,) bool atlas triangles not drawn in the photo's pose: the head/neck (not re-rendered),
-    triangles facing away, eyeball and mouth interior outside the eye and lip openings."""
+    triangles facing away, eyeball and mouth interior outside the eye and lip openings, and the lid
+    and lip margins over the photo's open eyes and mouth until they have moved (``band_move``)."""
     from faceedit.render.frontalize import hidden_interior
     from faceedit.render.texture import facing_cosine
 
+    parts = cache.parts
+    tris = parts.atlas.triangles
     view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
-    toward = facing_cosine(np.asarray(vertices, np.float32), parts.atlas.triangles, view, normalize=False)
-    return ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+    toward = facing_cosine(np.asarray(vertices, np.float32), tris, view, normalize=False)
+    cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+    if cache.band.any():
+        rows = np.flatnonzero(cache.band)
+        moved = np.linalg.norm(xy[tris[rows]] - cache.xy_fit[tris[rows]], axis=2).max(1)
+        cull[rows[moved < cache.band_move[rows]]] = True
+    return cull
 
 
-def render_expression(cache: SynthesisCache, model, fit, expression: np.ndarray, texture):
-    """The face with ``expression`` re-rendered in the photo's pose over the crop -> (Render in crop
-    coordinates, xy (N,2) photo px of the new mesh)."""
+def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[int, int, int, int]:
+    """The pixels (x0, y0, x1, y1) a synthesis may change: around the moved vertices (old and new
+    places), grown by the margin and by twice the largest move of the face outline (room for the
+    surroundings to follow smoothly)."""
+    pts = np.concatenate([xy[moved], cache.xy_fit[moved]])
+    ol = cache.parts.outline
+    reach = float(np.max(np.linalg.norm(xy[ol] - cache.xy_fit[ol], axis=1)))
+    pad = MARGIN * cache.face_px + 2.0 * reach + 4.0
+    h, w = cache.photo.shape[:2]
+    lo, hi = pts.min(0) - pad, pts.max(0) + pad
+    return (int(max(0, np.floor(lo[0]))), int(max(0, np.floor(lo[1]))),
+            int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
+
+
+def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, xy: np.ndarray, z: np.ndarray,
+                      texture, box: tuple[int, int, int, int]):
+    """The face with the new mesh ``vertices`` (projected ``xy``, ``z``) re-rendered in the photo's
+    pose over ``box`` -> Render in box coordinates."""
     from faceedit.render.renderer import render_textured
-    from faceedit.render.texture import camera_points
 
-    v = _vertices(model, cache.v_id, fit.identity, expression)
-    xy, z = camera_points(v, fit.pose)
-    x0, y0, x1, y1 = cache.crop
+    x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
-    cull = _cull(cache.parts, v, fit, xy)
-    r = render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
-                        (y1 - y0, x1 - x0), cull=cull)
-    return r, xy
+    cull = _cull(cache, vertices, fit, xy)
+    return render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
+                           (y1 - y0, x1 - x0), cull=cull)
 
 
-def warp_surroundings(cache: SynthesisCache, xy: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The photo's crop warped so the face outline follows the new mesh (``xy`` (N,2) photo px), the
-    crop's border fixed -> ((h,w,3) uint8, whether anything moved)."""
+def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, bool]:
+    """The photo in ``box`` warped so the face outline follows the new mesh (``xy`` (N,2) photo px), the
+    box's border fixed -> ((h,w,3) uint8, whether anything moved)."""
     from faceedit.render.background import warp_background
 
+    x0, y0, x1, y1 = box
+    photo = cache.photo[y0:y1, x0:x1]
     ol = cache.parts.outline
     src, dst = cache.xy_fit[ol], xy[ol]
     if float(np.max(np.linalg.norm(dst - src, axis=1))) < MOVE_PX:
-        return cache.photo_crop, False
-    x0, y0, x1, y1 = cache.crop
+        return photo, False
     off = np.array([x0, y0], np.float64)
+    src, dst = src - off, dst - off
+    inside = np.all((dst > 1) & (dst < [x1 - x0 - 2, y1 - y0 - 2]), axis=1) & np.all((src > 1) & (src < [x1 - x0 - 2, y1 - y0 - 2]), axis=1)
+    if not inside.any():
+        return photo, False
     per_side = max(4, int(max(x1 - x0, y1 - y0) // 48))
-    back = warp_background(cache.photo_crop, src - off, dst - off, (y1 - y0, x1 - x0), per_side=per_side, border="fixed")
+    back = warp_background(photo, src[inside], dst[inside], (y1 - y0, x1 - x0), per_side=per_side, border="fixed")
     return back, True
 
 
-def changed_region(cache: SynthesisCache, render, xy: np.ndarray, background_moved: bool, back: np.ndarray) -> np.ndarray:
-    """(h,w) bool crop pixels that may differ from the photo: those whose triangle has a vertex that moved
-    (in the new render or the photo's), plus where the surroundings moved, grown by ``MARGIN`` of the
-    face size (the Poisson blend's border lies in unmoved pixels)."""
+def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
+    """The new face over its warped surroundings in ``box`` -> (synth (h,w,3) uint8, coverage (h,w)
+    bool, triangle (h,w) atlas rows or -1, warped surroundings (h,w,3) uint8 or None when the outline
+    did not move, None); at ``scale`` != 1 (the preview) all of them in the box resized by ``scale``
+    and, last, the cache seen at that scale (a :class:`_BoxView`)."""
     import cv2
 
-    moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
-    moved_t = moved_v[cache.parts.atlas.triangles].any(1)
-    core = (render.triangle >= 0) & moved_t[np.maximum(render.triangle, 0)]
-    old = cache.old_triangle
+    from faceedit.render.frontalize import composite
+
+    x0, y0, x1, y1 = box
+    bw, bh = x1 - x0, y1 - y0
+    if scale != 1.0:
+        sw, sh = max(8, int(round(bw * scale))), max(8, int(round(bh * scale)))
+        sx, sy = sw / bw, sh / bh
+        off = np.array([x0, y0], np.float64)
+        photo_s = cv2.resize(cache.photo[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
+        small = _BoxView(cache, photo_s, (cache.xy_fit - off) * [sx, sy], scale,
+                         cv2.resize(cache.old_triangle[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_NEAREST))
+        xy_s = (xy - off) * [sx, sy]
+        r = render_expression(small, model, fit, vertices, xy_s, z * sx, texture, (0, 0, sw, sh))
+        back, moved = warp_surroundings(small, xy_s, (0, 0, sw, sh))
+        synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX * scale)
+        if step:
+            step("render")
+        return synth, r.coverage, r.triangle, back if moved else None, small
+    r = render_expression(cache, model, fit, vertices, xy, z, texture, box)
+    if step:
+        step("render")
+    back, moved = warp_surroundings(cache, xy, box)
+    if step:
+        step("warp")
+    synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX)
+    if step:
+        step("composite")
+    return synth, r.coverage, r.triangle, back if moved else None, None
+
+
+class _BoxView:
+    """The cache seen at another scale (preview): the photo of the box resized, the fit's points
+    in its pixels; culling and the outline as the cache's."""
+
+    def __init__(self, cache, photo, xy_fit, scale, old_triangle):
+        self.parts, self.band, self.photo, self.xy_fit = cache.parts, cache.band, photo, xy_fit
+        self.band_move = None if cache.band_move is None else cache.band_move * scale
+        self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
+
+
+def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.ndarray, moved_t: np.ndarray, box,
+                   back: np.ndarray | None) -> np.ndarray:
+    """(h,w) bool pixels of ``box`` that may differ from the photo: those whose triangle moved (in the
+    new render, ``triangle`` (h,w) atlas rows, or the photo's), plus where the warped surroundings
+    ``back`` differ visibly, grown by ``MARGIN`` of the face size (the Poisson blend's border lies in
+    unmoved pixels)."""
+    import cv2
+
+    x0, y0, x1, y1 = box
+    core = (triangle >= 0) & moved_t[np.maximum(triangle, 0)]
+    old = cache.old_triangle[y0:y1, x0:x1]
     core |= (old >= 0) & moved_t[np.maximum(old, 0)]
-    if background_moved:
-        core |= np.any(back != cache.photo_crop, axis=2) & ~render.coverage
+    if back is not None:
+        d = cv2.absdiff(back, np.ascontiguousarray(cache.photo[y0:y1, x0:x1]))
+        core |= (np.maximum(np.maximum(d[:, :, 0], d[:, :, 1]), d[:, :, 2]) > 2) & ~coverage
     if not core.any():
         return core
     r = max(2, int(round(MARGIN * cache.face_px)))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     region = cv2.dilate(core.astype(np.uint8), kernel).astype(bool)
-    region[0, :] = region[-1, :] = region[:, 0] = region[:, -1] = False  # the crop border keeps the photo
+    region[0, :] = region[-1, :] = region[:, 0] = region[:, -1] = False  # the box border keeps the photo
     return region
 
 
-def blend_into_photo(cache: SynthesisCache, synth: np.ndarray, region: np.ndarray, quality: str) -> np.ndarray:
-    """The crop with ``region`` replaced by ``synth`` (h,w,3) uint8: Poisson-blended at the region's
-    border (full quality), or feathered over the margin (preview) -> (h,w,3) uint8."""
+def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, face_px: float, quality: str) -> np.ndarray:
+    """``photo`` (h,w,3) with ``region`` replaced by ``synth`` (h,w,3) uint8: Poisson-blended at the
+    region's border (full quality), or feathered over the margin (preview) -> (h,w,3) uint8."""
     import cv2
 
     from faceedit.render.poisson import poisson_blend
 
-    photo = cache.photo_crop
     if not region.any():
         return photo
     if quality == "full":
-        factor = max(1, int(round(cache.face_px / 16.0 / POISSON_CELL_PX)))
+        factor = max(1, int(round(face_px / POISSON_CELLS)))
         out = poisson_blend(photo, synth, region, factor=factor)
         blended = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     else:
-        r = max(2.0, MARGIN * cache.face_px)
-        a = np.clip(cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 3) / r, 0.0, 1.0)[:, :, None]
-        blended = np.clip(synth * a + photo * (1.0 - a) + 0.5, 0, 255).astype(np.uint8)
+        r = max(2.0, MARGIN * face_px)
+        a = np.minimum(cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 3) * np.float32(1.0 / r), np.float32(1.0))
+        blended = cv2.blendLinear(synth, np.ascontiguousarray(photo), a, np.float32(1.0) - a)
     return np.where(region[:, :, None], blended, photo)
 
 
@@ -439,25 +530,45 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         return _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel, timings, warnings)
     texture = _hooked_texture(cache, cache.texture, texture_hook, model, fit, e, cache.parts.atlas)
     step("texture")
-    r, xy = render_expression(cache, model, fit, e, texture)
-    step("render")
-    back, moved = warp_surroundings(cache, xy)
-    step("warp")
     from faceedit.render.frontalize import composite
+    from faceedit.render.texture import camera_points
 
-    region = changed_region(cache, r, xy, moved, back)
-    synth = composite(r.image, r.coverage, back)
-    step("composite")
-    crop = blend_into_photo(cache, synth, region, quality)
-    step("blend")
+    v = _vertices(model, cache.v_id, fit.identity, e)
+    xy, z = camera_points(v, fit.pose)
+    moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
     h, w = photo.shape[:2]
-    x0, y0, x1, y1 = cache.crop
     image = photo.copy()
-    image[y0:y1, x0:x1] = crop
     changed = np.zeros((h, w), bool)
-    changed[y0:y1, x0:x1] = region
     coverage = np.zeros((h, w), bool)
-    coverage[y0:y1, x0:x1] = r.coverage
+    if not moved_v.any():  # the photo's own expression: nothing to re-render
+        step("paste")
+        return SynthesisResult(image=image, changed=changed, coverage=coverage, cache=cache, timings=timings,
+                               warnings=warnings)
+    moved_t = moved_v[cache.parts.atlas.triangles].any(1)
+    box = work_box(cache, xy, moved_v)
+    x0, y0, x1, y1 = box
+    scale = PREVIEW_SCALE if quality == "preview" else 1.0
+    step("prepare")
+    synth, cover, tri, back, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
+    if small is None:
+        region = changed_region(cache, tri, cover, moved_t, box, back)
+        step("region")
+        crop = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
+    else:  # the preview: region and blend at its scale, then up to the photo's pixels
+        import cv2
+
+        sh, sw = synth.shape[:2]
+        region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), back)
+        step("region")
+        blended = blend_into_photo(small.photo, synth, region, small.face_px, quality)
+        size = (x1 - x0, y1 - y0)
+        region = cv2.resize(region.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        cover = cv2.resize(cover.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        crop = np.where(region[:, :, None], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), photo[y0:y1, x0:x1])
+    step("blend")
+    image[y0:y1, x0:x1] = crop
+    changed[y0:y1, x0:x1] = region
+    coverage[y0:y1, x0:x1] = cover
     step("paste")
     return SynthesisResult(image=image, changed=changed, coverage=coverage, cache=cache, timings=timings, warnings=warnings)
 
