@@ -91,6 +91,7 @@ class SynthesisCache:
     frontal: dict = field(default_factory=dict)
     band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
+    hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
     build_ms: float = 0.0
 
@@ -189,6 +190,47 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     return out & keep
 
 
+_SHELLS: dict = {}
+
+
+def sclera_layout(model, atlas):
+    """The eye part of ``atlas`` unwrapped from the sclera shells only (the outer surface of each
+    eyeball, the one a photo shows) -> TextureLayout of the eye part's shape, or None when the model
+    names no sclera.  Cached per (model, atlas)."""
+    from faceedit.render.texture import TextureLayout
+
+    key = (id(model), id(atlas))
+    hit = _SHELLS.get(key)
+    if hit is not None and hit[0] is atlas:
+        return hit[1]
+    m = model.vertex_masks
+    if "sclera_left" not in m or "sclera_right" not in m:
+        return None
+    part = atlas.part("eyes")
+    rows = part.rows
+    tris, tuv = model.triangles, model.triangle_uvs
+    left = rows[m["sclera_left"][tris[rows]].all(1)]
+    right = rows[m["sclera_right"][tris[rows]].all(1)]
+    uv = np.asarray(model.uv_coords, np.float64)
+    uv2 = np.concatenate([uv, uv + np.array([1.0, 0.0])])  # the right eyeball one tile right, as in the atlas
+    lay = TextureLayout.build(tris[np.concatenate([left, right])], uv2,
+                              np.concatenate([tuv[left], tuv[right] + uv.shape[0]]), first_tile=0, tile_count=2,
+                              tile_size=part.layout.shape[0])
+    _SHELLS.clear()
+    _SHELLS[key] = (atlas, lay)
+    return lay
+
+
+def iris_triangles(model, atlas) -> np.ndarray:
+    """(F,) bool atlas triangles of the inner (iris) spheres: never drawn (the sclera shell is in front)."""
+    m = model.vertex_masks
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    for name in ("iris_left", "iris_right"):
+        if name in m:
+            out |= m[name][atlas.triangles].all(1)
+    return out
+
+
 def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray):
     """The photo projected on the atlas (``texture_with_confidence``) with the ``band`` triangles
     (:func:`band_triangles`) neither occluding (the eyeball and teeth behind them are the photo's)
@@ -201,6 +243,15 @@ def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     rows = np.concatenate([np.arange(sk.start, sk.stop), np.arange(ey.start, ey.stop)])
     occluders = atlas.triangles[rows[~band[rows]]]
     tex = texture_with_confidence(photo, vertices, fit.pose, atlas, occluders=occluders)
+    # the eyeballs: ICT's iris mesh is a second full sphere just inside the sclera shell, unwrapped
+    # onto the same texels; the texels are taken again from the shell alone (what the photo shows)
+    shell = sclera_layout(model, atlas)
+    if shell is not None:
+        eyes = texture_with_confidence(photo, vertices, fit.pose, shell, occluders=occluders)
+        ox, oy = atlas.part("eyes").offset
+        eh, ew = shell.shape
+        for a, b in ((tex.image, eyes.image), (tex.visible, eyes.visible), (tex.confidence, eyes.confidence)):
+            a[oy:oy + eh, ox:ox + ew][eyes.covered] = b[eyes.covered]
     inside = atlas.texel_index[band[atlas.texel_triangle]]
     tex.visible.reshape(-1)[inside] = False
     tex.confidence.reshape(-1)[inside] = 0.0
@@ -286,14 +337,23 @@ def _opening_px(landmarks: np.ndarray, groups) -> float:
     return float(np.mean([np.ptp(lm[g, 1]) for g in groups]))
 
 
+def photo_parts(model, scale: float):
+    """The atlas parts for a face drawn at ``scale`` px/cm: the face tile ~1 texel per photo px
+    (``skin_tile_for``), eyeballs and mouth about 4 texels per px of the eyeball (the eye tile holds the
+    whole eyeball, of which the photo shows a small cap)."""
+    from faceedit.render.frontalize import frontal_parts, skin_tile_for
+
+    inner = int(np.clip(64 * round(10.0 * scale / 64), 128, 512))
+    return frontal_parts(model, skin_tile_for(16.0 * scale), eye_tile=inner, mouth_tile=inner)
+
+
 def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> SynthesisCache:
     """Everything of the synthesis in the photo's pose that depends on the photo and the fit only."""
-    from faceedit.render.frontalize import frontal_parts, skin_tile_for
     from faceedit.render.renderer import render_textured
     from faceedit.render.texture import camera_points
 
     t0 = time.perf_counter()
-    parts = frontal_parts(model, skin_tile_for(16.0 * float(fit.pose.scale)))
+    parts = photo_parts(model, float(fit.pose.scale))
     atlas = parts.atlas
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
@@ -313,7 +373,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
-                           band=band, band_move=band_move)
+                           band=band, band_move=band_move, hidden=iris_triangles(model, atlas))
     cull = _cull(cache, v_fit, fit, xy)
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, (h, w), cull=cull)
     cache.old_triangle = r.triangle
@@ -333,6 +393,8 @@ def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> n
     view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
     toward = facing_cosine(np.asarray(vertices, np.float32), tris, view, normalize=False)
     cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+    if cache.hidden is not None:
+        cull |= cache.hidden
     if cache.band.any():
         rows = np.flatnonzero(cache.band)
         moved = np.linalg.norm(xy[tris[rows]] - cache.xy_fit[tris[rows]], axis=2).max(1)
@@ -431,6 +493,7 @@ class _BoxView:
 
     def __init__(self, cache, photo, xy_fit, scale, old_triangle):
         self.parts, self.band, self.photo, self.xy_fit = cache.parts, cache.band, photo, xy_fit
+        self.hidden = cache.hidden
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
 

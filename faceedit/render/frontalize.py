@@ -94,7 +94,7 @@ class FrontalParts:
     mouth: slice | None = None
 
 
-_PARTS: dict[tuple[int, int], tuple[weakref.ref, FrontalParts]] = {}
+_PARTS: dict[tuple[int, ...], tuple[weakref.ref, FrontalParts]] = {}
 _LOCK = threading.Lock()
 
 
@@ -110,18 +110,18 @@ def canonical_face_px(size: int) -> float:
     return 2.6 * EYE_DISTANCE * size
 
 
-def frontal_parts(model, skin_tile: int = SKIN_TILE) -> FrontalParts:
-    """The model's :class:`FrontalParts` for a face tile of ``skin_tile`` px (cached per model
-    object and tile size; ~0.5 s the first time)."""
+def frontal_parts(model, skin_tile: int = SKIN_TILE, eye_tile: int = 128, mouth_tile: int = 128) -> FrontalParts:
+    """The model's :class:`FrontalParts` for a face tile of ``skin_tile`` px (eyeballs and mouth
+    ``eye_tile``/``mouth_tile``; cached per model object and tile sizes; ~0.5 s the first time)."""
     from faceedit.render.atlas import atlas_for
     from faceedit.render.background import outline_loop
 
-    key = (id(model), int(skin_tile))
+    key = (id(model), int(skin_tile), int(eye_tile), int(mouth_tile))
     with _LOCK:
         hit = _PARTS.get(key)
         if hit is not None and hit[0]() is model:
             return hit[1]
-    atlas = atlas_for(model, skin_tiles=1, skin_tile=int(skin_tile))
+    atlas = atlas_for(model, skin_tiles=1, skin_tile=int(skin_tile), eye_tile=int(eye_tile), mouth_tile=int(mouth_tile))
     face = model.vertex_masks["face"]
     skin = atlas.part_slice("skin")
     draw = np.ones(atlas.triangles.shape[0], bool)
