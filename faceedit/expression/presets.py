@@ -273,3 +273,24 @@ def weights_dict(vector: Sequence[float] | np.ndarray, names: Sequence[str]) -> 
     if v.shape[0] != len(names):
         raise ExpressionError(f"{v.shape[0]} expression weights for a model with {len(names)} expression shapes")
     return {n: float(x) for n, x in zip(names, v)}
+
+
+def read_weights_file(path: str | Path) -> dict[str, float]:
+    """Expression weights from a JSON file: a preset file, or a plain object ``{shape name: weight}``
+    (ExpressionError naming the file when it is neither)."""
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_BYTES:
+            raise ExpressionError(f"the weights file {path} is {path.stat().st_size} bytes: not a weights file")
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExpressionError(f"the weights file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ExpressionError(f"the weights file {path} is a folder") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExpressionError(f"cannot read the weights file {path}: {exc}") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ExpressionError(f"the weights file {path} is not valid JSON ({exc})") from None
+    if isinstance(data, dict) and "format" in data:
+        return parse_preset(data, f"the weights file {path}").weights
+    return check_weights(data, f"the weights file {path}")

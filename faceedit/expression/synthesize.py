@@ -47,6 +47,7 @@ TEETH_RGB = (226.0, 214.0, 190.0)
 GUMS_TONGUE_RGB = (178.0, 92.0, 96.0)
 SOCKET_RGB = (92.0, 38.0, 42.0)
 SKIN_REFERENCE = 165.0      # luminance of the skin the palette is meant for
+SKIN_CHROMA = 40.0          # colour spread (max - min channel) of that skin: less in the photo, a greyer palette
 DEPTH_DARKEN = 0.22          # the mouth interior loses this share of its brightness per cm behind the front teeth
 MIN_SHADE = 0.25
 
@@ -288,8 +289,11 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
     skin_flat = atlas.texel_index[(tri >= sk.start) & (tri < sk.stop)]
     img = filled.image.reshape(-1, 3)
     seen_skin = skin_flat[tex.visible.reshape(-1)[skin_flat]]
-    skin_lum = float(np.median(_luminance(img[seen_skin].astype(np.float32)))) if seen_skin.size else SKIN_REFERENCE
+    skin_rgb = np.median(img[seen_skin].astype(np.float32), axis=0) if seen_skin.size else None
+    skin_lum = float(_luminance(skin_rgb)) if skin_rgb is not None else SKIN_REFERENCE
     light = float(np.clip(skin_lum / SKIN_REFERENCE, 0.35, 1.3))
+    # a grey (or weakly coloured) photo gets a palette as grey as its skin
+    saturation = float(np.clip(np.ptp(skin_rgb) / SKIN_CHROMA, 0.0, 1.0)) if skin_rgb is not None else 1.0
     seen = tex.visible.reshape(-1)[flat]
     mouth_open = open_mouth_area(fit.target_landmarks) > 1.0
     if teeth_from_photo is None:
@@ -306,6 +310,7 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
         if not part.any():
             continue
         rgb = np.asarray(base, np.float32) * light
+        rgb = _luminance(rgb) + (rgb - _luminance(rgb)) * saturation
         own = part & seen
         if teeth_from_photo and own.sum() >= 20:
             px = img[flat[own]].astype(np.float32)
