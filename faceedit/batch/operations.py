@@ -2,9 +2,8 @@
 
 An operation names the files it writes for a photo (``outputs``) and writes them from a
 :class:`PhotoWork` (the photo, its landmarks, the fit, the model), returning its timings.
-``faceedit batch --do NAME[:ARG]`` picks them.  Expression synthesis (issue 9) plugs in here as
-one more entry, ``Operation("synthesize", ..., takes_arg=True)`` with the preset as its argument,
-once the engine has its synthesis function; nothing else in the batch changes."""
+``faceedit batch --do NAME[:ARG]`` picks them.  Expression synthesis (issue 9) is the entry
+``synthesize[:PRESET]`` (default neutral: the photo neutralized)."""
 
 from __future__ import annotations
 
@@ -82,6 +81,8 @@ class Operation:
     #: (work, output stem, options, arg) -> {column: value} (its timings)
     write: Callable[[PhotoWork, Path, BatchOptions, str | None], dict]
     takes_arg: bool = False
+    #: (arg) -> None, raises BatchError for an argument it cannot take (called when the operations are parsed)
+    check_arg: Callable[[str | None], None] | None = None
 
 
 def _fit_outputs(stem, options, arg):
@@ -138,6 +139,36 @@ def _write_frontal(work, stem, options, arg):
             "warnings": list(result.warnings)}
 
 
+def _synth_preset(arg):
+    return arg or "neutral"
+
+
+def _check_synth_arg(arg):
+    from faceedit.errors import ExpressionError
+    from faceedit.expression.presets import load_preset
+
+    try:
+        load_preset(_synth_preset(arg))
+    except ExpressionError as exc:
+        raise BatchError(f"--do synthesize:{arg}: {exc}") from None
+
+
+def _synth_outputs(stem, options, arg):
+    return [stem.with_name(f"{stem.name}.{_synth_preset(arg)}.png")]
+
+
+def _write_synth(work, stem, options, arg):
+    from faceedit.expression.presets import load_preset, weights_vector
+    from faceedit.expression.synthesize import synthesize
+    from faceedit.io.images import save_image
+
+    t = time.perf_counter()
+    weights = weights_vector(load_preset(_synth_preset(arg)).weights, work.model.expression_names)
+    result = synthesize(work.rgb, work.model, work.fit, weights)
+    save_image(_synth_outputs(stem, options, arg)[0], result.image)
+    return {"synthesize_ms": 1000 * (time.perf_counter() - t), "warnings": list(result.warnings)}
+
+
 #: every operation, in the order a photo's operations run
 OPERATIONS: dict[str, Operation] = {op.name: op for op in (
     Operation("landmarks", "the 68 landmarks used (given or detected) as NAME.landmarks.pts", False,
@@ -148,6 +179,9 @@ OPERATIONS: dict[str, Operation] = {op.name: op for op in (
               _mesh_outputs, _write_mesh),
     Operation("frontalize", "the frontal face as NAME.frontal.png (.jpg with --background photo)", True,
               _frontal_outputs, _write_frontal),
+    Operation("synthesize", "the photo with a preset's expression as NAME.PRESET.png (synthesize:PRESET, "
+              "default neutral; see `faceedit presets`)", True, _synth_outputs, _write_synth, takes_arg=True,
+              check_arg=_check_synth_arg),
 )}
 
 
@@ -161,13 +195,14 @@ def parse_operations(text: str) -> list[tuple[str, str | None]]:
         name, _, arg = part.partition(":")
         name = name.strip().lower()
         if name not in OPERATIONS:
-            planned = " (expression synthesis is not built yet)" if name == "synthesize" else ""
-            raise BatchError(f"--do {text}: unknown operation {name!r}{planned}; choose from {', '.join(OPERATIONS)}")
+            raise BatchError(f"--do {text}: unknown operation {name!r}; choose from {', '.join(OPERATIONS)}")
         if name in chosen:
             raise BatchError(f"--do {text}: {name} is given twice")
         if arg and not OPERATIONS[name].takes_arg:
             raise BatchError(f"--do {text}: {name} takes no argument (':{arg}')")
         chosen[name] = arg or None
+        if OPERATIONS[name].check_arg is not None:
+            OPERATIONS[name].check_arg(chosen[name])
     if not chosen:
         raise BatchError("--do: name at least one operation: " + ", ".join(OPERATIONS))
     return [(name, chosen[name]) for name in OPERATIONS if name in chosen]

@@ -25,9 +25,9 @@ FAILURES_LOG = "failures.log"
 #: the results table's columns, in order
 COLUMNS = ("path", "status", "reason", "yaw", "pitch", "roll", "scale", "mean_residual_px", "max_residual_px",
            "energy", "rounds", "landmarks_source", "filled_fraction", "warnings", "load_ms", "fit_ms",
-           "frontalize_ms", "mesh_ms", "total_ms", "rss_mb", "model_loads", "worker")
+           "frontalize_ms", "mesh_ms", "synthesize_ms", "total_ms", "rss_mb", "model_loads", "worker")
 #: columns that differ from run to run (timings, memory, which process); the rest is the result
-RUN_COLUMNS = ("load_ms", "fit_ms", "frontalize_ms", "mesh_ms", "total_ms", "rss_mb", "model_loads", "worker")
+RUN_COLUMNS = ("load_ms", "fit_ms", "frontalize_ms", "mesh_ms", "synthesize_ms", "total_ms", "rss_mb", "model_loads", "worker")
 
 
 def record_path(out: Path, rel: str) -> Path:

@@ -38,6 +38,9 @@ QUALITIES = ("full", "preview")
 MOVE_PX = 0.3          # a point that moves less than this (photo px) has not moved
 MARGIN = 0.03          # the changed region reaches this fraction of the face size beyond the moved pixels
 POISSON_CELLS = 32.0   # full quality: the Poisson correction is solved on a grid about this many cells across the face
+ANCHOR_CELLS = 40.0    # the image-plane mesh has about this many anchors across the face
+LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
+UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
 PREVIEW_SCALE = 0.5    # the preview renders at this scale
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
@@ -48,8 +51,8 @@ GUMS_TONGUE_RGB = (178.0, 92.0, 96.0)
 SOCKET_RGB = (92.0, 38.0, 42.0)
 SKIN_REFERENCE = 165.0      # luminance of the skin the palette is meant for
 SKIN_CHROMA = 40.0          # colour spread (max - min channel) of that skin: less in the photo, a greyer palette
-DEPTH_DARKEN = 0.22          # the mouth interior loses this share of its brightness per cm behind the front teeth
-MIN_SHADE = 0.25
+DEPTH_DARKEN = 0.10          # the mouth interior loses this share of its brightness per cm behind the front teeth
+MIN_SHADE = 0.45
 
 
 @dataclass
@@ -92,7 +95,9 @@ class SynthesisCache:
     frontal: dict = field(default_factory=dict)
     band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
-    hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres)
+    anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
+    lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
+    hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres, skin the photo saw edge-on)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
     build_ms: float = 0.0
 
@@ -222,6 +227,20 @@ def sclera_layout(model, atlas):
     return lay
 
 
+def unseen_skin(atlas, vertices: np.ndarray, fit, min_cos: float = UNSEEN_COS) -> np.ndarray:
+    """(F,) bool skin triangles of the atlas that the photo saw edge-on or from behind (cos(normal, view)
+    below ``min_cos`` in the fit): never re-rendered in the photo's pose (their texture is the mirror
+    side's; the photo's pixels there are kept or warped instead)."""
+    from faceedit.render.texture import facing_cosine
+
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    cos = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view)
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    sk = atlas.part_slice("skin")
+    out[sk] = cos[sk] < min_cos
+    return out
+
+
 def iris_triangles(model, atlas) -> np.ndarray:
     """(F,) bool atlas triangles of the inner (iris) spheres: never drawn (the sclera shell is in front)."""
     m = model.vertex_masks
@@ -324,9 +343,11 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
     return bool(teeth_from_photo)
 
 
-def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None):
+def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None,
+                  own_pose: bool = False):
     """The filled atlas texture the synthesis draws: :func:`photo_texture` -> ``symmetric_fill`` ->
-    :func:`colour_mouth` -> (FilledTexture, teeth_from_photo)."""
+    :func:`colour_mouth` (-> :func:`own_pose_colours` with ``own_pose``: for a render in the photo's
+    pose) -> (FilledTexture, teeth_from_photo)."""
     from faceedit.render.fill import symmetric_fill
 
     if band is None:
@@ -334,7 +355,32 @@ def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     tex = photo_texture(photo, model, fit, vertices, parts, band)
     filled = symmetric_fill(tex, parts.atlas.mirror)
     used = colour_mouth(filled, tex, model, fit)
+    if own_pose:
+        own_pose_colours(filled, tex, photo, vertices, fit, parts, band)
     return filled, used
+
+
+def own_pose_colours(filled, tex, photo: np.ndarray, vertices: np.ndarray, fit, parts, band: np.ndarray) -> None:
+    """For a render in the photo's own pose: skin texels that face the camera inside the photo take the
+    photo's colour where they project, also those seen at a grazing angle or hidden (behind the nose,
+    at a silhouette: the occlusion test is conservative there), which the symmetric fill gave the
+    mirror side's colour: a render in the same pose shows them exactly there (the mirror colours made
+    dark seams along silhouettes).  Only skin facing away keeps the fill.  In place on ``filled``."""
+    from faceedit.render.texture import _sample, camera_points, facing_cosine, texel_columns
+
+    atlas = parts.atlas
+    sk = atlas.part_slice("skin")
+    tri = atlas.texel_triangle
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    facing = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view, normalize=False) > 0
+    sel = np.flatnonzero((tri >= sk.start) & (tri < sk.stop) & facing[tri] & ~band[tri])
+    flat = atlas.texel_index[sel]
+    xy, _ = camera_points(vertices, fit.pose)
+    (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
+    pts = (xy[c0[sel]] * b0[sel, None] + xy[c1[sel]] * b1[sel, None] + xy[c2[sel]] * b2[sel, None])
+    h, w = photo.shape[:2]
+    inside = (pts[:, 0] >= 0) & (pts[:, 1] >= 0) & (pts[:, 0] <= w - 1) & (pts[:, 1] <= h - 1)
+    filled.image.reshape(-1, 3)[flat[inside]] = _sample(photo, pts[inside])
 
 
 def _opening_px(landmarks: np.ndarray, groups) -> float:
@@ -363,7 +409,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
     band = band_triangles(parts, v_fit, fit)
-    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band)
+    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True)
     xy, z = camera_points(v_fit, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
@@ -378,12 +424,32 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
-                           band=band, band_move=band_move, hidden=iris_triangles(model, atlas))
+                           band=band, band_move=band_move, hidden=iris_triangles(model, atlas) | unseen_skin(atlas, v_fit, fit))
+    cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
+    lids = lid_rows(model, atlas)
+    lid_img = lid_texture(filled, atlas, lids, band, around=lid_rows(model, atlas, min_cm=0.02))
+    cache.lid = (lids, lid_img) if lid_img is not None else None
     cull = _cull(cache, v_fit, fit, xy)
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, (h, w), cull=cull)
     cache.old_triangle = r.triangle
     cache.build_ms = (time.perf_counter() - t0) * 1000.0
     return cache
+
+
+def warp_anchors(model, parts, vertices: np.ndarray, fit, xy: np.ndarray, face_px: float) -> np.ndarray:
+    """(K,) vertex ids anchoring the image-plane mesh: the face outline and face vertices that face the
+    camera, about one per ``face_px / ANCHOR_CELLS`` px cell (so pixels inside the face that the new
+    render leaves open, e.g. edge-on skin, follow the mesh's own local motion, not the outline's)."""
+    from faceedit.render.texture import vertex_normals
+
+    view = np.asarray(fit.pose.rotation, np.float64)[2]
+    n = vertex_normals(np.asarray(vertices, np.float64), model.triangles)
+    facing = (n @ view) > 0.3
+    vid = np.flatnonzero(model.vertex_masks["face"] & facing)
+    cell = max(4.0, face_px / ANCHOR_CELLS)
+    keys = np.floor(xy[vid] / cell).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
+    return np.unique(np.concatenate([parts.outline, vid[first]]))
 
 
 def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
@@ -430,35 +496,124 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
     cull = _cull(cache, vertices, fit, xy)
-    return render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
-                           (y1 - y0, x1 - x0), cull=cull)
+    r = render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
+                        (y1 - y0, x1 - x0), cull=cull)
+    if cache.lid is not None:
+        _cover_lids(cache, r, xy)
+    return r
 
 
-def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, bool]:
+def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
+    """(L,) atlas rows of the skin triangles a blink moves (the eyelids: a corner moves > ``min_cm``
+    in ``eyeBlink_L``/``eyeBlink_R``)."""
+    names = list(model.expression_names)
+    move = np.zeros(model.n_vertices)
+    for n in ("eyeBlink_L", "eyeBlink_R"):
+        if n in names:
+            move = np.maximum(move, np.linalg.norm(model.expression_basis[names.index(n)], axis=1))
+    sk = atlas.part_slice("skin")
+    rows = np.arange(sk.start, sk.stop)
+    return rows[(move[atlas.triangles[rows]] > min_cm).any(1)]
+
+
+def lid_texture(texture, atlas, rows: np.ndarray, band: np.ndarray, around: np.ndarray | None = None) -> np.ndarray | None:
+    """The eyelid skin as it looks stretched over a closed eye: the lid texels of ``texture`` replaced by
+    a smooth average of the brighter, photo-seen texels of the lids and the skin ``around`` them (rows;
+    skin, not the lashes and liner that the open eye's folded lid shows) -> atlas image (H,W,3) uint8,
+    or None without lids."""
+    import cv2
+
+    if rows.size == 0:
+        return None
+    is_lid = np.zeros(atlas.triangles.shape[0], bool)
+    is_lid[rows] = True
+    src = is_lid.copy()
+    if around is not None:
+        src[around] = True
+    t = atlas.texel_index[src[atlas.texel_triangle] & ~band[atlas.texel_triangle]]
+    if t.size == 0:
+        return None
+    img = texture.image.reshape(-1, 3).astype(np.float32)
+    seen = texture.source.reshape(-1)[t] == 0
+    lum = _luminance(img[t])
+    good = t[seen & (lum >= np.median(lum[seen]) if seen.any() else seen)]
+    if good.size == 0:
+        return None
+    h, w = atlas.shape
+    acc = np.zeros((h * w, 4), np.float32)
+    acc[good, :3] = img[good]
+    acc[good, 3] = 1.0
+    sigma = max(2.0, 0.03 * atlas.part("skin").layout.shape[0])
+    acc = cv2.GaussianBlur(acc.reshape(h, w, 4), (0, 0), sigma).reshape(-1, 4)
+    out = texture.image.copy().reshape(-1, 3)
+    t_all = atlas.texel_index[is_lid[atlas.texel_triangle]]
+    ok = t_all[acc[t_all, 3] > 1e-3]
+    out[ok] = np.clip(acc[ok, :3] / acc[ok, 3:4] + 0.5, 0, 255).astype(np.uint8)
+    return out.reshape(h, w, 3)
+
+
+def _cover_lids(cache, r, xy: np.ndarray) -> None:
+    """Eyelid triangles stretched over the eye (projected area ``LID_STRETCH`` times the photo's and more)
+    fade to :func:`lid_texture`'s smooth lid skin, so a closing lid shows skin, not the lashes and liner
+    of the folded lid stretched into dark bands (in place on the Render ``r``)."""
+    from faceedit.render.renderer import lookup
+
+    rows, lid_img = cache.lid
+    tris = cache.parts.atlas.triangles[rows]
+
+    def area(p):
+        a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
+        return 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+    stretch = area(xy) / np.maximum(area(cache.xy_fit), 1e-3)
+    wt = np.clip((stretch - LID_STRETCH[0]) / (LID_STRETCH[1] - LID_STRETCH[0]), 0.0, 1.0)
+    if not wt.any():
+        return
+    weight = np.zeros(cache.parts.atlas.triangles.shape[0], np.float32)
+    weight[rows] = wt
+    px = r.coverage & (weight[np.maximum(r.triangle, 0)] > 0)
+    if not px.any():
+        return
+    a = weight[r.triangle[px]][:, None]
+    skin = lookup(r.texel, px, lid_img)[px].astype(np.float32)
+    r.image[px] = np.clip(r.image[px] * (1.0 - a) + skin * a + 0.5, 0, 255).astype(np.uint8)
+
+
+def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray | None]:
     """The photo in ``box`` warped so the face outline follows the new mesh (``xy`` (N,2) photo px), the
-    box's border fixed -> ((h,w,3) uint8, whether anything moved)."""
+    box's border fixed -> ((h,w,3) uint8, (h,w) bool the pixels that moved by ``MOVE_PX`` or more, or
+    None when nothing moved)."""
     from faceedit.render.background import warp_background
 
     x0, y0, x1, y1 = box
     photo = cache.photo[y0:y1, x0:x1]
-    ol = cache.parts.outline
+    ol = cache.anchors
     src, dst = cache.xy_fit[ol], xy[ol]
     if float(np.max(np.linalg.norm(dst - src, axis=1))) < MOVE_PX:
-        return photo, False
+        return photo, None
     off = np.array([x0, y0], np.float64)
     src, dst = src - off, dst - off
-    inside = np.all((dst > 1) & (dst < [x1 - x0 - 2, y1 - y0 - 2]), axis=1) & np.all((src > 1) & (src < [x1 - x0 - 2, y1 - y0 - 2]), axis=1)
+    hi = np.array([x1 - x0 - 2, y1 - y0 - 2])
+    inside = np.all((dst > 1) & (dst < hi), axis=1) & np.all((src > 1) & (src < hi), axis=1)
     if not inside.any():
-        return photo, False
+        return photo, None
     per_side = max(4, int(max(x1 - x0, y1 - y0) // 48))
-    back = warp_background(photo, src[inside], dst[inside], (y1 - y0, x1 - x0), per_side=per_side, border="fixed")
-    return back, True
+    h, w = photo.shape[:2]
+    # the photo and its pixel coordinates in one remap: the coordinates say where the warp moved pixels
+    stack = np.empty((h, w, 5), np.float32)
+    stack[:, :, :3] = photo
+    stack[:, :, 3] = np.arange(w, dtype=np.float32)[None, :]
+    stack[:, :, 4] = np.arange(h, dtype=np.float32)[:, None]
+    out = warp_background(stack, src[inside], dst[inside], (h, w), per_side=per_side, border="fixed")
+    back = np.clip(out[:, :, :3] + 0.5, 0, 255).astype(np.uint8)
+    dx = out[:, :, 3] - stack[:, :, 3]
+    dy = out[:, :, 4] - stack[:, :, 4]
+    return back, (dx * dx + dy * dy) > MOVE_PX * MOVE_PX
 
 
 def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
     """The new face over its warped surroundings in ``box`` -> (synth (h,w,3) uint8, coverage (h,w)
-    bool, triangle (h,w) atlas rows or -1, warped surroundings (h,w,3) uint8 or None when the outline
-    did not move, None); at ``scale`` != 1 (the preview) all of them in the box resized by ``scale``
+    bool, triangle (h,w) atlas rows or -1, (h,w) bool surroundings that moved or None, None); at ``scale`` != 1 (the preview) all of them in the box resized by ``scale``
     and, last, the cache seen at that scale (a :class:`_BoxView`)."""
     import cv2
 
@@ -479,7 +634,7 @@ def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, b
         synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX * scale)
         if step:
             step("render")
-        return synth, r.coverage, r.triangle, back if moved else None, small
+        return synth, r.coverage, r.triangle, moved, small
     r = render_expression(cache, model, fit, vertices, xy, z, texture, box)
     if step:
         step("render")
@@ -489,7 +644,7 @@ def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, b
     synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX)
     if step:
         step("composite")
-    return synth, r.coverage, r.triangle, back if moved else None, None
+    return synth, r.coverage, r.triangle, moved, None
 
 
 class _BoxView:
@@ -501,13 +656,14 @@ class _BoxView:
         self.hidden = cache.hidden
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
+        self.anchors, self.lid = cache.anchors, cache.lid
 
 
 def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.ndarray, moved_t: np.ndarray, box,
-                   back: np.ndarray | None) -> np.ndarray:
+                   moved: np.ndarray | None) -> np.ndarray:
     """(h,w) bool pixels of ``box`` that may differ from the photo: those whose triangle moved (in the
     new render, ``triangle`` (h,w) atlas rows, or the photo's), plus where the warped surroundings
-    ``back`` differ visibly, grown by ``MARGIN`` of the face size (the Poisson blend's border lies in
+    ``moved`` (h,w) bool, grown by ``MARGIN`` of the face size (the Poisson blend's border lies in
     unmoved pixels)."""
     import cv2
 
@@ -515,9 +671,8 @@ def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.nda
     core = (triangle >= 0) & moved_t[np.maximum(triangle, 0)]
     old = cache.old_triangle[y0:y1, x0:x1]
     core |= (old >= 0) & moved_t[np.maximum(old, 0)]
-    if back is not None:
-        d = cv2.absdiff(back, np.ascontiguousarray(cache.photo[y0:y1, x0:x1]))
-        core |= (np.maximum(np.maximum(d[:, :, 0], d[:, :, 1]), d[:, :, 2]) > 2) & ~coverage
+    if moved is not None:
+        core |= moved & ~coverage
     if not core.any():
         return core
     r = max(2, int(round(MARGIN * cache.face_px)))
@@ -617,16 +772,16 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     x0, y0, x1, y1 = box
     scale = PREVIEW_SCALE if quality == "preview" else 1.0
     step("prepare")
-    synth, cover, tri, back, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
+    synth, cover, tri, moved_bg, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
     if small is None:
-        region = changed_region(cache, tri, cover, moved_t, box, back)
+        region = changed_region(cache, tri, cover, moved_t, box, moved_bg)
         step("region")
         crop = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
     else:  # the preview: region and blend at its scale, then up to the photo's pixels
         import cv2
 
         sh, sw = synth.shape[:2]
-        region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), back)
+        region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), moved_bg)
         step("region")
         blended = blend_into_photo(small.photo, synth, region, small.face_px, quality)
         size = (x1 - x0, y1 - y0)
