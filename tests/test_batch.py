@@ -75,7 +75,9 @@ def test_manifest_source(tree, tmp_path):
 
 def test_parse_operations():
     assert parse_operations("mesh, fit") == [("fit", None), ("mesh", None)]
-    with pytest.raises(BatchError, match="expression synthesis is not built yet"):
+    assert parse_operations("synthesize:smiling,fit") == [("fit", None), ("synthesize", "smiling")]
+    assert parse_operations("synthesize") == [("synthesize", None)]
+    with pytest.raises(BatchError, match="no expression preset 'smile'"):
         parse_operations("fit,synthesize:smile")
     with pytest.raises(BatchError, match="fit is given twice"):
         parse_operations("fit,fit")

@@ -49,7 +49,7 @@ BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once 
 TEETH_RGB = (226.0, 214.0, 190.0)
 GUMS_TONGUE_RGB = (178.0, 92.0, 96.0)
 SOCKET_RGB = (92.0, 38.0, 42.0)
-SKIN_REFERENCE = 165.0      # luminance of the skin the palette is meant for
+SKIN_REFERENCE = 185.0      # luminance of the lit skin the palette is meant for
 SKIN_CHROMA = 40.0          # colour spread (max - min channel) of that skin: less in the photo, a greyer palette
 DEPTH_DARKEN = 0.10          # the mouth interior loses this share of its brightness per cm behind the front teeth
 MIN_SHADE = 0.45
@@ -308,7 +308,12 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
     skin_flat = atlas.texel_index[(tri >= sk.start) & (tri < sk.stop)]
     img = filled.image.reshape(-1, 3)
     seen_skin = skin_flat[tex.visible.reshape(-1)[skin_flat]]
-    skin_rgb = np.median(img[seen_skin].astype(np.float32), axis=0) if seen_skin.size else None
+    skin_rgb = None
+    if seen_skin.size:  # the lit skin: texels between the 60th and 90th luminance percentile (not hair or shadow)
+        px = img[seen_skin].astype(np.float32)
+        lum = _luminance(px)
+        lo, hi = np.percentile(lum, [60, 90])
+        skin_rgb = np.median(px[(lum >= lo) & (lum <= hi)], axis=0)
     skin_lum = float(_luminance(skin_rgb)) if skin_rgb is not None else SKIN_REFERENCE
     light = float(np.clip(skin_lum / SKIN_REFERENCE, 0.35, 1.3))
     # a grey (or weakly coloured) photo gets a palette as grey as its skin

@@ -1,0 +1,255 @@
+"""Expression synthesis on real fixture photos: presets applied in the photo's pose, transfer,
+neutralization, the open mouth, closing eyes, frontal synthesis, the cache, the texture hook, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from datapaths import shared_path
+from faceedit.errors import Cancelled, ExpressionError
+
+
+def _fit(model, name):
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+
+    img = shared_path("data", "fixtures", name + ".jpg")
+    return load_image(img).rgb, fit_face(model, read_landmarks(img.with_suffix(".pts")))
+
+
+@pytest.fixture(scope="module")
+def lfpw(model):
+    return _fit(model, "lfpw_image_0010")   # colour, lips closed, yaw ~ +26
+
+
+@pytest.fixture(scope="module")
+def takeo(model):
+    return _fit(model, "takeo")   # grey, small, frontal
+
+
+@pytest.fixture(scope="module")
+def einstein(model):
+    return _fit(model, "einstein")   # mouth open (tongue out)
+
+
+def _weights(model, **kw):
+    e = np.zeros(model.n_expression)
+    for k, v in kw.items():
+        e[list(model.expression_names).index(k)] = v
+    return e
+
+
+def _polygon(shape, points):
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillPoly(mask, [np.rint(points).astype(np.int32)], 1)
+    return mask.astype(bool)
+
+
+def _face_box(model, fit, shape, grow):
+    """The box around the fitted face (the model's face mask, as the photo shows it), grown by ``grow`` of its size."""
+    from faceedit.render.texture import camera_points
+
+    v = model.vertices(fit.identity, fit.expression)[model.vertex_masks["face"]]
+    xy = camera_points(v, fit.pose)[0]
+    lo, hi = xy.min(0), xy.max(0)
+    pad = grow * (hi - lo)
+    out = np.zeros(shape, bool)
+    x0, y0 = np.maximum(0, np.floor(lo - pad)).astype(int)
+    x1, y1 = np.ceil(hi + pad).astype(int)
+    out[y0:y1, x0:x1] = True
+    return out
+
+
+def _projected_landmarks(model, fit, expression):
+    from faceedit.render.texture import camera_points
+
+    v = model.vertices(fit.identity, expression)
+    return camera_points(v[np.asarray(fit.landmark_vertices)], fit.pose)[0]
+
+
+def test_preset_applied_in_the_photos_pose(model, lfpw):
+    from faceedit.expression.presets import load_preset, weights_vector
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = lfpw
+    for name in ("smiling", "surprised", "sad"):
+        e = weights_vector(load_preset(name).weights, model.expression_names)
+        r = synthesize(rgb, model, fit, e)
+        assert r.image.shape == rgb.shape and r.image.dtype == np.uint8
+        differs = np.any(r.image != rgb, axis=2)
+        assert differs.any() and not (differs & ~r.changed).any()  # pixels differ only inside `changed`
+        assert not (r.changed & ~_face_box(model, fit, rgb.shape[:2], 0.15)).any()  # ... which lies around the face
+        assert r.coverage.any() and set(r.timings) >= {"render", "blend"}
+    # a smile pulls the mouth corners up and out: the re-rendered corners are where the mesh put them
+    e = weights_vector(load_preset("smiling").weights, model.expression_names)
+    before = _projected_landmarks(model, fit, fit.expression)
+    after = _projected_landmarks(model, fit, e)
+    width = lambda p: np.linalg.norm(p[54] - p[48])  # noqa: E731
+    assert width(after) > 1.05 * width(before)
+
+
+def test_same_weights_give_each_person_their_own_expression(model, lfpw, takeo):
+    from faceedit.expression.presets import load_preset, weights_vector
+    from faceedit.expression.synthesize import synthesize
+
+    e = weights_vector(load_preset("surprised").weights, model.expression_names)
+    for rgb, fit in (lfpw, takeo):
+        r = synthesize(rgb, model, fit, e)
+        # the identity is kept exactly: the cache's geometry is the person's identity plus the expression deltas
+        np.testing.assert_allclose(r.cache.v_id, model.vertices(fit.identity, None), atol=1e-5)
+    assert not np.allclose(lfpw[1].identity, takeo[1].identity)
+
+
+def test_transfer_between_two_fixture_photos(model, takeo, einstein):
+    from faceedit.expression.operations import transfer_weights
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = takeo
+    _, other = einstein
+    e = transfer_weights(other, model.expression_names)
+    np.testing.assert_allclose(e, np.clip(other.expression, 0, 1))
+    # by name: a fit listing the shapes in another order transfers the same weights
+    from types import SimpleNamespace
+
+    order = np.arange(model.n_expression)[::-1]
+    shuffled = SimpleNamespace(expression_names=tuple(np.asarray(other.expression_names)[order]),
+                               expression=np.asarray(other.expression)[order])
+    np.testing.assert_allclose(transfer_weights(shuffled, model.expression_names), e)
+    r = synthesize(rgb, model, fit, e)
+    differs = np.any(r.image != rgb, axis=2)
+    assert differs.sum() > 100 and not (differs & ~r.changed).any()
+    # einstein's open mouth opens takeo's: the inner lip outline of the result is larger
+    inner = lambda p: _polygon(rgb.shape[:2], p[60:68]).sum()  # noqa: E731
+    assert inner(_projected_landmarks(model, fit, e)) > inner(_projected_landmarks(model, fit, fit.expression)) + 5
+    with pytest.raises(ExpressionError, match="another face model"):
+        transfer_weights(SimpleNamespace(expression_names=("smileBig",), expression=np.array([0.5])), model.expression_names)
+
+
+def test_neutralization_zeroes_weights_and_changes_only_near_the_face(model, einstein):
+    from faceedit.expression.operations import neutral_weights
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = einstein
+    e = neutral_weights(model.expression_names)
+    assert e.shape == (model.n_expression,) and not e.any()
+    assert fit.expression.max() > 0.2  # einstein's own expression is not neutral
+    r = synthesize(rgb, model, fit, e)
+    differs = np.any(r.image != rgb, axis=2)
+    near = _face_box(model, fit, rgb.shape[:2], 0.15)
+    assert differs.sum() > 500
+    assert not (differs & ~near).any() and not (differs & ~r.changed).any()
+    assert differs.mean() < 0.2  # a face in a photo, not the photo
+    # closing the open mouth covers the old teeth/tongue: the photo's inner-lip area changed
+    mouth = _polygon(rgb.shape[:2], np.asarray(fit.target_landmarks)[60:68])
+    assert differs[mouth].mean() > 0.8
+
+
+def test_open_mouth_shows_teeth_inside_the_lip_outline(model, lfpw):
+    import cv2
+
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = lfpw
+    e = _weights(model, jawOpen=0.5, mouthUpperUp_L=0.6, mouthUpperUp_R=0.6)
+    r = synthesize(rgb, model, fit, e)
+    inner = _polygon(rgb.shape[:2], _projected_landmarks(model, fit, e)[60:68])
+    assert inner.sum() > 300
+    assert not r.cache.teeth_from_photo  # the photo's lips are closed: the palette
+    hsv = cv2.cvtColor(r.image, cv2.COLOR_RGB2HSV)[inner].astype(int)
+    hsv0 = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[inner].astype(int)
+    teeth = (hsv[:, 2] > 140) & (hsv[:, 1] < 80)  # bright and weakly coloured (the lips are saturated)
+    teeth0 = (hsv0[:, 2] > 140) & (hsv0[:, 1] < 80)
+    assert teeth.mean() > 0.1 and teeth.mean() > 3 * teeth0.mean()
+    # the rest of the opening is the mouth's interior, darker than the lips were
+    assert hsv[:, 2].mean() < hsv0[:, 2].mean()
+
+
+def test_closing_eyes_cover_them_with_skin(model, lfpw):
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = lfpw
+    lm = np.asarray(fit.target_landmarks)
+    eyes = _polygon(rgb.shape[:2], lm[36:42]) | _polygon(rgb.shape[:2], lm[42:48])
+    r = synthesize(rgb, model, fit, _weights(model, eyeBlink_L=1.0, eyeBlink_R=1.0))
+    lum = lambda im: im.astype(float) @ [0.299, 0.587, 0.114]  # noqa: E731
+    before, after = lum(rgb)[eyes], lum(r.image)[eyes]
+    # the open eye (dark iris and lashes, white sclera) becomes an even, skin-bright lid
+    cheek = lum(rgb)[_polygon(rgb.shape[:2], np.array([lm[1], lm[31], lm[48], lm[4]]))]
+    assert after.std() < 0.7 * before.std()
+    assert abs(np.median(after) - np.median(cheek)) < abs(np.median(before) - np.median(cheek))
+    assert np.mean(after < 60) < 0.5 * np.mean(before < 60)  # no dark smear of iris or liner over the lid (the lash line stays)
+
+
+def test_cache_preview_frontal_and_hook(model, takeo):
+    from faceedit.expression.presets import load_preset, weights_vector
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = takeo
+    e = weights_vector(load_preset("smiling").weights, model.expression_names)
+    first = synthesize(rgb, model, fit, e)
+    again = synthesize(rgb, model, fit, e, cache=first.cache)
+    assert again.cache is first.cache
+    np.testing.assert_array_equal(again.image, first.image)
+    fresh = synthesize(rgb, model, fit, e * 0.5)
+    np.testing.assert_array_equal(synthesize(rgb, model, fit, e * 0.5, cache=first.cache).image, fresh.image)
+    # another photo rebuilds the cache
+    other = synthesize(rgb[:, ::-1].copy(), model, fit, e, cache=first.cache)
+    assert other.cache is not first.cache
+    # the preview: same contract, quicker path
+    p = synthesize(rgb, model, fit, e, cache=first.cache, quality="preview")
+    differs = np.any(p.image != rgb, axis=2)
+    assert differs.any() and not (differs & ~p.changed).any()
+    # the photo's own expression changes nothing
+    same = synthesize(rgb, model, fit, np.asarray(fit.expression), cache=first.cache)
+    np.testing.assert_array_equal(same.image, rgb)
+    assert not same.changed.any()
+    # frontal: frontalize + expression on the warped photo
+    f = synthesize(rgb, model, fit, e, frontal=True, size=160, cache=first.cache)
+    assert f.image.shape == (160, 160, 3) and 0.2 < f.coverage.mean() < 0.9
+    # the texture hook gets the atlas texture and the context, and what it returns is drawn
+    seen = {}
+
+    def hook(texture, ctx):
+        seen.update(ctx)
+        from dataclasses import replace
+
+        red = texture.image.copy()
+        red[:, :, 0] = 255
+        return replace(texture, image=red)
+
+    h = synthesize(rgb, model, fit, e, cache=first.cache, texture_hook=hook)
+    assert set(seen) == {"model", "fit", "expression", "source_expression", "atlas"}
+    np.testing.assert_array_equal(seen["expression"], e)
+    inside = h.changed & first.coverage
+    assert h.image[inside][:, 0].mean() > first.image[inside][:, 0].mean() + 25
+    with pytest.raises(Cancelled):
+        synthesize(rgb, model, fit, e, cache=first.cache, cancel=lambda: True)
+
+
+def test_bad_input_is_refused_with_clear_errors(model, takeo):
+    from dataclasses import replace
+
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = takeo
+    e = np.zeros(model.n_expression)
+    with pytest.raises(ExpressionError, match="another face model"):
+        synthesize(rgb, model, replace(fit, identity=np.zeros(50)), e)
+    with pytest.raises(ExpressionError, match="another size"):
+        synthesize(np.zeros((60, 40, 3), np.uint8), model, fit, e)
+    with pytest.raises(ExpressionError, match="RGB image"):
+        synthesize(rgb[:, :, 0], model, fit, e)
+    with pytest.raises(ExpressionError, match="52 expression weights"):
+        synthesize(rgb, model, fit, np.zeros(52))
+    with pytest.raises(ExpressionError, match="finite"):
+        synthesize(rgb, model, fit, np.full(model.n_expression, np.nan))
+    with pytest.raises(ExpressionError, match=r"\[0, 1\]"):
+        synthesize(rgb, model, fit, np.full(model.n_expression, 2.0))
+    with pytest.raises(ExpressionError, match="quality"):
+        synthesize(rgb, model, fit, e, quality="draft")
+    with pytest.raises(ExpressionError, match="32 to 4096"):
+        synthesize(rgb, model, fit, e, frontal=True, size=8)
