@@ -142,15 +142,17 @@ def check_synthesis_inputs(photo, model, fit, expression, size: int, frontal: bo
 
 def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
     """The mesh (N,3) cm with ``expression``: the identity's vertices ``v_id`` plus the expression
-    deltas (the linear model), else the model's own evaluation (e.g. a multilinear model)."""
+    deltas (the linear model: one matrix-vector product over the basis, no copy of it), else the
+    model's own evaluation (e.g. a multilinear model)."""
     from faceedit.model.face_model import FaceModel
 
     if v_id is None or not isinstance(model, FaceModel):
         return model.vertices(identity, expression)
-    nz = np.flatnonzero(expression)
-    if nz.size == 0:
+    if not np.any(expression):
         return v_id
-    return v_id + np.tensordot(expression[nz].astype(np.float32), model.expression_basis[nz], axes=1)
+    basis = model.expression_basis
+    flat = basis.reshape(basis.shape[0], -1)
+    return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
 
 
 def _polygon_mask(shape: tuple[int, int], polygons: list[np.ndarray]) -> np.ndarray:
@@ -586,8 +588,8 @@ def _cover_lids(cache, r, xy: np.ndarray) -> None:
 
 def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray | None]:
     """The photo in ``box`` warped so the face outline follows the new mesh (``xy`` (N,2) photo px), the
-    box's border fixed -> ((h,w,3) uint8, (h,w) bool the pixels that moved by ``MOVE_PX`` or more, or
-    None when nothing moved)."""
+    box's border fixed -> ((h,w,3) uint8, (h,w) bool the pixels that moved (around the anchors that
+    moved ``MOVE_PX`` or more), or None when nothing moved)."""
     from faceedit.render.background import warp_background
 
     x0, y0, x1, y1 = box
@@ -604,16 +606,21 @@ def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int
         return photo, None
     per_side = max(4, int(max(x1 - x0, y1 - y0) // 48))
     h, w = photo.shape[:2]
-    # the photo and its pixel coordinates in one remap: the coordinates say where the warp moved pixels
-    stack = np.empty((h, w, 5), np.float32)
-    stack[:, :, :3] = photo
-    stack[:, :, 3] = np.arange(w, dtype=np.float32)[None, :]
-    stack[:, :, 4] = np.arange(h, dtype=np.float32)[:, None]
-    out = warp_background(stack, src[inside], dst[inside], (h, w), per_side=per_side, border="fixed")
-    back = np.clip(out[:, :, :3] + 0.5, 0, 255).astype(np.uint8)
-    dx = out[:, :, 3] - stack[:, :, 3]
-    dy = out[:, :, 4] - stack[:, :, 4]
-    return back, (dx * dx + dy * dy) > MOVE_PX * MOVE_PX
+    back = warp_background(photo, src[inside], dst[inside], (h, w), per_side=per_side, border="fixed")
+    # what moved: around the anchors that moved, out to twice their move plus the anchor spacing (beyond,
+    # the piecewise-affine warp moves pixels by a small fraction of that and the photo is kept)
+    move = np.linalg.norm(dst - src, axis=1)
+    moving = inside & (move >= MOVE_PX)
+    if not moving.any():
+        return back, np.zeros((h, w), bool)
+    import cv2
+
+    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / ANCHOR_CELLS
+    free = np.ones((h, w), np.uint8)
+    for p in (src[moving], dst[moving]):
+        q = np.clip(np.rint(p).astype(np.int64), 0, [w - 1, h - 1])
+        free[q[:, 1], q[:, 0]] = 0
+    return back, cv2.distanceTransform(free, cv2.DIST_L2, 3) <= reach
 
 
 def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
