@@ -112,3 +112,32 @@ def test_batch_synthesize_operation(model_path, tmp_path):
         photo = _read(src / (name + ".jpg"))
         assert result.shape == photo.shape and np.any(result != photo)
     assert run_batch(read_source(src), out, opts, workers=1).skipped == 2
+
+
+def test_synthesize_a_project_and_transfer_from_one(model, model_path, tmp_path, monkeypatch):
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.session import Session, save_project
+
+    monkeypatch.setenv("FACEEDIT_MODEL", str(model_path))
+    img = shared_path("data", "fixtures", "takeo.jpg")
+    s = Session(model.expression_names)
+    rgb = load_image(img).rgb
+    s.set_image(rgb, img)
+    lm = read_landmarks(img.with_suffix(".pts"))
+    s.set_detected(lm)
+    s.set_fit(fit_face(model, lm))
+    s.set_weight("jawOpen", 0.7)  # the project's sliders are its expression
+    project = save_project(s, tmp_path / "takeo.faceedit")
+    out = tmp_path / "p.png"
+    assert main(["synthesize", str(project), "--preset", "smiling", "--out", str(out)]) == 0
+    assert _read(out).shape == rgb.shape and np.any(_read(out) != rgb)
+    # --from a project transfers its slider values (jawOpen 0.7): the photo's mouth opens
+    einstein = shared_path("data", "fixtures", "einstein.jpg")
+    out2 = tmp_path / "e.png"
+    assert main(["synthesize", str(einstein), "--landmarks", str(einstein.with_suffix(".pts")), "--from", str(project),
+                 "--out", str(out2)]) == 0
+    assert np.any(_read(out2) != _read(einstein))
+    assert main(["synthesize", str(project), "--landmarks", str(img.with_suffix(".pts")), "--neutral",
+                 "--out", str(tmp_path / "x.png")]) == 1
