@@ -1,0 +1,833 @@
+"""Expression synthesis (Hong et al. 2020, Sec. 2.2, Figure 8): the photo of the same person
+with another expression.
+
+No Qt.  In the photo's own pose the face is re-rendered with the new geometry (the fit's identity
+kept exactly, the expression weights replaced) and the photo's own filled texture; the region
+around the face (chin, neck, hair) follows through an image-plane mesh anchored on the face
+outline and fixed on the border of a box around what moved; pixels outside the changed region (where the
+geometry moved, grown by a margin) stay the photo's, pixel for pixel, and the changed region is
+Poisson-blended into the photo at its border.  Frontal synthesis is frontalization with the new
+expression.  The steps, each its own function, join the frontalization's
+(``faceedit.render``: ``texture_with_confidence`` -> ``symmetric_fill`` -> ``render_textured`` ->
+``warp_background`` -> ``poisson_blend``):
+
+- :func:`photo_texture`: the photo on the atlas, with the eyelid and lip texels that the photo
+  shows inside the eye openings and the open mouth (eyeball and teeth colours) dropped before the
+  fill, so a closing lid or lip never carries them;
+- :func:`colour_mouth`: teeth, gums/tongue and the mouth socket coloured (from the photo's own
+  teeth when its mouth was open, else a plausible palette at the photo's brightness) and shaded
+  darker with depth into the mouth;
+- :func:`render_expression`, :func:`changed_region`, :func:`blend_into_photo`.
+
+A :class:`SynthesisCache` holds everything that depends on the photo and the fit only, so a
+slider move re-renders only the box around the vertices that moved.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from faceedit.errors import Cancelled, ExpressionError, FrontalizeError
+
+QUALITIES = ("full", "preview")
+MOVE_PX = 0.3          # a point that moves less than this (photo px) has not moved
+MARGIN = 0.03          # the changed region reaches this fraction of the face size beyond the moved pixels
+POISSON_CELLS = 32.0   # full quality: the Poisson correction is solved on a grid about this many cells across the face
+ANCHOR_CELLS = 40.0    # the image-plane mesh has about this many anchors across the face
+LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
+UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
+PREVIEW_SCALE = 0.5    # the preview renders at this scale
+FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
+BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
+
+# plausible mouth colours (RGB, at a skin brightness of SKIN_REFERENCE) where the photo shows none
+TEETH_RGB = (226.0, 214.0, 190.0)
+GUMS_TONGUE_RGB = (178.0, 92.0, 96.0)
+SOCKET_RGB = (92.0, 38.0, 42.0)
+SKIN_REFERENCE = 185.0      # luminance of the lit skin the palette is meant for
+SKIN_CHROMA = 40.0          # colour spread (max - min channel) of that skin: less in the photo, a greyer palette
+DEPTH_DARKEN = 0.10          # the mouth interior loses this share of its brightness per cm behind the front teeth
+MIN_SHADE = 0.45
+
+
+@dataclass
+class SynthesisResult:
+    """``image`` (H,W,3) uint8 (frontal: (size,size,3)); ``changed`` (H,W) bool: pixels that differ
+    from the photo lie only inside it (frontal: all True); ``coverage`` (H,W) bool: the re-rendered
+    face; ``cache`` to pass back for the next call; ``timings`` {step: ms}; ``warnings``."""
+
+    image: np.ndarray
+    changed: np.ndarray
+    coverage: np.ndarray
+    cache: "SynthesisCache"
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class SynthesisCache:
+    """What depends on the photo and the fit only (built by the first :func:`synthesize` call,
+    reused while only the weights change; a call with another photo or fit rebuilds it).
+
+    ``parts`` the atlas at the photo's scale (``faceedit.render.frontalize.FrontalParts``);
+    ``texture`` its FilledTexture (mouth coloured, lids cleaned); ``v_fit`` (N,3) cm the photo's
+    geometry, ``xy_fit`` (N,2) its projection; ``photo`` (H,W,3) a copy of the photo;
+    ``old_triangle`` (H,W) the atlas triangle the photo's geometry shows at each pixel (-1);
+    ``face_px`` the face size in px (landmark extent); ``teeth_from_photo``;
+    ``frontal`` {size: FilledTexture} of the frontal atlas."""
+
+    key: tuple
+    model_id: int
+    parts: object
+    texture: object
+    v_id: np.ndarray
+    v_fit: np.ndarray
+    xy_fit: np.ndarray
+    photo: np.ndarray
+    old_triangle: np.ndarray
+    face_px: float
+    teeth_from_photo: bool
+    frontal: dict = field(default_factory=dict)
+    band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
+    band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
+    anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
+    lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
+    hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres, skin the photo saw edge-on)
+    hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
+    build_ms: float = 0.0
+
+    def matches(self, model, key: tuple) -> bool:
+        return self.model_id == id(model) and self.key == key
+
+
+def _fingerprint(photo: np.ndarray, fit) -> tuple:
+    """A cheap key of (photo, fit): the photo's shape and a sparse sample of it, the fit's weights and pose."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(np.ascontiguousarray(photo[::7, ::7]).tobytes())
+    for a in (fit.identity, fit.expression, fit.target_landmarks, fit.pose.rotation, fit.pose.translation):
+        h.update(np.ascontiguousarray(np.asarray(a, np.float64)).tobytes())
+    h.update(np.float64(fit.pose.scale).tobytes())
+    return (photo.shape, h.hexdigest())
+
+
+def check_synthesis_inputs(photo, model, fit, expression, size: int, frontal: bool, quality: str) -> tuple[np.ndarray, list[str]]:
+    """Raise ExpressionError for input that cannot be synthesized -> (expression (K,) float64, warnings)."""
+    from faceedit.render.frontalize import MAX_YAW, check_inputs
+
+    if quality not in QUALITIES:
+        raise ExpressionError(f"unknown synthesis quality {quality!r}: use one of {', '.join(QUALITIES)}")
+    try:
+        warnings = check_inputs(photo, model, fit, size if frontal else 512, "photo")
+    except FrontalizeError as exc:
+        if frontal or abs(float(fit.pose.yaw)) <= MAX_YAW:  # only the yaw limit is frontal's own
+            raise ExpressionError(str(exc)) from None
+        warnings = []
+    if not frontal:
+        warnings = []  # the photo's own pose hides nothing new: the frontal warnings do not apply
+    e = np.asarray(expression, np.float64)
+    if e.ndim != 1 or e.shape[0] != model.n_expression:
+        raise ExpressionError(
+            f"{e.size} expression weights given for a model with {model.n_expression} expression shapes")
+    if not np.all(np.isfinite(e)):
+        raise ExpressionError("the expression weights must be finite numbers (got NaN or infinity)")
+    if e.min() < -1e-6 or e.max() > 1 + 1e-6:
+        raise ExpressionError(f"expression weights lie in [0, 1]; got {e.min():.3g} to {e.max():.3g}")
+    return np.clip(e, 0.0, 1.0), warnings
+
+
+def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
+    """The mesh (N,3) cm with ``expression``: the identity's vertices ``v_id`` plus the expression
+    deltas (the linear model: one matrix-vector product over the basis, no copy of it), else the
+    model's own evaluation (e.g. a multilinear model)."""
+    from faceedit.model.face_model import FaceModel
+
+    if v_id is None or not isinstance(model, FaceModel):
+        return model.vertices(identity, expression)
+    if not np.any(expression):
+        return v_id
+    basis = model.expression_basis
+    flat = basis.reshape(basis.shape[0], -1)
+    return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
+
+
+def _polygon_mask(shape: tuple[int, int], polygons: list[np.ndarray]) -> np.ndarray:
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    for p in polygons:
+        cv2.fillPoly(mask, [np.rint(np.asarray(p) * 4).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=2)
+    return mask.astype(bool)
+
+
+def open_mouth_area(landmarks: np.ndarray) -> float:
+    """Area (px^2) of the inner-lip polygon (iBUG 60-67): 0 for a closed mouth."""
+    p = np.asarray(landmarks, np.float64)[60:68]
+    x, y = p[:, 0], p[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+
+
+def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
+    """(F,) bool: the drawn skin triangles of the atlas (eyelid and lip margins) that the fit puts
+    inside the photo's eye openings (iBUG 36-41, 42-47) or its open mouth (60-67), where the photo
+    shows the eyeball or the teeth, not skin."""
+    from faceedit.render.texture import camera_points
+
+    atlas = parts.atlas
+    xy, _ = camera_points(vertices, fit.pose)
+    lm = np.asarray(fit.target_landmarks, np.float64)
+    polygons = [lm[36:42], lm[42:48]]
+    if open_mouth_area(lm) > 1.0:
+        polygons.append(lm[60:68])
+    c = xy[atlas.triangles].mean(1)
+    lo = np.floor(np.concatenate(polygons).min(0)) - 2
+    hi = np.ceil(np.concatenate(polygons).max(0)) + 2
+    shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
+    mask = _polygon_mask(shape, [p - lo for p in polygons])
+    q = np.rint(c - lo).astype(np.int64)
+    ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    out[ok] = mask[q[ok, 1], q[ok, 0]]
+    sk = atlas.part_slice("skin")
+    keep = np.zeros_like(out)
+    keep[sk] = parts.draw[sk]
+    return out & keep
+
+
+_SHELLS: dict = {}
+
+
+def sclera_layout(model, atlas):
+    """The eye part of ``atlas`` unwrapped from the sclera shells only (the outer surface of each
+    eyeball, the one a photo shows) -> TextureLayout of the eye part's shape, or None when the model
+    names no sclera.  Cached per (model, atlas)."""
+    from faceedit.render.texture import TextureLayout
+
+    key = (id(model), id(atlas))
+    hit = _SHELLS.get(key)
+    if hit is not None and hit[0] is atlas:
+        return hit[1]
+    m = model.vertex_masks
+    if "sclera_left" not in m or "sclera_right" not in m:
+        return None
+    part = atlas.part("eyes")
+    rows = part.rows
+    tris, tuv = model.triangles, model.triangle_uvs
+    left = rows[m["sclera_left"][tris[rows]].all(1)]
+    right = rows[m["sclera_right"][tris[rows]].all(1)]
+    uv = np.asarray(model.uv_coords, np.float64)
+    uv2 = np.concatenate([uv, uv + np.array([1.0, 0.0])])  # the right eyeball one tile right, as in the atlas
+    lay = TextureLayout.build(tris[np.concatenate([left, right])], uv2,
+                              np.concatenate([tuv[left], tuv[right] + uv.shape[0]]), first_tile=0, tile_count=2,
+                              tile_size=part.layout.shape[0])
+    _SHELLS.clear()
+    _SHELLS[key] = (atlas, lay)
+    return lay
+
+
+def unseen_skin(atlas, vertices: np.ndarray, fit, min_cos: float = UNSEEN_COS) -> np.ndarray:
+    """(F,) bool skin triangles of the atlas that the photo saw edge-on or from behind (cos(normal, view)
+    below ``min_cos`` in the fit): never re-rendered in the photo's pose (their texture is the mirror
+    side's; the photo's pixels there are kept or warped instead)."""
+    from faceedit.render.texture import facing_cosine
+
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    cos = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view)
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    sk = atlas.part_slice("skin")
+    out[sk] = cos[sk] < min_cos
+    return out
+
+
+def iris_triangles(model, atlas) -> np.ndarray:
+    """(F,) bool atlas triangles of the inner (iris) spheres: never drawn (the sclera shell is in front)."""
+    m = model.vertex_masks
+    out = np.zeros(atlas.triangles.shape[0], bool)
+    for name in ("iris_left", "iris_right"):
+        if name in m:
+            out |= m[name][atlas.triangles].all(1)
+    return out
+
+
+def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray):
+    """The photo projected on the atlas (``texture_with_confidence``) with the ``band`` triangles
+    (:func:`band_triangles`) neither occluding (the eyeball and teeth behind them are the photo's)
+    nor seen (their texels show eyeball or teeth colours, which a closing lid or lip must not carry:
+    they are filled from the skin around) -> ProjectedTexture (before the fill)."""
+    from faceedit.render.texture import texture_with_confidence
+
+    atlas = parts.atlas
+    sk, ey = atlas.part_slice("skin"), atlas.part_slice("eyes")
+    rows = np.concatenate([np.arange(sk.start, sk.stop), np.arange(ey.start, ey.stop)])
+    occluders = atlas.triangles[rows[~band[rows]]]
+    tex = texture_with_confidence(photo, vertices, fit.pose, atlas, occluders=occluders)
+    # the eyeballs: ICT's iris mesh is a second full sphere just inside the sclera shell, unwrapped
+    # onto the same texels; the texels are taken again from the shell alone (what the photo shows)
+    shell = sclera_layout(model, atlas)
+    if shell is not None:
+        eyes = texture_with_confidence(photo, vertices, fit.pose, shell, occluders=occluders)
+        ox, oy = atlas.part("eyes").offset
+        eh, ew = shell.shape
+        for a, b in ((tex.image, eyes.image), (tex.visible, eyes.visible), (tex.confidence, eyes.confidence)):
+            a[oy:oy + eh, ox:ox + ew][eyes.covered] = b[eyes.covered]
+    inside = atlas.texel_index[band[atlas.texel_triangle]]
+    tex.visible.reshape(-1)[inside] = False
+    tex.confidence.reshape(-1)[inside] = 0.0
+    tex.image.reshape(-1, 3)[inside] = 0
+    return tex
+
+
+def _luminance(rgb: np.ndarray) -> np.ndarray:
+    return rgb[..., 0] * 0.299 + rgb[..., 1] * 0.587 + rgb[..., 2] * 0.114
+
+
+def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) -> bool:
+    """Colour the mouth interior of ``filled`` (FilledTexture of an atlas, in place): teeth, gums and
+    tongue, mouth socket, each the photo's colour where the photo saw it through an open mouth (and
+    the median of those for the rest of the part), else a plausible colour at the brightness of the
+    photo's skin; shaded darker with depth behind the front teeth.  -> whether the photo's own teeth
+    were used."""
+    from faceedit.render.texture import texel_columns
+
+    atlas = filled.layout
+    tri = atlas.texel_triangle
+    sl = atlas.part_slice("mouth")
+    texels = np.flatnonzero((tri >= sl.start) & (tri < sl.stop))
+    if texels.size == 0:
+        return False
+    flat = atlas.texel_index[texels]
+    first = atlas.texel_corners[texels]  # (n,3) vertex ids
+    masks = model.vertex_masks
+    teeth = masks["teeth"][first].sum(1) >= 2 if "teeth" in masks else np.zeros(texels.size, bool)
+    gums = ~teeth & (masks["gums_tongue"][first].sum(1) >= 2 if "gums_tongue" in masks else False)
+    socket = ~teeth & ~gums
+    # brightness of the photo's skin (seen skin texels)
+    sk = atlas.part_slice("skin")
+    skin_flat = atlas.texel_index[(tri >= sk.start) & (tri < sk.stop)]
+    img = filled.image.reshape(-1, 3)
+    seen_skin = skin_flat[tex.visible.reshape(-1)[skin_flat]]
+    skin_rgb = None
+    if seen_skin.size:  # the lit skin: texels between the 60th and 90th luminance percentile (not hair or shadow)
+        px = img[seen_skin].astype(np.float32)
+        lum = _luminance(px)
+        lo, hi = np.percentile(lum, [60, 90])
+        skin_rgb = np.median(px[(lum >= lo) & (lum <= hi)], axis=0)
+    skin_lum = float(_luminance(skin_rgb)) if skin_rgb is not None else SKIN_REFERENCE
+    light = float(np.clip(skin_lum / SKIN_REFERENCE, 0.35, 1.3))
+    # a grey (or weakly coloured) photo gets a palette as grey as its skin
+    saturation = float(np.clip(np.ptp(skin_rgb) / SKIN_CHROMA, 0.0, 1.0)) if skin_rgb is not None else 1.0
+    seen = tex.visible.reshape(-1)[flat]
+    mouth_open = open_mouth_area(fit.target_landmarks) > 1.0
+    if teeth_from_photo is None:
+        teeth_from_photo = bool(mouth_open and teeth.any() and seen[teeth].mean() > 0.02 and seen[teeth].sum() >= 20)
+    # depth behind the front teeth (the person's neutral mouth, cm) -> shade
+    v0 = model.vertices(fit.identity, None)
+    (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
+    z = v0[:, 2]
+    tz = z[c0[texels]] * b0[texels] + z[c1[texels]] * b1[texels] + z[c2[texels]] * b2[texels]
+    front = float(np.max(z[masks["teeth"]])) if "teeth" in masks and masks["teeth"].any() else float(tz.max())
+    shade = np.clip(1.0 - DEPTH_DARKEN * np.maximum(front - tz, 0.0), MIN_SHADE, 1.0)[:, None]
+    colours = np.zeros((texels.size, 3), np.float32)
+    for part, base in ((teeth, TEETH_RGB), (gums, GUMS_TONGUE_RGB), (socket, SOCKET_RGB)):
+        if not part.any():
+            continue
+        rgb = np.asarray(base, np.float32) * light
+        rgb = _luminance(rgb) + (rgb - _luminance(rgb)) * saturation
+        own = part & seen
+        if teeth_from_photo and own.sum() >= 20:
+            px = img[flat[own]].astype(np.float32)
+            lum = _luminance(px)
+            bright = px[lum >= np.median(lum)]  # the lit half (gaps between teeth are dark)
+            rgb = np.median(bright, axis=0) / max(float(shade[own].mean()), MIN_SHADE)
+        colours[part] = rgb
+    out = np.clip(colours * shade, 0, 255)
+    keep = seen & teeth_from_photo  # the photo's own pixels of its visible teeth and tongue
+    img[flat[~keep]] = (out[~keep] + 0.5).astype(np.uint8)
+    return bool(teeth_from_photo)
+
+
+def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None,
+                  own_pose: bool = False):
+    """The filled atlas texture the synthesis draws: :func:`photo_texture` -> ``symmetric_fill`` ->
+    :func:`colour_mouth` (-> :func:`own_pose_colours` with ``own_pose``: for a render in the photo's
+    pose) -> (FilledTexture, teeth_from_photo)."""
+    from faceedit.render.fill import symmetric_fill
+
+    if band is None:
+        band = band_triangles(parts, vertices, fit)
+    tex = photo_texture(photo, model, fit, vertices, parts, band)
+    filled = symmetric_fill(tex, parts.atlas.mirror)
+    used = colour_mouth(filled, tex, model, fit)
+    if own_pose:
+        own_pose_colours(filled, tex, photo, vertices, fit, parts, band)
+    return filled, used
+
+
+def own_pose_colours(filled, tex, photo: np.ndarray, vertices: np.ndarray, fit, parts, band: np.ndarray) -> None:
+    """For a render in the photo's own pose: skin texels that face the camera inside the photo take the
+    photo's colour where they project, also those seen at a grazing angle or hidden (behind the nose,
+    at a silhouette: the occlusion test is conservative there), which the symmetric fill gave the
+    mirror side's colour: a render in the same pose shows them exactly there (the mirror colours made
+    dark seams along silhouettes).  Only skin facing away keeps the fill.  In place on ``filled``."""
+    from faceedit.render.texture import _sample, camera_points, facing_cosine, texel_columns
+
+    atlas = parts.atlas
+    sk = atlas.part_slice("skin")
+    tri = atlas.texel_triangle
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    facing = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view, normalize=False) > 0
+    sel = np.flatnonzero((tri >= sk.start) & (tri < sk.stop) & facing[tri] & ~band[tri])
+    flat = atlas.texel_index[sel]
+    xy, _ = camera_points(vertices, fit.pose)
+    (c0, c1, c2), (b0, b1, b2) = texel_columns(atlas)
+    pts = (xy[c0[sel]] * b0[sel, None] + xy[c1[sel]] * b1[sel, None] + xy[c2[sel]] * b2[sel, None])
+    h, w = photo.shape[:2]
+    inside = (pts[:, 0] >= 0) & (pts[:, 1] >= 0) & (pts[:, 0] <= w - 1) & (pts[:, 1] <= h - 1)
+    filled.image.reshape(-1, 3)[flat[inside]] = _sample(photo, pts[inside])
+
+
+def _opening_px(landmarks: np.ndarray, groups) -> float:
+    lm = np.asarray(landmarks, np.float64)
+    return float(np.mean([np.ptp(lm[g, 1]) for g in groups]))
+
+
+def photo_parts(model, scale: float):
+    """The atlas parts for a face drawn at ``scale`` px/cm: the face tile ~1 texel per photo px
+    (``skin_tile_for``), eyeballs and mouth about 4 texels per px of the eyeball (the eye tile holds the
+    whole eyeball, of which the photo shows a small cap)."""
+    from faceedit.render.frontalize import frontal_parts, skin_tile_for
+
+    inner = int(np.clip(64 * round(10.0 * scale / 64), 128, 512))
+    return frontal_parts(model, skin_tile_for(16.0 * scale), eye_tile=inner, mouth_tile=inner)
+
+
+def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> SynthesisCache:
+    """Everything of the synthesis in the photo's pose that depends on the photo and the fit only."""
+    from faceedit.render.renderer import render_textured
+    from faceedit.render.texture import camera_points
+
+    t0 = time.perf_counter()
+    parts = photo_parts(model, float(fit.pose.scale))
+    atlas = parts.atlas
+    v_id = model.vertices(fit.identity, None)
+    v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
+    band = band_triangles(parts, v_fit, fit)
+    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True)
+    xy, z = camera_points(v_fit, fit.pose)
+    lm = np.asarray(fit.target_landmarks, np.float64)
+    face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
+    h, w = photo.shape[:2]
+    # how far a band triangle must move before it is drawn (skin over the eye / mouth)
+    band_move = np.zeros(atlas.triangles.shape[0])
+    eye_open = max(1.0, _opening_px(lm, (slice(37, 42), slice(43, 48))))
+    mouth_open = max(1.0, _opening_px(lm, (slice(61, 68),)))
+    c = xy[atlas.triangles].mean(1)
+    mouth_side = np.linalg.norm(c - lm[60:68].mean(0), axis=1) < np.linalg.norm(c - lm[36:48].mean(0), axis=1)
+    band_move[band] = np.where(mouth_side[band], BAND_MOVE * mouth_open, BAND_MOVE * eye_open)
+    cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
+                           texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
+                           old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
+                           band=band, band_move=band_move, hidden=iris_triangles(model, atlas) | unseen_skin(atlas, v_fit, fit))
+    cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
+    lids = lid_rows(model, atlas)
+    lid_img = lid_texture(filled, atlas, lids, band, around=lid_rows(model, atlas, min_cm=0.02))
+    cache.lid = (lids, lid_img) if lid_img is not None else None
+    cull = _cull(cache, v_fit, fit, xy)
+    r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, (h, w), cull=cull)
+    cache.old_triangle = r.triangle
+    cache.build_ms = (time.perf_counter() - t0) * 1000.0
+    return cache
+
+
+def warp_anchors(model, parts, vertices: np.ndarray, fit, xy: np.ndarray, face_px: float) -> np.ndarray:
+    """(K,) vertex ids anchoring the image-plane mesh: the face outline and face vertices that face the
+    camera, about one per ``face_px / ANCHOR_CELLS`` px cell (so pixels inside the face that the new
+    render leaves open, e.g. edge-on skin, follow the mesh's own local motion, not the outline's)."""
+    from faceedit.render.texture import vertex_normals
+
+    view = np.asarray(fit.pose.rotation, np.float64)[2]
+    n = vertex_normals(np.asarray(vertices, np.float64), model.triangles)
+    facing = (n @ view) > 0.3
+    vid = np.flatnonzero(model.vertex_masks["face"] & facing)
+    cell = max(4.0, face_px / ANCHOR_CELLS)
+    keys = np.floor(xy[vid] / cell).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
+    return np.unique(np.concatenate([parts.outline, vid[first]]))
+
+
+def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
+    """(F,) bool atlas triangles not drawn in the photo's pose: the head/neck (not re-rendered),
+    triangles facing away, eyeball and mouth interior outside the eye and lip openings, and the lid
+    and lip margins over the photo's open eyes and mouth until they have moved (``band_move``)."""
+    from faceedit.render.frontalize import hidden_interior
+    from faceedit.render.texture import facing_cosine
+
+    parts = cache.parts
+    tris = parts.atlas.triangles
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    toward = facing_cosine(np.asarray(vertices, np.float32), tris, view, normalize=False)
+    cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+    if cache.hidden is not None:
+        cull |= cache.hidden
+    if cache.band.any():
+        rows = np.flatnonzero(cache.band)
+        moved = np.linalg.norm(xy[tris[rows]] - cache.xy_fit[tris[rows]], axis=2).max(1)
+        cull[rows[moved < cache.band_move[rows]]] = True
+    return cull
+
+
+def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[int, int, int, int]:
+    """The pixels (x0, y0, x1, y1) a synthesis may change: around the moved vertices (old and new
+    places), grown by the margin and by twice the largest move of the face outline (room for the
+    surroundings to follow smoothly)."""
+    pts = np.concatenate([xy[moved], cache.xy_fit[moved]])
+    ol = cache.parts.outline
+    reach = float(np.max(np.linalg.norm(xy[ol] - cache.xy_fit[ol], axis=1)))
+    pad = MARGIN * cache.face_px + 2.0 * reach + 4.0
+    h, w = cache.photo.shape[:2]
+    lo, hi = pts.min(0) - pad, pts.max(0) + pad
+    return (int(max(0, np.floor(lo[0]))), int(max(0, np.floor(lo[1]))),
+            int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
+
+
+def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, xy: np.ndarray, z: np.ndarray,
+                      texture, box: tuple[int, int, int, int]):
+    """The face with the new mesh ``vertices`` (projected ``xy``, ``z``) re-rendered in the photo's
+    pose over ``box`` -> Render in box coordinates."""
+    from faceedit.render.renderer import render_textured
+
+    x0, y0, x1, y1 = box
+    atlas = cache.parts.atlas
+    cull = _cull(cache, vertices, fit, xy)
+    r = render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
+                        (y1 - y0, x1 - x0), cull=cull)
+    if cache.lid is not None:
+        _cover_lids(cache, r, xy)
+    return r
+
+
+def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
+    """(L,) atlas rows of the skin triangles a blink moves (the eyelids: a corner moves > ``min_cm``
+    in ``eyeBlink_L``/``eyeBlink_R``)."""
+    names = list(model.expression_names)
+    move = np.zeros(model.n_vertices)
+    for n in ("eyeBlink_L", "eyeBlink_R"):
+        if n in names:
+            move = np.maximum(move, np.linalg.norm(model.expression_basis[names.index(n)], axis=1))
+    sk = atlas.part_slice("skin")
+    rows = np.arange(sk.start, sk.stop)
+    return rows[(move[atlas.triangles[rows]] > min_cm).any(1)]
+
+
+def lid_texture(texture, atlas, rows: np.ndarray, band: np.ndarray, around: np.ndarray | None = None) -> np.ndarray | None:
+    """The eyelid skin as it looks stretched over a closed eye: the lid texels of ``texture`` replaced by
+    a smooth average of the brighter, photo-seen texels of the lids and the skin ``around`` them (rows;
+    skin, not the lashes and liner that the open eye's folded lid shows) -> atlas image (H,W,3) uint8,
+    or None without lids."""
+    import cv2
+
+    if rows.size == 0:
+        return None
+    is_lid = np.zeros(atlas.triangles.shape[0], bool)
+    is_lid[rows] = True
+    src = is_lid.copy()
+    if around is not None:
+        src[around] = True
+    t = atlas.texel_index[src[atlas.texel_triangle] & ~band[atlas.texel_triangle]]
+    if t.size == 0:
+        return None
+    img = texture.image.reshape(-1, 3).astype(np.float32)
+    seen = texture.source.reshape(-1)[t] == 0
+    lum = _luminance(img[t])
+    good = t[seen & (lum >= np.median(lum[seen]) if seen.any() else seen)]
+    if good.size == 0:
+        return None
+    h, w = atlas.shape
+    acc = np.zeros((h * w, 4), np.float32)
+    acc[good, :3] = img[good]
+    acc[good, 3] = 1.0
+    sigma = max(2.0, 0.03 * atlas.part("skin").layout.shape[0])
+    acc = cv2.GaussianBlur(acc.reshape(h, w, 4), (0, 0), sigma).reshape(-1, 4)
+    out = texture.image.copy().reshape(-1, 3)
+    t_all = atlas.texel_index[is_lid[atlas.texel_triangle]]
+    ok = t_all[acc[t_all, 3] > 1e-3]
+    out[ok] = np.clip(acc[ok, :3] / acc[ok, 3:4] + 0.5, 0, 255).astype(np.uint8)
+    return out.reshape(h, w, 3)
+
+
+def _cover_lids(cache, r, xy: np.ndarray) -> None:
+    """Eyelid triangles stretched over the eye (projected area ``LID_STRETCH`` times the photo's and more)
+    fade to :func:`lid_texture`'s smooth lid skin, so a closing lid shows skin, not the lashes and liner
+    of the folded lid stretched into dark bands (in place on the Render ``r``)."""
+    from faceedit.render.renderer import lookup
+
+    rows, lid_img = cache.lid
+    tris = cache.parts.atlas.triangles[rows]
+
+    def area(p):
+        a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
+        return 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+    stretch = area(xy) / np.maximum(area(cache.xy_fit), 1e-3)
+    wt = np.clip((stretch - LID_STRETCH[0]) / (LID_STRETCH[1] - LID_STRETCH[0]), 0.0, 1.0)
+    if not wt.any():
+        return
+    weight = np.zeros(cache.parts.atlas.triangles.shape[0], np.float32)
+    weight[rows] = wt
+    px = r.coverage & (weight[np.maximum(r.triangle, 0)] > 0)
+    if not px.any():
+        return
+    a = weight[r.triangle[px]][:, None]
+    skin = lookup(r.texel, px, lid_img)[px].astype(np.float32)
+    r.image[px] = np.clip(r.image[px] * (1.0 - a) + skin * a + 0.5, 0, 255).astype(np.uint8)
+
+
+def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray | None]:
+    """The photo in ``box`` warped so the face outline follows the new mesh (``xy`` (N,2) photo px), the
+    box's border fixed -> ((h,w,3) uint8, (h,w) bool the pixels that moved (around the anchors that
+    moved ``MOVE_PX`` or more), or None when nothing moved)."""
+    from faceedit.render.background import warp_background
+
+    x0, y0, x1, y1 = box
+    photo = cache.photo[y0:y1, x0:x1]
+    ol = cache.anchors
+    src, dst = cache.xy_fit[ol], xy[ol]
+    if float(np.max(np.linalg.norm(dst - src, axis=1))) < MOVE_PX:
+        return photo, None
+    off = np.array([x0, y0], np.float64)
+    src, dst = src - off, dst - off
+    hi = np.array([x1 - x0 - 2, y1 - y0 - 2])
+    inside = np.all((dst > 1) & (dst < hi), axis=1) & np.all((src > 1) & (src < hi), axis=1)
+    if not inside.any():
+        return photo, None
+    per_side = max(4, int(max(x1 - x0, y1 - y0) // 48))
+    h, w = photo.shape[:2]
+    back = warp_background(photo, src[inside], dst[inside], (h, w), per_side=per_side, border="fixed")
+    # what moved: around the anchors that moved, out to twice their move plus the anchor spacing (beyond,
+    # the piecewise-affine warp moves pixels by a small fraction of that and the photo is kept)
+    move = np.linalg.norm(dst - src, axis=1)
+    moving = inside & (move >= MOVE_PX)
+    if not moving.any():
+        return back, np.zeros((h, w), bool)
+    import cv2
+
+    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / ANCHOR_CELLS
+    free = np.ones((h, w), np.uint8)
+    for p in (src[moving], dst[moving]):
+        q = np.clip(np.rint(p).astype(np.int64), 0, [w - 1, h - 1])
+        free[q[:, 1], q[:, 0]] = 0
+    return back, cv2.distanceTransform(free, cv2.DIST_L2, 3) <= reach
+
+
+def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
+    """The new face over its warped surroundings in ``box`` -> (synth (h,w,3) uint8, coverage (h,w)
+    bool, triangle (h,w) atlas rows or -1, (h,w) bool surroundings that moved or None, None); at ``scale`` != 1 (the preview) all of them in the box resized by ``scale``
+    and, last, the cache seen at that scale (a :class:`_BoxView`)."""
+    import cv2
+
+    from faceedit.render.frontalize import composite
+
+    x0, y0, x1, y1 = box
+    bw, bh = x1 - x0, y1 - y0
+    if scale != 1.0:
+        sw, sh = max(8, int(round(bw * scale))), max(8, int(round(bh * scale)))
+        sx, sy = sw / bw, sh / bh
+        off = np.array([x0, y0], np.float64)
+        photo_s = cv2.resize(cache.photo[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
+        small = _BoxView(cache, photo_s, (cache.xy_fit - off) * [sx, sy], scale,
+                         cv2.resize(cache.old_triangle[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_NEAREST))
+        xy_s = (xy - off) * [sx, sy]
+        r = render_expression(small, model, fit, vertices, xy_s, z * sx, texture, (0, 0, sw, sh))
+        back, moved = warp_surroundings(small, xy_s, (0, 0, sw, sh))
+        synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX * scale)
+        if step:
+            step("render")
+        return synth, r.coverage, r.triangle, moved, small
+    r = render_expression(cache, model, fit, vertices, xy, z, texture, box)
+    if step:
+        step("render")
+    back, moved = warp_surroundings(cache, xy, box)
+    if step:
+        step("warp")
+    synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX)
+    if step:
+        step("composite")
+    return synth, r.coverage, r.triangle, moved, None
+
+
+class _BoxView:
+    """The cache seen at another scale (preview): the photo of the box resized, the fit's points
+    in its pixels; culling and the outline as the cache's."""
+
+    def __init__(self, cache, photo, xy_fit, scale, old_triangle):
+        self.parts, self.band, self.photo, self.xy_fit = cache.parts, cache.band, photo, xy_fit
+        self.hidden = cache.hidden
+        self.band_move = None if cache.band_move is None else cache.band_move * scale
+        self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
+        self.anchors, self.lid = cache.anchors, cache.lid
+
+
+def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.ndarray, moved_t: np.ndarray, box,
+                   moved: np.ndarray | None) -> np.ndarray:
+    """(h,w) bool pixels of ``box`` that may differ from the photo: those whose triangle moved (in the
+    new render, ``triangle`` (h,w) atlas rows, or the photo's), plus where the warped surroundings
+    ``moved`` (h,w) bool, grown by ``MARGIN`` of the face size (the Poisson blend's border lies in
+    unmoved pixels)."""
+    import cv2
+
+    x0, y0, x1, y1 = box
+    core = (triangle >= 0) & moved_t[np.maximum(triangle, 0)]
+    old = cache.old_triangle[y0:y1, x0:x1]
+    core |= (old >= 0) & moved_t[np.maximum(old, 0)]
+    if moved is not None:
+        core |= moved & ~coverage
+    if not core.any():
+        return core
+    r = max(2, int(round(MARGIN * cache.face_px)))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    region = cv2.dilate(core.astype(np.uint8), kernel).astype(bool)
+    region[0, :] = region[-1, :] = region[:, 0] = region[:, -1] = False  # the box border keeps the photo
+    return region
+
+
+def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, face_px: float, quality: str) -> np.ndarray:
+    """``photo`` (h,w,3) with ``region`` replaced by ``synth`` (h,w,3) uint8: Poisson-blended at the
+    region's border (full quality), or feathered over the margin (preview) -> (h,w,3) uint8."""
+    import cv2
+
+    from faceedit.render.poisson import poisson_blend
+
+    if not region.any():
+        return photo
+    if quality == "full":
+        factor = max(1, int(round(face_px / POISSON_CELLS)))
+        out = poisson_blend(photo, synth, region, factor=factor)
+        blended = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    else:
+        r = max(2.0, MARGIN * face_px)
+        a = np.minimum(cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 3) * np.float32(1.0 / r), np.float32(1.0))
+        blended = cv2.blendLinear(synth, np.ascontiguousarray(photo), a, np.float32(1.0) - a)
+    return np.where(region[:, :, None], blended, photo)
+
+
+def _hooked_texture(cache, base, texture_hook, model, fit, expression, atlas):
+    if texture_hook is None:
+        return base
+    key = (id(texture_hook), id(base), expression.tobytes())
+    if cache.hooked is not None and cache.hooked[0] == key:
+        return cache.hooked[1]
+    ctx = {"model": model, "fit": fit, "expression": expression.copy(),
+           "source_expression": np.asarray(fit.expression, np.float64).copy(), "atlas": atlas}
+    out = texture_hook(base, ctx)
+    img = getattr(out, "image", None)
+    if img is None or np.asarray(img).shape != base.image.shape or np.asarray(img).dtype != np.uint8:
+        raise ExpressionError("the texture hook returned no texture of the atlas's size (a broken plug-in?)")
+    cache.hooked = (key, out)
+    return out
+
+
+def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal: bool = False, size: int = 512,
+               cache: SynthesisCache | None = None, quality: str = "full",
+               texture_hook: Callable | None = None, cancel: Callable[[], bool] | None = None) -> SynthesisResult:
+    """The photo with the fitted face's expression replaced by ``expression`` (K,) in [0, 1].
+
+    ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.  In the photo's
+    pose (default) -> (H,W,3), unchanged outside ``changed``; ``frontal``: the frontalized face with the
+    expression on the warped photo -> (size,size,3).  ``cache``: the result's cache of an earlier call
+    (rebuilt when the photo or fit differ).  ``quality`` "full" (Poisson blend) or "preview" (feathered
+    edge, for a slider drag).  ``texture_hook(texture, context) -> texture``: changes the filled atlas
+    texture (e.g. wrinkles); context {"model", "fit", "expression", "source_expression", "atlas"}.
+    ``cancel()`` polled between steps (raises Cancelled).  ExpressionError for a fit of another model or
+    of another image size, weights of the wrong length or outside [0, 1], an unknown quality.
+    """
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    def step(name):
+        nonlocal t0
+        t = time.perf_counter()
+        timings[name] = timings.get(name, 0.0) + (t - t0) * 1000.0
+        t0 = t
+        if cancel is not None and cancel():
+            raise Cancelled("expression synthesis cancelled")
+
+    photo = np.asarray(photo)
+    e, warnings = check_synthesis_inputs(photo, model, fit, expression, size, frontal, quality)
+    key = _fingerprint(photo, fit)
+    if cache is None or not cache.matches(model, key):
+        cache = build_cache(photo, model, fit, key)
+    step("cache")
+    if frontal:
+        return _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel, timings, warnings)
+    texture = _hooked_texture(cache, cache.texture, texture_hook, model, fit, e, cache.parts.atlas)
+    step("texture")
+    from faceedit.render.frontalize import composite
+    from faceedit.render.texture import camera_points
+
+    v = _vertices(model, cache.v_id, fit.identity, e)
+    xy, z = camera_points(v, fit.pose)
+    moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
+    h, w = photo.shape[:2]
+    image = photo.copy()
+    changed = np.zeros((h, w), bool)
+    coverage = np.zeros((h, w), bool)
+    if not moved_v.any():  # the photo's own expression: nothing to re-render
+        step("paste")
+        return SynthesisResult(image=image, changed=changed, coverage=coverage, cache=cache, timings=timings,
+                               warnings=warnings)
+    moved_t = moved_v[cache.parts.atlas.triangles].any(1)
+    box = work_box(cache, xy, moved_v)
+    x0, y0, x1, y1 = box
+    scale = PREVIEW_SCALE if quality == "preview" else 1.0
+    step("prepare")
+    synth, cover, tri, moved_bg, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
+    if small is None:
+        region = changed_region(cache, tri, cover, moved_t, box, moved_bg)
+        step("region")
+        crop = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
+    else:  # the preview: region and blend at its scale, then up to the photo's pixels
+        import cv2
+
+        sh, sw = synth.shape[:2]
+        region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), moved_bg)
+        step("region")
+        blended = blend_into_photo(small.photo, synth, region, small.face_px, quality)
+        size = (x1 - x0, y1 - y0)
+        region = cv2.resize(region.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        cover = cv2.resize(cover.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        crop = np.where(region[:, :, None], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), photo[y0:y1, x0:x1])
+    step("blend")
+    image[y0:y1, x0:x1] = crop
+    changed[y0:y1, x0:x1] = region
+    coverage[y0:y1, x0:x1] = cover
+    step("paste")
+    return SynthesisResult(image=image, changed=changed, coverage=coverage, cache=cache, timings=timings, warnings=warnings)
+
+
+def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel, timings, warnings) -> SynthesisResult:
+    """Frontalize with the expression ``e`` on the warped photo (the paper's Figure 8 / Table 2 pipeline)."""
+    from faceedit.render.frontalize import canonical_face_px, frontal_parts, frontalize, skin_tile_for
+
+    t0 = time.perf_counter()
+    parts = frontal_parts(model, skin_tile_for(canonical_face_px(size)))
+    hit = cache.frontal.get(parts.atlas.shape)
+    if hit is None or hit[0] is not parts.atlas:
+        hit = (parts.atlas, build_texture(photo, model, fit, cache.v_fit, parts)[0])
+        cache.frontal[parts.atlas.shape] = hit
+    texture = _hooked_texture(cache, hit[1], texture_hook, model, fit, e, parts.atlas)
+    timings["texture"] = (time.perf_counter() - t0) * 1000.0
+    fr = frontalize(photo, model, fit, size=size, background="photo", expression=e, texture=texture,
+                    should_cancel=cancel)
+    for k, v in fr.timings.items():
+        timings["frontal_" + k] = v
+    changed = np.ones(fr.image.shape[:2], bool)
+    return SynthesisResult(image=fr.image, changed=changed, coverage=fr.coverage, cache=cache, timings=timings,
+                           warnings=warnings + fr.warnings)
+
+
+__all__ = ["QUALITIES", "SynthesisCache", "SynthesisResult", "build_cache", "build_texture", "changed_region",
+           "colour_mouth", "photo_texture", "render_expression", "synthesize", "warp_surroundings"]
