@@ -226,6 +226,13 @@ def test_cache_preview_frontal_and_hook(model, takeo):
     np.testing.assert_array_equal(seen["expression"], e)
     inside = h.changed & first.coverage
     assert h.image[inside][:, 0].mean() > first.image[inside][:, 0].mean() + 25
+    # a hook that changes the texture shows also where the geometry does not move (wrinkles on a
+    # still eye corner): with the photo's own expression, the hooked face is drawn, the rest kept
+    still = synthesize(rgb, model, fit, np.asarray(fit.expression), cache=first.cache, texture_hook=hook)
+    assert still.changed.mean() > 0.5 * first.coverage.mean()
+    diff = np.any(still.image != rgb, axis=2)
+    assert not (diff & ~still.changed).any()
+    assert still.image[still.changed][:, 0].mean() > rgb[still.changed][:, 0].mean() + 25
     with pytest.raises(Cancelled):
         synthesize(rgb, model, fit, e, cache=first.cache, cancel=lambda: True)
 

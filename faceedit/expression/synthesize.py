@@ -730,6 +730,18 @@ def _hooked_texture(cache, base, texture_hook, model, fit, expression, atlas):
     return out
 
 
+def retextured_triangles(atlas, base: np.ndarray, hooked: np.ndarray) -> np.ndarray:
+    """Atlas triangles (F,) bool with at least one texel that differs between the atlas images
+    ``base`` and ``hooked`` (H,W,3) uint8 — where a texture hook (wrinkles) changed the face, so
+    those pixels are re-rendered even where the geometry did not move."""
+    out = np.zeros(len(atlas.triangles), bool)
+    if hooked is base:
+        return out
+    diff = np.any(np.asarray(hooked) != np.asarray(base), axis=2).ravel()[atlas.texel_index]
+    out[atlas.texel_triangle[diff]] = True
+    return out
+
+
 def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal: bool = False, size: int = 512,
                cache: SynthesisCache | None = None, quality: str = "full",
                texture_hook: Callable | None = None, cancel: Callable[[], bool] | None = None) -> SynthesisResult:
@@ -775,12 +787,16 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     image = photo.copy()
     changed = np.zeros((h, w), bool)
     coverage = np.zeros((h, w), bool)
-    if not moved_v.any():  # the photo's own expression: nothing to re-render
+    tris = cache.parts.atlas.triangles
+    retextured = retextured_triangles(cache.parts.atlas, cache.texture.image, texture.image)
+    if not moved_v.any() and not retextured.any():  # the photo's own expression, no hook change: nothing to do
         step("paste")
         return SynthesisResult(image=image, changed=changed, coverage=coverage, cache=cache, timings=timings,
                                warnings=warnings)
-    moved_t = moved_v[cache.parts.atlas.triangles].any(1)
-    box = work_box(cache, xy, moved_v)
+    moved_t = moved_v[tris].any(1) | retextured
+    touched = moved_v.copy()
+    touched[tris[retextured].ravel()] = True
+    box = work_box(cache, xy, touched)
     x0, y0, x1, y1 = box
     scale = PREVIEW_SCALE if quality == "preview" else 1.0
     step("prepare")
