@@ -87,6 +87,11 @@ def run_install(args: argparse.Namespace) -> int:
         f"installed {m.name} ({m.n_vertices} vertices, {m.n_identity} identity modes, {m.n_expression} expressions) "
         f"from {result.source} to {result.path} ({size:.1f} MB, {result.seconds:.1f} s)"
     )
+    from faceedit.landmarks.detect import prepare_predictor_cache
+
+    note = prepare_predictor_cache()
+    if note:
+        print(note)
     return 0
 
 

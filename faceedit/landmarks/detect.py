@@ -231,8 +231,42 @@ def _load_models():
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
+    return dlib.get_frontal_face_detector(), load_predictor(location)
+
+
+def load_predictor(location: str):
+    """The 68-point predictor in ``location``: its numpy form from the cache when current
+    (``tree_predictor``, ~5 ms instead of dlib's ~0.75 s load; the same points), else dlib's
+    (and the cache is built in a background process for the next start)."""
+    import dlib
+
+    from faceedit.landmarks import tree_predictor
+
+    fast = tree_predictor.load(location)
+    if fast is not None:
+        return fast
     predictor = _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
-    return dlib.get_frontal_face_detector(), predictor
+    tree_predictor.convert_in_background(location)
+    return predictor
+
+
+def prepare_predictor_cache() -> str | None:
+    """Convert the 68-point landmark model for fast loading (``tree_predictor.convert``) unless the
+    cache is current (``faceedit model install`` runs it) -> what was done, for the user, or None
+    (nothing to do, or dlib's models are not installed: the detection reports that)."""
+    import time
+
+    from faceedit.landmarks import tree_predictor
+
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    if location is None or tree_predictor.load(location) is not None:
+        return None
+    t = time.perf_counter()
+    try:
+        path = tree_predictor.convert(location)
+    except (OSError, tree_predictor.PredictorFileError) as exc:
+        return f"faceedit: note: the landmark model was not converted for fast loading ({exc})"
+    return f"converted the 68-point landmark model for fast loading to {path} ({time.perf_counter() - t:.1f} s)"
 
 
 def _load_dlib_model(loader, location: str, what: str):
@@ -525,8 +559,6 @@ def _detection_copy(rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
 def _predict(predictor, rgb: np.ndarray, box: Box) -> np.ndarray:
     """Shape predictor on a crop around ``box`` (resampled so the box is at least
     PREDICT_MIN_BOX px wide) -> ``(68, 2) float64`` px in ``rgb``'s coordinates."""
-    import dlib
-
     h, w = rgb.shape[:2]
     x0, y0, x1, y1 = box
     bw, bh = x1 - x0, y1 - y0
@@ -547,18 +579,28 @@ def _predict(predictor, rgb: np.ndarray, box: Box) -> np.ndarray:
     else:
         sx = sy = 1.0
     crop = np.ascontiguousarray(crop)
-    rect = dlib.rectangle(
-        round((x0 - cx0) * sx), round((y0 - cy0) * sy),
-        round((x1 - cx0) * sx) - 1, round((y1 - cy0) * sy) - 1,
-    )
-    shape = predictor(crop, rect)
-    p = np.array([(shape.part(i).x, shape.part(i).y) for i in range(shape.num_parts)], np.float64)
+    rect = (round((x0 - cx0) * sx), round((y0 - cy0) * sy),
+            round((x1 - cx0) * sx) - 1, round((y1 - cy0) * sy) - 1)
+    p = _run_predictor(predictor, crop, rect)
     if sx != 1.0 or sy != 1.0:
         p[:, 0] = (p[:, 0] + 0.5) / sx - 0.5
         p[:, 1] = (p[:, 1] + 0.5) / sy - 0.5
     p[:, 0] += cx0
     p[:, 1] += cy0
     return p
+
+
+def _run_predictor(predictor, img: np.ndarray, rect: tuple[int, int, int, int]) -> np.ndarray:
+    """``predictor`` (a ``tree_predictor.TreePredictor`` or dlib's) in the inclusive pixel box
+    ``rect`` (left, top, right, bottom) -> (68, 2) float64 px."""
+    from faceedit.landmarks.tree_predictor import TreePredictor
+
+    if isinstance(predictor, TreePredictor):
+        return predictor(img, rect).astype(np.float64)
+    import dlib
+
+    shape = predictor(img, dlib.rectangle(*rect))
+    return np.array([(shape.part(i).x, shape.part(i).y) for i in range(shape.num_parts)], np.float64)
 
 
 def _check_rgb(rgb) -> np.ndarray:
