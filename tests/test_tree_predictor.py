@@ -159,3 +159,26 @@ def test_a_second_background_conversion_is_not_started(dat, tmp_path, monkeypatc
     lock.touch()  # one is running
     assert not tree_predictor.convert_in_background(dat)
     assert lock.exists() and not small.exists()
+
+
+def test_the_saved_frontal_detector_finds_the_same_faces(tmp_path, monkeypatch):
+    """dlib's HOG detector saved to the cache folder (built once per dlib version) and read back:
+    the same boxes and scores as the one dlib builds; a damaged file is replaced."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    built = detect.frontal_detector()  # builds it and saves it
+    saved = list((tmp_path / "faceedit" / "landmark-models").glob("frontal_face_detector-dlib-*.svm"))
+    assert len(saved) == 1 and saved[0].stat().st_size > 100_000
+    loaded = detect.frontal_detector()
+    reference = dlib.get_frontal_face_detector()
+    for path in photos()[:6]:
+        rgb = load_image(path).rgb
+        ref = reference.run(rgb, 1, -0.3)
+        for d in (built, loaded):
+            got = d.run(rgb, 1, -0.3)
+            assert [(r.left(), r.top(), r.right(), r.bottom()) for r in got[0]] == \
+                   [(r.left(), r.top(), r.right(), r.bottom()) for r in ref[0]]
+            assert got[1] == ref[1]
+    saved[0].write_bytes(b"damaged")
+    again = detect.frontal_detector()
+    assert len(again.run(load_image(photos()[0]).rgb, 0, 0.0)[0]) >= 1
+    assert saved[0].stat().st_size > 100_000  # written again

@@ -231,7 +231,42 @@ def _load_models():
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
-    return dlib.get_frontal_face_detector(), load_predictor(location)
+    return frontal_detector(), load_predictor(location)
+
+
+def frontal_detector():
+    """dlib's HOG frontal face detector.  ``dlib.get_frontal_face_detector()`` builds it from a
+    compressed copy inside dlib (~0.3 s of CPU at every start); the same detector saved once to
+    FaceEdit's cache folder (per dlib version) loads in ~1 ms and finds the same faces."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import dlib
+
+    from faceedit.paths import cache_dir
+
+    path = cache_dir() / "landmark-models" / f"frontal_face_detector-dlib-{dlib.__version__}.svm"
+    if path.is_file() and not os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE"):
+        try:
+            return dlib.fhog_object_detector(str(path))
+        except RuntimeError:
+            pass  # damaged: built again below
+    detector = dlib.get_frontal_face_detector()
+    if os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE"):
+        return detector
+    from faceedit.io.atomic import atomic_write
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            detector.save(os.path.join(tmp, "d.svm"))
+            data = Path(tmp, "d.svm").read_bytes()
+        with atomic_write(path, "wb") as f:
+            f.write(data)
+    except (OSError, RuntimeError):
+        pass  # a read-only cache: built at every start, as before
+    return detector
 
 
 def load_predictor(location: str):
