@@ -43,6 +43,8 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     """Run in a fresh process: time to a settled window, printed as JSON on stdout; with
     ``second``, also the time from opening that photo in the running editor to settled."""
     t_import = time.perf_counter()
+    import numpy as np
+
     from faceedit.gui.app import create_window, demo_path, make_app
 
     app = make_app()
@@ -58,10 +60,26 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     if STARTUP is not None:
         STARTUP.mark("window shown")  # as run_editor does
     win.dialogs.responder = lambda kind, title, text: print(f"dialog: {title}: {text}", file=sys.stderr) or True
+    # responsiveness: the longest gap between two turns of the event loop (a 5 ms timer) from the
+    # window shown to the textured mesh drawn
+    from PySide6.QtCore import QTimer
+
+    ticks = [time.perf_counter()]
+    ticker = QTimer()
+    ticker.setInterval(5)
+    ticker.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    ticker.start()
     target = Path(photo) if photo else demo_path()
     win.open_path(target)
     ok = win.controller.wait_settled(120)
+    t_settled = time.perf_counter()
+    # the 3D view is built after the first paint (issue 13): the mesh is drawn textured only then
+    while not getattr(win.mesh_view, "built", True) and time.perf_counter() - t_settled < 60:
+        app.processEvents()
+        time.sleep(0.002)
     t_fitted = time.perf_counter()
+    ticker.stop()
+    gaps = np.diff(ticks) if len(ticks) > 1 else np.zeros(1)
     fit = win.controller.session.fit
     second_ms = None
     if second:
@@ -75,6 +93,8 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
         "imports_ms": round((t_app - t_import) * 1000, 1),
         "window_shown_ms": round((t_shown - T0) * 1000, 1),
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
+        "settled_ms": round((t_settled - T0) * 1000, 1),
+        "max_ui_stall_ms": round(float(gaps.max()) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
         "second_photo_ms": second_ms,
         "startup_log": STARTUP.lines() if STARTUP is not None else [],

@@ -44,7 +44,7 @@ def create_window(model_path: str | Path | None = None, recent=None):
     from faceedit.gui.main_window import MainWindow
 
     window = MainWindow(model=model, model_error=error, recent=recent)
-    STARTUP.step("build the window (Qt widgets, pyvista 3D view)", time.perf_counter() - t)
+    STARTUP.step("build the window (Qt widgets; the 3D view is built after it shows)", time.perf_counter() - t)
     return window
 
 

@@ -9,12 +9,24 @@ normals arrays of the existing pyvista meshes in place (no actor is rebuilt).
 - landmark vertices: the fit's 68 correspondence vertices as points.
 Camera: parallel projection (the fit's camera is weak perspective), reset to frontal or to the
 photo's pose.
+
+Start-up (issue 13): importing pyvista/pyvistaqt takes ~0.9 s (it imports matplotlib) and the
+actors ~0.2 s more, so the view is built *after* the window is shown.  The widget starts as a
+placeholder and imports pyvista in a background thread (``preload_pyvista``; the UI thread stays
+free between its bytecodes); after the first paint a ``QTimer.singleShot`` chain waits for that
+import without blocking the event loop, then :meth:`MeshView.build` creates the plotter and the
+actors.  Until then every setter only records its state (shape, texture, colours, toggles,
+camera), applied by ``build``; anything that needs the real view (``plotter``, ``skin``,
+``screenshot()`` ...) builds it at once.
 """
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
-from PySide6.QtWidgets import QVBoxLayout, QWidget
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from faceedit.render.texture import unweld_uv
 
@@ -23,23 +35,129 @@ INTERIOR_KEEP = 0.4  # share of the mouth interior triangles drawn (teeth, gums,
 SKIN_COLOR = (0.85, 0.72, 0.64)
 
 
+_preload: threading.Thread | None = None
+_first_build_logged = False
+_preload_lock = threading.Lock()
+
+
+def preload_pyvista() -> threading.Thread:
+    """Import pyvista and pyvistaqt in a background thread (once per process) -> the thread."""
+    global _preload
+    with _preload_lock:
+        if _preload is None:
+            def work():
+                try:
+                    import pyvista  # noqa: F401
+                    import pyvistaqt  # noqa: F401
+                except Exception:  # noqa: BLE001 - build() imports again and reports it
+                    pass
+
+            _preload = threading.Thread(target=work, name="faceedit-import-pyvista", daemon=True)
+            _preload.start()
+        return _preload
+
+
+#: what only exists once the view is built (asking for one builds it)
+_BUILT = frozenset({"plotter", "skin", "interior", "landmarks", "skin_actor", "interior_actor",
+                    "landmark_actor", "_skin_vid", "_int_vid", "_skin_uv_ids", "_int_tris", "_pv"})
+
+
 class MeshView(QWidget):
-    """``set_vertices(V (N,3))`` updates every actor; ``set_texture(ProjectedTexture|None)``."""
+    """``set_vertices(V (N,3))`` updates every actor; ``set_texture(ProjectedTexture|None)``.
+    Built after the first paint (see the module docstring); ``built`` says whether it is."""
 
     def __init__(self, model, skin_triangles: np.ndarray, interior_triangles: np.ndarray,
                  parent: QWidget | None = None) -> None:
         super().__init__(parent)
+        self.model = model
+        self._skin_rows = skin_triangles
+        self._interior_rows = interior_triangles
+        self.built = False
+        self.renders = 0
+        self._vertices = np.asarray(model.neutral, np.float32)
+        self._lm_ids = np.asarray(model.landmark_vertices, np.int64).copy()
+        self._face_ids = np.flatnonzero(model.vertex_masks["face"])
+        self._texture_image = None
+        self._interior_colors = None
+        self._textured = True
+        self._flags = {"smooth": True, "wireframe": False, "landmarks": False, "interior": True}
+        self._camera: tuple = ("frontal",)
+        self._build_scheduled = False
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self._placeholder = _Placeholder(self._schedule_build)
+        layout.addWidget(self._placeholder)
+        preload_pyvista()
+
+    def __getattr__(self, name):
+        if name in _BUILT and not self.__dict__.get("built", True) and not self.__dict__.get("_building"):
+            self.build()
+            return getattr(self, name)
+        raise AttributeError(f"'{type(self).__name__}' object has no attribute '{name}'")
+
+    def _schedule_build(self) -> None:
+        """After the first paint: build once pyvista is imported, polling from the event loop."""
+        if self._build_scheduled or self.built:
+            return
+        self._build_scheduled = True
+
+        def step():
+            if self.built:
+                return
+            if preload_pyvista().is_alive():
+                QTimer.singleShot(10, step)
+            else:
+                self.build()
+
+        QTimer.singleShot(0, step)
+
+    def build(self) -> None:
+        """Create the plotter and the actors now (imports pyvista if the preload has not), then apply
+        the state recorded meanwhile and draw."""
+        if self.built:
+            return
+        import time
+
+        from faceedit.startup_log import STARTUP
+
+        t = time.perf_counter()
+        self._building = True
+        try:
+            self._build()
+        finally:
+            self._building = False
+        self.built = True
+        self.layout().removeWidget(self._placeholder)
+        self._placeholder.deleteLater()
+        self._placeholder = None
+        self.plotter.interactor.show()
+        self.set_vertices(self._vertices, render=False)
+        if self._interior_colors is not None:
+            self.set_interior_colors(self._interior_colors)
+        self.set_texture(self._texture_image, render=False)
+        self._apply_flags()
+        if self._camera[0] == "frontal":
+            self.reset_camera_frontal(render=False)
+        else:
+            self.reset_camera_to_pose(self._camera[1], render=False)
+        self.render()
+        global _first_build_logged
+        if not _first_build_logged:
+            _first_build_logged = True
+            STARTUP.step("3D view built (plotter, actors; pyvista imported in the background before)",
+                         time.perf_counter() - t)
+
+    def _build(self) -> None:
         import pyvista as pv
         from pyvistaqt import QtInteractor
 
-        self.model = model
+        model = self.model
+        skin_triangles, interior_triangles = self._skin_rows, self._interior_rows
         self._pv = pv
-        layout = QVBoxLayout(self)
-        layout.setContentsMargins(0, 0, 0, 0)
         # auto_update off: we render when something changed, never on a timer
         self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
         self.plotter.set_background(BACKGROUND)
-        layout.addWidget(self.plotter.interactor)
+        self.layout().addWidget(self.plotter.interactor)
         self.plotter.enable_parallel_projection()
         # two lights that follow the camera, Gouraud shading: a software GL renders this fast
         self.plotter.remove_all_lights()
@@ -76,13 +194,10 @@ class MeshView(QWidget):
         self.interior.point_data.active_normals_name = "Normals"
         self.interior.point_data["RGB"] = np.full((len(used), 3), 200, np.uint8)
         # landmark vertices
-        self._lm_ids = np.asarray(model.landmark_vertices, np.int64).copy()
-        self.landmarks = pv.PolyData(neutral[self._lm_ids].copy())
-        self._face_ids = np.flatnonzero(model.vertex_masks["face"])
+        self.landmarks = pv.PolyData(self._vertices[self._lm_ids].copy())
         self._all_tris = np.concatenate([self._skin_tris, self._int_tris])
         self._normals = _NormalSolver(self._all_tris, model.n_vertices)
         self._texture = None
-        self._textured = True
         self.skin_actor = self.plotter.add_mesh(self.skin, color=SKIN_COLOR, smooth_shading=False,
                                                 name="skin", reset_camera=False)
         self.skin_actor.prop.interpolation = "gouraud"
@@ -94,14 +209,23 @@ class MeshView(QWidget):
                                                     render_points_as_spheres=True, name="landmarks",
                                                     reset_camera=False)
         self.landmark_actor.visibility = False
-        self.renders = 0
-        self.set_vertices(neutral, render=False)
-        self.reset_camera_frontal(render=False)
+
+    def _apply_flags(self) -> None:
+        f = self._flags
+        for a in (self.skin_actor, self.interior_actor):
+            a.prop.interpolation = "gouraud" if f["smooth"] else "flat"
+            a.prop.show_edges = f["wireframe"]
+            a.prop.edge_color = (0.1, 0.1, 0.1)
+        self.landmark_actor.visibility = f["landmarks"]
+        self.set_interior_visible(f["interior"], render=False)
 
     # -- data ----------------------------------------------------------------------------
     def set_vertices(self, vertices: np.ndarray, render: bool = True) -> None:
         """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed)."""
         v = np.asarray(vertices, np.float32)
+        if not self.built:
+            self._vertices = v
+            return
         normals = self._normals(v)
         self.skin.points[:] = v[self._skin_vid]
         self.skin.point_data["Normals"][:] = normals[self._skin_vid]
@@ -128,11 +252,16 @@ class MeshView(QWidget):
         if ids.shape == self._lm_ids.shape and np.array_equal(ids, self._lm_ids):
             return
         self._lm_ids = ids.copy()
+        if not self.built:
+            return
         self.landmarks.points[:] = self._vertices[self._lm_ids]
         self.landmarks.Modified()
 
     def set_texture(self, image: np.ndarray | None, render: bool = True) -> None:
         """The skin texture (H, W, 3) uint8 (tiles 0-1 side by side), or None for plain skin colour."""
+        self._texture_image = image
+        if not self.built:
+            return
         if image is None:
             self._texture = None
         else:
@@ -144,6 +273,9 @@ class MeshView(QWidget):
 
     def set_interior_colors(self, colors: np.ndarray | None) -> None:
         """Per-vertex colours (N,3) uint8 of the whole model; the interior actor uses its vertices."""
+        self._interior_colors = colors
+        if not self.built:
+            return
         if colors is None:
             self.interior.point_data["RGB"][:] = 200
         else:
@@ -161,29 +293,34 @@ class MeshView(QWidget):
     # -- display toggles -----------------------------------------------------------------
     def set_textured(self, on: bool) -> None:
         self._textured = bool(on)
-        self._apply_texture()
-        self.render()
+        if self.built:
+            self._apply_texture()
+            self.render()
+
+    def _set_flag(self, key: str, on: bool) -> None:
+        self._flags[key] = bool(on)
+        if self.built:
+            self._apply_flags()
+            self.render()
 
     def set_smooth(self, on: bool) -> None:
-        for a in (self.skin_actor, self.interior_actor):
-            a.prop.interpolation = "gouraud" if on else "flat"
-        self.render()
+        self._set_flag("smooth", on)
 
     def set_wireframe(self, on: bool) -> None:
-        for a in (self.skin_actor, self.interior_actor):
-            a.prop.show_edges = bool(on)
-            a.prop.edge_color = (0.1, 0.1, 0.1)
-        self.render()
+        self._set_flag("wireframe", on)
 
     def set_landmarks_visible(self, on: bool) -> None:
-        self.landmark_actor.visibility = bool(on)
-        self.render()
+        self._set_flag("landmarks", on)
 
-    def set_interior_visible(self, on: bool) -> None:
+    def set_interior_visible(self, on: bool, render: bool = True) -> None:
+        self._flags["interior"] = bool(on)
+        if not self.built:
+            return
         self.interior_actor.visibility = bool(on)
         if on and getattr(self, "_interior_stale", None) is not None:
             self._update_interior(*self._interior_stale)
-        self.render()
+        if render:
+            self.render()
 
     # -- camera -----------------------------------------------------------------------------
     def _frame(self) -> tuple[np.ndarray, float]:
@@ -193,14 +330,18 @@ class MeshView(QWidget):
 
     def reset_camera_frontal(self, render: bool = True) -> None:
         """Look at the face from the front (+z), y up."""
+        self._camera = ("frontal",)
         self._look(np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]), render)
 
     def reset_camera_to_pose(self, rotation: np.ndarray, render: bool = True) -> None:
         """Look at the mesh as the photo's camera did: ``rotation`` (3,3) the fit's R."""
         r = np.asarray(rotation, np.float64)
+        self._camera = ("pose", r.copy())
         self._look(r.T @ np.array([0.0, 0.0, 1.0]), r.T @ np.array([0.0, 1.0, 0.0]), render)
 
     def _look(self, direction: np.ndarray, up: np.ndarray, render: bool) -> None:
+        if not self.built:
+            return
         center, size = self._frame()
         cam = self.plotter.camera
         cam.focal_point = tuple(center)
@@ -213,7 +354,9 @@ class MeshView(QWidget):
 
     # -- output -----------------------------------------------------------------------------
     def render(self) -> None:
-        """Draw now (synchronously)."""
+        """Draw now (synchronously; nothing before the view is built)."""
+        if not self.built:
+            return
         self.renders += 1
         self.plotter._render()
 
@@ -223,10 +366,28 @@ class MeshView(QWidget):
         return np.asarray(self.plotter.screenshot(return_img=True))[:, :, :3].copy()
 
     def close_plotter(self) -> None:
+        if not self.built:
+            return
         try:
             self.plotter.close()
         except Exception:  # noqa: BLE001 - shutting down
             pass
+
+
+class _Placeholder(QLabel):
+    """What the 3D view shows until it is built; its first paint starts the build."""
+
+    def __init__(self, painted) -> None:
+        super().__init__("Preparing the 3D view…")
+        self.setAlignment(Qt.AlignCenter)
+        self.setObjectName("mesh-view-placeholder")
+        r, g, b = (int(c * 255) for c in BACKGROUND)
+        self.setStyleSheet(f"background: rgb({r}, {g}, {b}); color: #bbb;")
+        self._painted = painted
+
+    def paintEvent(self, event) -> None:
+        super().paintEvent(event)
+        self._painted()
 
 
 class _NormalSolver:
@@ -261,7 +422,6 @@ def decimate_keeping_vertices(triangles: np.ndarray, vertices: np.ndarray, keep:
     (vtkDecimatePro collapses edges onto existing points, so every kept point is an original
     vertex and the result still deforms with the model).  Returns (F',3) model vertex ids."""
     import pyvista as pv
-    from scipy.spatial import cKDTree
 
     tris = np.asarray(triangles, np.int64)
     if keep >= 1.0 or len(tris) < 1000:
@@ -272,8 +432,13 @@ def decimate_keeping_vertices(triangles: np.ndarray, vertices: np.ndarray, keep:
     dec = poly.decimate_pro(1.0 - keep, preserve_topology=True)
     if dec.n_cells == 0:
         return tris
-    dist, idx = cKDTree(pts).query(np.asarray(dec.points))
-    if dist.max() > 1e-6:  # not a subset after all: draw everything
+    # which original point each kept point is: exact matches (a KD-tree would import scipy.spatial,
+    # ~0.1-0.3 s of the start)
+    kept = np.asarray(dec.points, np.float64)
+    both = np.concatenate([pts, kept])
+    _, first, inverse = np.unique(both, axis=0, return_index=True, return_inverse=True)
+    idx = first[inverse.ravel()[len(pts):]]
+    if (idx >= len(pts)).any():  # not a subset after all: draw everything
         return tris
     faces = np.asarray(dec.faces).reshape(-1, 4)[:, 1:]
     return used[idx[faces]]
