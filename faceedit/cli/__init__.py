@@ -21,14 +21,16 @@ COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "frontalize_cmd", "b
                    "editor_cmd")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or (``only``, a module of COMMAND_MODULES) of that one alone:
+    a run of one subcommand then imports nothing the others need (issue 13, ~60 ms of a cold start)."""
     parser = argparse.ArgumentParser(
         prog="faceedit",
         description="FaceEdit: fit a 3D face model to a photo and edit its expression and pose.",
     )
     parser.add_argument("--version", action="version", version=f"faceedit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    for name in COMMAND_MODULES if only is None else (only,):
         try:
             module = importlib.import_module(f"faceedit.cli.{name}")
         except ModuleNotFoundError as exc:
@@ -58,7 +60,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    # `faceedit fit ...`: only that subcommand's parser (its module is named after it)
+    only = f"{argv[0]}_cmd" if argv and f"{argv[0]}_cmd" in COMMAND_MODULES else None
+    parser = build_parser(only)
     known = set(parser._subparsers._group_actions[0].choices) if parser._subparsers else set()
     # `faceedit`, `faceedit IMAGE` and `faceedit demo` open the editor
     if (not argv or (argv[0] not in known and not argv[0].startswith("-"))) and "editor" in known:

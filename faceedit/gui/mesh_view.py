@@ -11,11 +11,12 @@ Camera: parallel projection (the fit's camera is weak perspective), reset to fro
 photo's pose.
 
 Start-up (issue 13): importing pyvista/pyvistaqt takes ~0.9 s (it imports matplotlib) and the
-actors ~0.2 s more, so the view is built *after* the window is shown.  The widget starts as a
-placeholder and imports pyvista in a background thread (``preload_pyvista``; the UI thread stays
-free between its bytecodes); after the first paint a ``QTimer.singleShot`` chain waits for that
-import without blocking the event loop, then :meth:`MeshView.build` creates the plotter and the
-actors.  Until then every setter only records its state (shape, texture, colours, toggles,
+meshes ~0.3 s more, so the view is built *after* the window is shown.  The widget starts as a
+placeholder; a background thread imports pyvista (``preload_pyvista``; the UI thread stays free
+between its bytecodes) and prepares the meshes (``_prepare``: UV-seam split, interior decimation,
+normal solver; no OpenGL); after the first paint a ``QTimer.singleShot`` chain waits for that
+thread without blocking the event loop, then :meth:`MeshView.build` creates the plotter and the
+actors on the UI thread.  Until then every setter only records its state (shape, texture, colours, toggles,
 camera), applied by ``build``; anything that needs the real view (``plotter``, ``skin``,
 ``screenshot()`` ...) builds it at once.
 """
@@ -41,7 +42,8 @@ _preload_lock = threading.Lock()
 
 
 def preload_pyvista() -> threading.Thread:
-    """Import pyvista and pyvistaqt in a background thread (once per process) -> the thread."""
+    """Import pyvista, pyvistaqt (and what building the view imports: VTK's interaction modules,
+    scipy.sparse) in a background thread, once per process -> the thread."""
     global _preload
     with _preload_lock:
         if _preload is None:
@@ -49,6 +51,9 @@ def preload_pyvista() -> threading.Thread:
                 try:
                     import pyvista  # noqa: F401
                     import pyvistaqt  # noqa: F401
+                    import scipy.sparse  # noqa: F401
+                    import vtkmodules.vtkInteractionWidgets  # noqa: F401
+                    import vtkmodules.vtkViewsContext2D  # noqa: F401
                 except Exception:  # noqa: BLE001 - build() imports again and reports it
                     pass
 
@@ -59,7 +64,8 @@ def preload_pyvista() -> threading.Thread:
 
 #: what only exists once the view is built (asking for one builds it)
 _BUILT = frozenset({"plotter", "skin", "interior", "landmarks", "skin_actor", "interior_actor",
-                    "landmark_actor", "_skin_vid", "_int_vid", "_skin_uv_ids", "_int_tris", "_pv"})
+                    "landmark_actor", "_skin_vid", "_int_vid", "_skin_uv_ids", "_int_tris", "_pv",
+                    "_normals", "_skin_tris", "_all_tris"})
 
 
 class MeshView(QWidget):
@@ -87,7 +93,8 @@ class MeshView(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         self._placeholder = _Placeholder(self._schedule_build)
         layout.addWidget(self._placeholder)
-        preload_pyvista()
+        self._prep = threading.Thread(target=self._prepare_in_background, name="faceedit-3d-view", daemon=True)
+        self._prep.start()
 
     def __getattr__(self, name):
         if name in _BUILT and not self.__dict__.get("built", True) and not self.__dict__.get("_building"):
@@ -104,7 +111,7 @@ class MeshView(QWidget):
         def step():
             if self.built:
                 return
-            if preload_pyvista().is_alive():
+            if self._prep.is_alive():
                 QTimer.singleShot(10, step)
             else:
                 self.build()
@@ -144,25 +151,24 @@ class MeshView(QWidget):
         global _first_build_logged
         if not _first_build_logged:
             _first_build_logged = True
-            STARTUP.step("3D view built (plotter, actors; pyvista imported in the background before)",
+            STARTUP.step("3D view built (plotter and actors; pyvista and the meshes prepared in the background)",
                          time.perf_counter() - t)
 
-    def _build(self) -> None:
+    def _prepare_in_background(self) -> None:
+        """The prepare thread: pyvista imported, then the meshes (no OpenGL, no widget)."""
+        preload_pyvista().join()
+        try:
+            self._prepare()
+        except Exception as exc:  # noqa: BLE001 - build() prepares again and raises it there
+            self._prepare_error = exc
+
+    def _prepare(self) -> None:
+        """The pyvista meshes (skin split along the UV seams, decimated interior, landmark points)
+        and the normal solver: everything of the view that needs no OpenGL context."""
         import pyvista as pv
-        from pyvistaqt import QtInteractor
 
         model = self.model
         skin_triangles, interior_triangles = self._skin_rows, self._interior_rows
-        self._pv = pv
-        # auto_update off: we render when something changed, never on a timer
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
-        self.plotter.set_background(BACKGROUND)
-        self.layout().addWidget(self.plotter.interactor)
-        self.plotter.enable_parallel_projection()
-        # two lights that follow the camera, Gouraud shading: a software GL renders this fast
-        self.plotter.remove_all_lights()
-        self.plotter.add_light(pv.Light(light_type="headlight", intensity=0.62))
-        self.plotter.add_light(pv.Light(position=(-1.0, 1.0, 1.0), light_type="camera light", intensity=0.42))
         tris = model.triangles
         # skin, split along the UV seams
         self._skin_tris = tris[skin_triangles]
@@ -197,6 +203,27 @@ class MeshView(QWidget):
         self.landmarks = pv.PolyData(self._vertices[self._lm_ids].copy())
         self._all_tris = np.concatenate([self._skin_tris, self._int_tris])
         self._normals = _NormalSolver(self._all_tris, model.n_vertices)
+        self._prepared = True
+
+    def _build(self) -> None:
+        """The plotter and the actors (UI thread; the meshes from ``_prepare``)."""
+        import pyvista as pv
+        from pyvistaqt import QtInteractor
+
+        if self._prep.is_alive():
+            self._prep.join()
+        if not self.__dict__.get("_prepared"):
+            self._prepare()
+        self._pv = pv
+        # auto_update off: we render when something changed, never on a timer
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
+        self.plotter.set_background(BACKGROUND)
+        self.layout().addWidget(self.plotter.interactor)
+        self.plotter.enable_parallel_projection()
+        # two lights that follow the camera, Gouraud shading: a software GL renders this fast
+        self.plotter.remove_all_lights()
+        self.plotter.add_light(pv.Light(light_type="headlight", intensity=0.62))
+        self.plotter.add_light(pv.Light(position=(-1.0, 1.0, 1.0), light_type="camera light", intensity=0.42))
         self._texture = None
         self.skin_actor = self.plotter.add_mesh(self.skin, color=SKIN_COLOR, smooth_shading=False,
                                                 name="skin", reset_camera=False)
