@@ -185,6 +185,32 @@ def test_reduced_zbuffer_sees_what_the_full_one_sees(model):
     assert (full.visible ^ small.visible).sum() < 0.03 * full.visible.sum()
 
 
+def test_reduced_zbuffer_sees_the_same_interior_vertices(model):
+    """vertex_colors with the reduced z-buffer the editor's texture uses (fill.INTERIOR_ZBUFFER_PX_PER_CM)
+    on real fits: the same visible vertices as at the photo's resolution, give or take 3 %."""
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks import detect_landmarks
+    from faceedit.render.atlas import interior_triangles, skin_triangles
+    from faceedit.render.texture import vertex_colors
+    from faceedit.render.fill import INTERIOR_ZBUFFER_PX_PER_CM as ppc
+
+    interior = model.triangles[interior_triangles(model)]
+    occ = np.concatenate([model.triangles[skin_triangles(model)], interior])
+    for name in ("001_neutral.jpg", "002_smiling.jpg"):  # 1350 px photos, faces at ~30 px/cm
+        img = shared_path("data", "london-set", name)
+        rgb = load_image(img).rgb
+        fit = fit_face(model, detect_landmarks(rgb).landmarks)
+        assert fit.pose.scale > ppc  # the reduced buffer is smaller here
+        v = model.vertices(fit.identity, fit.expression)
+        full_c, full = vertex_colors(rgb, v, interior, fit.pose, occluders=occ)
+        small_c, small = vertex_colors(rgb, v, interior, fit.pose, occluders=occ, zbuffer_px_per_cm=ppc)
+        assert full.sum() > 500
+        assert (full ^ small).sum() < 0.03 * full.sum(), img.name
+        both = full & small
+        np.testing.assert_array_equal(full_c[both], small_c[both])  # seen alike: the same photo colour
+
+
 # -- synthetic round trip ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def takeo_texture(model):
@@ -263,7 +289,6 @@ def test_editor_texture_is_filled_and_the_eyes_are_not_milky(model):
         inside |= np.all((xy >= lo) & (xy <= hi), axis=1)
     shown = front[inside[front]]
     from faceedit.render.texture import vertex_colors
-
     _, vis = vertex_colors(rgb, v, interior, fit.pose, occluders=occ)
     grey = colors[shown].mean(1)
     assert shown.size > 50 and np.percentile(grey, 90) - np.percentile(grey, 10) > 40

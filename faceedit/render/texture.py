@@ -175,23 +175,35 @@ def _sample(photo: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return out.reshape(-1, 3)[:n]
 
 
+def zbuffer_factor(photo_shape: tuple[int, ...], pose, px_per_cm: float | None) -> tuple[float, tuple[int, int]]:
+    """The scale ``f`` (<= 1) and (H, W) of a z-buffer drawn at most ``px_per_cm`` px per cm of the
+    face (None: the photo's own resolution) -> ``(f, shape)``."""
+    f = 1.0
+    if px_per_cm is not None and float(pose.scale) > px_per_cm:
+        f = px_per_cm / float(pose.scale)
+    return f, (max(1, int(np.ceil(photo_shape[0] * f))), max(1, int(np.ceil(photo_shape[1] * f))))
+
+
 def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, pose,
-                  occluders: np.ndarray | None = None, tol_cm: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+                  occluders: np.ndarray | None = None, tol_cm: float = 0.3,
+                  zbuffer_px_per_cm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-vertex photo colours -> (colors (N,3) uint8, visible (N,) bool).
 
     A vertex is visible when it faces the camera, lies in the photo and no triangle of
     ``occluders`` (F',3) (default ``triangles``) is nearer than ``tol_cm``; invisible ones get
-    the mean visible colour.
+    the mean visible colour.  ``zbuffer_px_per_cm``: draw the z-buffer at most at that scale (as
+    :func:`texture_with_confidence`; None: at the photo's resolution).
     """
     photo = np.asarray(photo)
     xy, z = camera_points(vertices, pose)
     occ = triangles if occluders is None else occluders
-    zbuf = depth_buffer(xy, z, occ, photo.shape[:2])
+    f, zshape = zbuffer_factor(photo.shape, pose, zbuffer_px_per_cm)
+    zbuf = depth_buffer(xy * f, z * f, occ, zshape)
     r = np.asarray(pose.rotation, dtype=np.float64)
     facing = (vertex_normals(vertices, triangles) @ r.T)[:, 2] > 0
     used = np.zeros(len(xy), bool)
     used[np.unique(triangles)] = True
-    visible = facing & used & _visible_points(xy, z, zbuf, tol_cm * float(pose.scale))
+    visible = facing & used & _visible_points(xy * f, z * f, zbuf, tol_cm * float(pose.scale) * f)
     colors = np.zeros((len(xy), 3), np.uint8)
     colors[visible] = _sample(photo, xy[visible])
     if visible.any():
@@ -357,9 +369,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     cos_tri = facing_cosine(v32, tris, view)
     cos_t = cos_tri[layout.texel_triangle]
     facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
-    f = 1.0
-    if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
-        f = zbuffer_px_per_cm / float(pose.scale)
+    f, zshape = zbuffer_factor(photo.shape, pose, zbuffer_px_per_cm)
     corner_cols, bary_cols = texel_columns(layout)
     c0, c1, c2 = (c[facing] for c in corner_cols)
     b0, b1, b2 = (b[facing] for b in bary_cols)
@@ -371,7 +381,6 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
     occ_front = occ[facing_cosine(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
-    zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
     ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
     vis = facing[ok]
