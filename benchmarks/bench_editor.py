@@ -57,6 +57,7 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     win.show()
     app.processEvents()
     t_shown = time.perf_counter()
+    cpu_shown = time.process_time()
     if STARTUP is not None:
         STARTUP.mark("window shown")  # as run_editor does
     win.dialogs.responder = lambda kind, title, text: print(f"dialog: {title}: {text}", file=sys.stderr) or True
@@ -78,25 +79,32 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
         app.processEvents()
         time.sleep(0.002)
     t_fitted = time.perf_counter()
+    cpu_fitted = time.process_time()
     ticker.stop()
     gaps = np.diff(ticks) if len(ticks) > 1 else np.zeros(1)
     fit = win.controller.session.fit
-    second_ms = None
+    second_ms = second_cpu_ms = None
     if second:
         t = time.perf_counter()
         if not Path(second).is_file() or not win.open_path(Path(second)):
             raise SystemExit(f"cannot open the second photo {second}")
         ok = win.controller.wait_settled(120) and ok and win.controller.session.image_path == Path(second)
         second_ms = round((time.perf_counter() - t) * 1000, 1)
+        second_cpu_ms = round((time.process_time() - cpu_fitted) * 1000, 1)
     print(json.dumps({
         "photo": str(target), "settled": ok,
         "imports_ms": round((t_app - t_import) * 1000, 1),
         "window_shown_ms": round((t_shown - T0) * 1000, 1),
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
         "settled_ms": round((t_settled - T0) * 1000, 1),
+        # CPU time of this process (all threads) to those moments: on a quiet machine the wall
+        # times come near these (most of the start-up holds the GIL)
+        "cpu_shown_ms": round(cpu_shown * 1000, 1),
+        "cpu_fitted_ms": round(cpu_fitted * 1000, 1),
         "max_ui_stall_ms": round(float(gaps.max()) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
         "second_photo_ms": second_ms,
+        "second_photo_cpu_ms": second_cpu_ms,
         "startup_log": STARTUP.lines() if STARTUP is not None else [],
     }))
     win.dialogs.responder = lambda *a: True

@@ -1,7 +1,7 @@
 """Start-up benchmark (issue 13): where the seconds before a fitted, textured face go.
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_startup.py \\
-        [--photo PATH] [--second PATH] [--repeats 5] [--json OUT]
+        [--photo PATH] [--second PATH] [--repeats 5] [--compare OLD_TREE] [--json OUT]
 
 Three parts, each run ``--repeats`` times in fresh processes; medians are reported with the load
 average (``os.getloadavg``) seen at each run, since the machine is shared:
@@ -11,6 +11,9 @@ average (``os.getloadavg``) seen at each run, since the machine is shared:
   import Qt, import pyvista/pyvistaqt, load the photo, detect + 68 points, fit, project the photo);
   less sensitive to the load than wall times, and it shows what each change removed;
 - cli: ``faceedit fit PHOTO --json OUT`` wall time from the shell (interpreter start included);
+
+every run also records ``child_cpu_ms`` (the child's user + system CPU time), which the load
+inflates far less than the wall time;
 - editor: ``bench_editor.py``'s start-up child (a fresh process to the window shown, then to the
   photo detected, fitted and textured), plus opening ``--second`` in the running editor.
 """
@@ -109,14 +112,22 @@ def steps_child(photo: str | None) -> None:
     print(json.dumps(out))
 
 
-def run_child(args: list[str], timeout: float = 300) -> tuple[dict | None, float, str]:
+def run_child(args: list[str], timeout: float = 300, env: dict | None = None) -> tuple[dict | None, float, str]:
+    """Run ``args`` -> (its last JSON line (with ``child_cpu_ms``: its user + system time), wall ms, error)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout, env=env)
     wall = (time.perf_counter() - t) * 1000
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime) * 1000
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
     if p.returncode != 0:
         return None, wall, p.stderr[-2000:]
-    return (json.loads(lines[-1]) if lines else {}), wall, ""
+    out = json.loads(lines[-1]) if lines else {}
+    out["child_cpu_ms"] = round(cpu, 1)
+    return out, wall, ""
 
 
 def median_table(rows: list[dict]) -> dict:
@@ -130,56 +141,50 @@ def main(argv=None) -> int:
     ap.add_argument("--second", default=str(DEFAULT_SECOND), help="second photo opened in the running editor")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--parts", default="steps,cli,editor")
+    ap.add_argument("--compare", type=Path, metavar="DIR",
+                    help="also run every measure with the faceedit package of DIR (e.g. `git archive` of an "
+                         "earlier commit) first on PYTHONPATH, interleaved with this one's runs")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--steps-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.steps_child:
         steps_child(args.photo)
         return 0
-    parts = set(args.parts.split(","))
-    results: dict = {"cpus": os.cpu_count()}
+    parts = [p for p in ("steps", "cli", "editor") if p in set(args.parts.split(","))]
+    versions = {"this": None} if args.compare is None else {"this": None, "compare": args.compare.resolve()}
+    results: dict = {"cpus": os.cpu_count(), "compare": str(args.compare) if args.compare else None}
     photo = ["--photo", args.photo] if args.photo else []
-    if "steps" in parts:
-        rows, loads = [], []
-        for _ in range(args.repeats):
-            loads.append(round(os.getloadavg()[0], 1))
-            r, _, err = run_child([sys.executable, __file__, "--steps-child", *photo])
-            if r is None:
-                print(err, file=sys.stderr)
-                return 1
-            rows.append(r)
-        results["steps"] = {"median_ms": median_table(rows), "runs": rows, "load": loads}
-        print("steps", json.dumps(results["steps"]["median_ms"]), "load", loads, flush=True)
-    if "cli" in parts:
-        exe = str(Path(sys.executable).with_name("faceedit"))
-        walls, loads = [], []
-        from faceedit.demo import demo_image_path
+    exe = str(Path(sys.executable).with_name("faceedit"))
+    from faceedit.demo import demo_image_path
 
-        target = args.photo or str(demo_image_path())
-        with tempfile.TemporaryDirectory() as tmp:
-            for _ in range(args.repeats):
-                loads.append(round(os.getloadavg()[0], 1))
-                r, wall, err = run_child([exe, "fit", target, "--json", f"{tmp}/out.json"])
+    target = args.photo or str(demo_image_path())
+    tmp = tempfile.mkdtemp(prefix="bench-startup-")
+    commands = {
+        "steps": [sys.executable, __file__, "--steps-child", *photo],
+        "cli": [exe, "fit", target, "--json", f"{tmp}/out.json"],
+        "editor": [sys.executable, str(HERE / "bench_editor.py"), "--startup-child", *photo, "--second", args.second],
+    }
+    for part in parts:
+        rows: dict = {v: [] for v in versions}
+        loads: dict = {v: [] for v in versions}
+        for _ in range(args.repeats):
+            for version, folder in versions.items():  # interleaved: both see the same load
+                env = dict(os.environ)
+                if folder is not None:
+                    env["PYTHONPATH"] = str(folder) + os.pathsep + env.get("PYTHONPATH", "")
+                loads[version].append(round(os.getloadavg()[0], 1))
+                r, wall, err = run_child(commands[part], env=env)
                 if r is None:
                     print(err, file=sys.stderr)
                     return 1
-                walls.append(round(wall, 1))
-        results["cli_fit_wall_ms"] = {"median": round(statistics.median(walls), 1), "runs": walls, "load": loads}
-        print("cli", json.dumps(results["cli_fit_wall_ms"]), flush=True)
-    if "editor" in parts:
-        rows, loads = [], []
-        cmd = [sys.executable, str(HERE / "bench_editor.py"), "--startup-child", *photo, "--second", args.second]
-        for _ in range(args.repeats):
-            loads.append(round(os.getloadavg()[0], 1))
-            r, wall, err = run_child(cmd)
-            if r is None:
-                print(err, file=sys.stderr)
-                return 1
-            r["process_wall_ms"] = round(wall, 1)
-            rows.append(r)
-        results["editor"] = {"median_ms": median_table(rows), "runs": rows, "load": loads}
-        print("editor", json.dumps(results["editor"]["median_ms"]), "load", loads, flush=True)
-        print("start-up log of the last run:\n  " + "\n  ".join(rows[-1].get("startup_log", [])), flush=True)
+                r["process_wall_ms"] = round(wall, 1)
+                rows[version].append(r)
+        for version in versions:
+            res = {"median_ms": median_table(rows[version]), "runs": rows[version], "load": loads[version]}
+            results.setdefault(version, {})[part] = res
+            print(part, version, json.dumps(res["median_ms"]), "load", loads[version], flush=True)
+        if part == "editor":
+            print("start-up log of the last run:\n  " + "\n  ".join(rows["this"][-1].get("startup_log", [])), flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0
