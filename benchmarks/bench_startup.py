@@ -152,7 +152,7 @@ def main(argv=None) -> int:
         return 0
     parts = [p for p in ("steps", "cli", "editor") if p in set(args.parts.split(","))]
     versions = {"this": None} if args.compare is None else {"this": None, "compare": args.compare.resolve()}
-    results: dict = {"cpus": os.cpu_count(), "compare": str(args.compare) if args.compare else None}
+    results: dict = {"cpus": os.cpu_count(), "compare_tree": str(args.compare) if args.compare else None}
     photo = ["--photo", args.photo] if args.photo else []
     exe = str(Path(sys.executable).with_name("faceedit"))
     from faceedit.demo import demo_image_path

@@ -289,12 +289,13 @@ def prepare_predictor_cache() -> str | None:
     """Convert the 68-point landmark model for fast loading (``tree_predictor.convert``) unless the
     cache is current (``faceedit model install`` runs it) -> what was done, for the user, or None
     (nothing to do, or dlib's models are not installed: the detection reports that)."""
+    import os
     import time
 
     from faceedit.landmarks import tree_predictor
 
     location = model_file("shape_predictor_68_face_landmarks.dat")
-    if location is None or tree_predictor.load(location) is not None:
+    if location is None or os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE") or tree_predictor.load(location) is not None:
         return None
     t = time.perf_counter()
     try:
