@@ -171,6 +171,10 @@ class EditorController(QObject):
                     t = time.perf_counter()
                     load_models()
                     STARTUP.step("dlib models", time.perf_counter() - t)
+                    from faceedit.landmarks.detect import convert_models_in_background
+
+                    if convert_models_in_background():  # dlib's slow loader ran: fast next time
+                        STARTUP.mark("landmark model conversion started in the background")
                 except FaceEditError:
                     pass  # the detection reports it
                 self._dlib_loaded = True

@@ -272,7 +272,7 @@ def frontal_detector():
 def load_predictor(location: str):
     """The 68-point predictor in ``location``: its numpy form from the cache when current
     (``tree_predictor``, ~5 ms instead of dlib's ~0.75 s load; the same points), else dlib's
-    (and the cache is built in a background process for the next start)."""
+    (``faceedit model install`` builds the cache; the editor, ``convert_models_in_background``)."""
     import dlib
 
     from faceedit.landmarks import tree_predictor
@@ -280,9 +280,21 @@ def load_predictor(location: str):
     fast = tree_predictor.load(location)
     if fast is not None:
         return fast
-    predictor = _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
-    tree_predictor.convert_in_background(location)
-    return predictor
+    return _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
+
+
+def convert_models_in_background() -> bool:
+    """When the models loaded are dlib's own (no current cache), build the cache in a separate
+    process for the next start (the editor calls it; a one-shot command leaves no process behind)
+    -> True when one was started."""
+    from faceedit.landmarks import tree_predictor
+
+    with _load_lock:
+        models = _models
+    if models is None or isinstance(models[1], tree_predictor.TreePredictor):
+        return False
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    return location is not None and tree_predictor.convert_in_background(location)
 
 
 def prepare_predictor_cache() -> str | None:

@@ -49,10 +49,12 @@ def eyeball_front(model, name: str) -> np.ndarray:
     if name not in m:
         return np.zeros(model.n_triangles, bool)
     tris = model.triangles
+    out = m[name][tris].all(1)
+    t = tris[out]  # the normals of this eyeball's triangles only (a start-up cost on the whole mesh)
     v = np.asarray(model.neutral, np.float64)
-    fn = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    facing = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12)
-    return m[name][tris].all(1) & (facing > -0.3)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    out[out] = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12) > -0.3
+    return out
 
 
 @dataclass
