@@ -43,6 +43,8 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     """Run in a fresh process: time to a settled window, printed as JSON on stdout; with
     ``second``, also the time from opening that photo in the running editor to settled."""
     t_import = time.perf_counter()
+    import numpy as np
+
     from faceedit.gui.app import create_window, demo_path, make_app
 
     app = make_app()
@@ -55,28 +57,54 @@ def startup_child(photo: str | None, second: str | None = None) -> None:
     win.show()
     app.processEvents()
     t_shown = time.perf_counter()
+    cpu_shown = time.process_time()
     if STARTUP is not None:
         STARTUP.mark("window shown")  # as run_editor does
     win.dialogs.responder = lambda kind, title, text: print(f"dialog: {title}: {text}", file=sys.stderr) or True
+    # responsiveness: the longest gap between two turns of the event loop (a 5 ms timer) from the
+    # window shown to the textured mesh drawn
+    from PySide6.QtCore import QTimer
+
+    ticks = [time.perf_counter()]
+    ticker = QTimer()
+    ticker.setInterval(5)
+    ticker.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    ticker.start()
     target = Path(photo) if photo else demo_path()
     win.open_path(target)
     ok = win.controller.wait_settled(120)
+    t_settled = time.perf_counter()
+    # the 3D view is built after the first paint (issue 13): the mesh is drawn textured only then
+    while not getattr(win.mesh_view, "built", True) and time.perf_counter() - t_settled < 60:
+        app.processEvents()
+        time.sleep(0.002)
     t_fitted = time.perf_counter()
+    cpu_fitted = time.process_time()
+    ticker.stop()
+    gaps = np.diff(ticks) if len(ticks) > 1 else np.zeros(1)
     fit = win.controller.session.fit
-    second_ms = None
+    second_ms = second_cpu_ms = None
     if second:
         t = time.perf_counter()
         if not Path(second).is_file() or not win.open_path(Path(second)):
             raise SystemExit(f"cannot open the second photo {second}")
         ok = win.controller.wait_settled(120) and ok and win.controller.session.image_path == Path(second)
         second_ms = round((time.perf_counter() - t) * 1000, 1)
+        second_cpu_ms = round((time.process_time() - cpu_fitted) * 1000, 1)
     print(json.dumps({
         "photo": str(target), "settled": ok,
         "imports_ms": round((t_app - t_import) * 1000, 1),
         "window_shown_ms": round((t_shown - T0) * 1000, 1),
         "fitted_ms": round((t_fitted - T0) * 1000, 1),
+        "settled_ms": round((t_settled - T0) * 1000, 1),
+        # CPU time of this process (all threads) to those moments: on a quiet machine the wall
+        # times come near these (most of the start-up holds the GIL)
+        "cpu_shown_ms": round(cpu_shown * 1000, 1),
+        "cpu_fitted_ms": round(cpu_fitted * 1000, 1),
+        "max_ui_stall_ms": round(float(gaps.max()) * 1000, 1),
         "first_fit_ms": round(fit.fit_ms, 1) if fit else None,
         "second_photo_ms": second_ms,
+        "second_photo_cpu_ms": second_cpu_ms,
         "startup_log": STARTUP.lines() if STARTUP is not None else [],
     }))
     win.dialogs.responder = lambda *a: True

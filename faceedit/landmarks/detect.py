@@ -231,8 +231,90 @@ def _load_models():
             "the 68-point landmark model is not installed; install it with "
             "`pip install face-recognition-models`"
         ) from None
-    predictor = _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
-    return dlib.get_frontal_face_detector(), predictor
+    return frontal_detector(), load_predictor(location)
+
+
+def frontal_detector():
+    """dlib's HOG frontal face detector.  ``dlib.get_frontal_face_detector()`` builds it from a
+    compressed copy inside dlib (~0.3 s of CPU at every start); the same detector saved once to
+    FaceEdit's cache folder (per dlib version) loads in ~1 ms and finds the same faces."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import dlib
+
+    from faceedit.paths import cache_dir
+
+    path = cache_dir() / "landmark-models" / f"frontal_face_detector-dlib-{dlib.__version__}.svm"
+    if path.is_file() and not os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE"):
+        try:
+            return dlib.fhog_object_detector(str(path))
+        except RuntimeError:
+            pass  # damaged: built again below
+    detector = dlib.get_frontal_face_detector()
+    if os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE"):
+        return detector
+    from faceedit.io.atomic import atomic_write
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            detector.save(os.path.join(tmp, "d.svm"))
+            data = Path(tmp, "d.svm").read_bytes()
+        with atomic_write(path, "wb") as f:
+            f.write(data)
+    except (OSError, RuntimeError):
+        pass  # a read-only cache: built at every start, as before
+    return detector
+
+
+def load_predictor(location: str):
+    """The 68-point predictor in ``location``: its numpy form from the cache when current
+    (``tree_predictor``, ~5 ms instead of dlib's ~0.75 s load; the same points), else dlib's
+    (``faceedit model install`` builds the cache; the editor, ``convert_models_in_background``)."""
+    import dlib
+
+    from faceedit.landmarks import tree_predictor
+
+    fast = tree_predictor.load(location)
+    if fast is not None:
+        return fast
+    return _load_dlib_model(dlib.shape_predictor, location, "the 68-point landmark model")
+
+
+def convert_models_in_background() -> bool:
+    """When the models loaded are dlib's own (no current cache), build the cache in a separate
+    process for the next start (the editor calls it; a one-shot command leaves no process behind)
+    -> True when one was started."""
+    from faceedit.landmarks import tree_predictor
+
+    with _load_lock:
+        models = _models
+    if models is None or isinstance(models[1], tree_predictor.TreePredictor):
+        return False
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    return location is not None and tree_predictor.convert_in_background(location)
+
+
+def prepare_predictor_cache() -> str | None:
+    """Convert the 68-point landmark model for fast loading (``tree_predictor.convert``) unless the
+    cache is current (``faceedit model install`` runs it) -> what was done, for the user, or None
+    (nothing to do, or dlib's models are not installed: the detection reports that)."""
+    import os
+    import time
+
+    from faceedit.landmarks import tree_predictor
+
+    location = model_file("shape_predictor_68_face_landmarks.dat")
+    if location is None or os.environ.get("FACEEDIT_NO_PREDICTOR_CACHE") or tree_predictor.load(location) is not None:
+        return None
+    t = time.perf_counter()
+    try:
+        path = tree_predictor.convert(location)
+    except (OSError, tree_predictor.PredictorFileError) as exc:
+        return f"faceedit: note: the landmark model was not converted for fast loading ({exc})"
+    return f"converted the 68-point landmark model for fast loading to {path} ({time.perf_counter() - t:.1f} s)"
 
 
 def _load_dlib_model(loader, location: str, what: str):
@@ -525,8 +607,6 @@ def _detection_copy(rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
 def _predict(predictor, rgb: np.ndarray, box: Box) -> np.ndarray:
     """Shape predictor on a crop around ``box`` (resampled so the box is at least
     PREDICT_MIN_BOX px wide) -> ``(68, 2) float64`` px in ``rgb``'s coordinates."""
-    import dlib
-
     h, w = rgb.shape[:2]
     x0, y0, x1, y1 = box
     bw, bh = x1 - x0, y1 - y0
@@ -547,18 +627,28 @@ def _predict(predictor, rgb: np.ndarray, box: Box) -> np.ndarray:
     else:
         sx = sy = 1.0
     crop = np.ascontiguousarray(crop)
-    rect = dlib.rectangle(
-        round((x0 - cx0) * sx), round((y0 - cy0) * sy),
-        round((x1 - cx0) * sx) - 1, round((y1 - cy0) * sy) - 1,
-    )
-    shape = predictor(crop, rect)
-    p = np.array([(shape.part(i).x, shape.part(i).y) for i in range(shape.num_parts)], np.float64)
+    rect = (round((x0 - cx0) * sx), round((y0 - cy0) * sy),
+            round((x1 - cx0) * sx) - 1, round((y1 - cy0) * sy) - 1)
+    p = _run_predictor(predictor, crop, rect)
     if sx != 1.0 or sy != 1.0:
         p[:, 0] = (p[:, 0] + 0.5) / sx - 0.5
         p[:, 1] = (p[:, 1] + 0.5) / sy - 0.5
     p[:, 0] += cx0
     p[:, 1] += cy0
     return p
+
+
+def _run_predictor(predictor, img: np.ndarray, rect: tuple[int, int, int, int]) -> np.ndarray:
+    """``predictor`` (a ``tree_predictor.TreePredictor`` or dlib's) in the inclusive pixel box
+    ``rect`` (left, top, right, bottom) -> (68, 2) float64 px."""
+    from faceedit.landmarks.tree_predictor import TreePredictor
+
+    if isinstance(predictor, TreePredictor):
+        return predictor(img, rect).astype(np.float64)
+    import dlib
+
+    shape = predictor(img, dlib.rectangle(*rect))
+    return np.array([(shape.part(i).x, shape.part(i).y) for i in range(shape.num_parts)], np.float64)
 
 
 def _check_rgb(rgb) -> np.ndarray:
