@@ -14,9 +14,9 @@ Start-up (issue 13): importing pyvista/pyvistaqt takes ~0.9 s (it imports matplo
 meshes ~0.3 s more, so the view is built *after* the window is shown.  The widget starts as a
 placeholder; a background thread imports pyvista (``preload_pyvista``; the UI thread stays free
 between its bytecodes) and prepares the meshes (``_prepare``: UV-seam split, interior decimation,
-normal solver; no OpenGL); after the first paint a ``QTimer.singleShot`` chain waits for that
-thread without blocking the event loop, then :meth:`MeshView.build` creates the plotter and the
-actors on the UI thread.  Until then every setter only records its state (shape, texture, colours, toggles,
+normal solver; numpy arrays only, no VTK object and no OpenGL); after the first paint a
+``QTimer.singleShot`` chain waits for that thread without blocking the event loop, then
+:meth:`MeshView.build` creates the VTK meshes, the plotter and the actors on the UI thread.  Until then every setter only records its state (shape, texture, colours, toggles,
 camera), applied by ``build``; anything that needs the real view (``plotter``, ``skin``,
 ``screenshot()`` ...) builds it at once.
 """
@@ -163,10 +163,9 @@ class MeshView(QWidget):
             self._prepare_error = exc
 
     def _prepare(self) -> None:
-        """The pyvista meshes (skin split along the UV seams, decimated interior, landmark points)
-        and the normal solver: everything of the view that needs no OpenGL context."""
-        import pyvista as pv
-
+        """The meshes' arrays (skin split along the UV seams, decimated interior, landmark points)
+        and the normal solver: numpy only, no VTK object (VTK's objects are made on the UI thread,
+        :meth:`_make_meshes`), no OpenGL context, no widget."""
         model = self.model
         skin_triangles, interior_triangles = self._skin_rows, self._interior_rows
         tris = model.triangles
@@ -179,10 +178,7 @@ class MeshView(QWidget):
         self._skin_uv_ids = uvid
         faces = np.hstack([np.full((len(new_tris), 1), 3, np.int64), new_tris]).ravel()
         neutral = np.asarray(model.neutral, np.float32)
-        self.skin = pv.PolyData(neutral[vid].copy(), faces)
-        self.skin.active_texture_coordinates = uv
-        self.skin.point_data["Normals"] = np.zeros((len(vid), 3), np.float32)
-        self.skin.point_data.active_normals_name = "Normals"
+        arrays = {"skin": (neutral[vid].copy(), faces, uv)}
         # interior, welded (per-vertex colours), decimated: it is mostly hidden behind the skin
         # and a software OpenGL pays per triangle
         inner = tris[interior_triangles]
@@ -195,15 +191,26 @@ class MeshView(QWidget):
         used, inv = np.unique(self._int_tris, return_inverse=True)
         self._int_vid = used
         faces = np.hstack([np.full((len(self._int_tris), 1), 3, np.int64), inv.reshape(-1, 3)]).ravel()
-        self.interior = pv.PolyData(neutral[used].copy(), faces)
-        self.interior.point_data["Normals"] = np.zeros((len(used), 3), np.float32)
-        self.interior.point_data.active_normals_name = "Normals"
-        self.interior.point_data["RGB"] = np.full((len(used), 3), 200, np.uint8)
-        # landmark vertices
-        self.landmarks = pv.PolyData(self._vertices[self._lm_ids].copy())
+        arrays["interior"] = (neutral[used].copy(), faces)
+        self._mesh_arrays = arrays
         self._all_tris = np.concatenate([self._skin_tris, self._int_tris])
         self._normals = _NormalSolver(self._all_tris, model.n_vertices)
         self._prepared = True
+
+    def _make_meshes(self, pv) -> None:
+        """The pyvista meshes from :meth:`_prepare`'s arrays (UI thread: VTK objects are made on one
+        thread only)."""
+        points, faces, uv = self._mesh_arrays["skin"]
+        self.skin = pv.PolyData(points, faces)
+        self.skin.active_texture_coordinates = uv
+        self.skin.point_data["Normals"] = np.zeros((len(points), 3), np.float32)
+        self.skin.point_data.active_normals_name = "Normals"
+        points, faces = self._mesh_arrays["interior"]
+        self.interior = pv.PolyData(points, faces)
+        self.interior.point_data["Normals"] = np.zeros((len(points), 3), np.float32)
+        self.interior.point_data.active_normals_name = "Normals"
+        self.interior.point_data["RGB"] = np.full((len(points), 3), 200, np.uint8)
+        self.landmarks = pv.PolyData(self._vertices[self._lm_ids].copy())
 
     def _build(self) -> None:
         """The plotter and the actors (UI thread; the meshes from ``_prepare``)."""
@@ -214,6 +221,7 @@ class MeshView(QWidget):
             self._prep.join()
         if not self.__dict__.get("_prepared"):
             self._prepare()
+        self._make_meshes(pv)
         self._pv = pv
         # auto_update off: we render when something changed, never on a timer
         self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
