@@ -17,7 +17,7 @@ from faceedit import __version__
 from faceedit.errors import FaceEditError
 
 # subcommand modules, in the order `faceedit --help` lists them
-COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "frontalize_cmd", "batch_cmd", "eval_cmd", "identity_cmd",
+COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "frontalize_cmd", "batch_cmd", "eval_cmd", "identity_cmd", "wrinkles_cmd",
                    "editor_cmd")
 
 
