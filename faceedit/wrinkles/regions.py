@@ -86,6 +86,17 @@ def define_regions(lm_uv: np.ndarray) -> dict[str, UVBox]:
     return {n: out[n] for n in REGIONS}
 
 
+#: iBUG point runs whose closed polygons (eye openings, outer lips) no wrinkle layer may touch
+KEEP_OUT = (tuple(range(36, 42)), tuple(range(42, 48)), tuple(range(48, 60)))
+
+
+def keep_out_polygons(model) -> list[np.ndarray]:
+    """The eye openings and the lips as UV polygons (K,2) (tile 0): a region's blend mask is zero
+    inside them (the eye-corner boxes reach the lashes, the nasolabial boxes the mouth corners)."""
+    p = landmark_uvs(model)
+    return [p[list(run)] for run in KEEP_OUT]
+
+
 _CACHE: dict[int, tuple[weakref.ref, dict[str, UVBox]]] = {}
 _LOCK = threading.Lock()
 
@@ -133,11 +144,13 @@ def surface_points(model, atlas, uv: np.ndarray, vertices: np.ndarray) -> np.nda
     return out
 
 
-def region_mask(box: UVBox, shape: tuple[int, int], tile: int, feather: float = 0.25) -> tuple[np.ndarray, tuple]:
+def region_mask(box: UVBox, shape: tuple[int, int], tile: int, feather: float = 0.25,
+                keep_out: list[np.ndarray] | None = None) -> tuple[np.ndarray, tuple]:
     """The soft elliptical mask of ``box`` in an atlas of ``shape`` (H, W) with a skin tile of
     ``tile`` px -> (weights (h,w) float32 in [0,1] over the box's px window, (y0, y1, x0, x1) of
     that window).  1 inside the inner ellipse, falling to 0 at the box's inscribed ellipse over
-    ``feather`` of its radius."""
+    ``feather`` of its radius; 0 inside the ``keep_out`` UV polygons (grown by 2 % of the tile
+    and feathered as much)."""
     x0, y0, x1, y1 = box.px(tile)
     X0, Y0 = max(0, int(np.floor(x0))), max(0, int(np.floor(y0)))
     X1, Y1 = min(shape[1], int(np.ceil(x1)) + 1), min(shape[0], int(np.ceil(y1)) + 1)
@@ -146,8 +159,19 @@ def region_mask(box: UVBox, shape: tuple[int, int], tile: int, feather: float = 
     rx, ry = max(0.5 * (x1 - x0), 1.0), max(0.5 * (y1 - y0), 1.0)
     r = np.sqrt(((xx - cx) / rx) ** 2 + ((yy - cy) / ry) ** 2)
     wgt = np.clip((1.0 - r) / max(feather, 1e-6), 0.0, 1.0).astype(np.float32)
+    if keep_out:
+        import cv2
+
+        block = np.zeros(wgt.shape, np.uint8)
+        for poly in keep_out:
+            pts = np.stack([poly[:, 0] * tile - 0.5 - X0, (1.0 - poly[:, 1]) * tile - 0.5 - Y0], 1)
+            cv2.fillPoly(block, [np.round(pts * 4).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=2)
+        if block.any():
+            grow = max(1.0, 0.02 * tile)
+            dist = cv2.distanceTransform((1 - block).astype(np.uint8), cv2.DIST_L2, 3)
+            wgt *= np.clip((dist - grow) / grow, 0.0, 1.0).astype(np.float32)
     return wgt, (Y0, Y1, X0, X1)
 
 
-__all__ = ["PATCH_SIZE", "REGIONS", "UVBox", "define_regions", "landmark_uvs", "region_boxes", "region_mask",
+__all__ = ["KEEP_OUT", "PATCH_SIZE", "REGIONS", "keep_out_polygons", "UVBox", "define_regions", "landmark_uvs", "region_boxes", "region_mask",
            "skin_tile_of", "surface_points"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import sqlite3
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -127,6 +128,7 @@ class WrinkleTable:
     def __init__(self, path: Path, conn: sqlite3.Connection):
         self.path = Path(path)
         self._conn = conn
+        self._lock = threading.RLock()  # one connection, usable from any thread (the editor's workers)
 
     # -- opening -----------------------------------------------------------------------------
     @classmethod
@@ -142,7 +144,7 @@ class WrinkleTable:
         if fresh and not path.parent.is_dir():
             raise TableError(f"{path}: the folder {path.parent} does not exist")
         try:
-            conn = sqlite3.connect(str(path), timeout=30.0, isolation_level="DEFERRED")
+            conn = sqlite3.connect(str(path), timeout=30.0, isolation_level="DEFERRED", check_same_thread=False)
         except sqlite3.Error as exc:
             raise TableError(f"{path}: cannot be opened as a wrinkle table ({one_line(exc)})") from None
         table = cls(path, conn)
@@ -191,8 +193,9 @@ class WrinkleTable:
 
     def close(self) -> None:
         if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+            with self._lock:
+                self._conn.close()
+                self._conn = None
 
     def __enter__(self) -> WrinkleTable:
         return self
@@ -204,7 +207,8 @@ class WrinkleTable:
         if self._conn is None:
             raise TableError(f"{self.path}: the table is closed")
         try:
-            return self._conn.execute(sql, args).fetchall()
+            with self._lock:
+                return self._conn.execute(sql, args).fetchall()
         except sqlite3.DatabaseError as exc:
             raise TableError(f"{self.path}: cannot read the wrinkle table ({one_line(exc)})") from None
 
@@ -212,7 +216,7 @@ class WrinkleTable:
         if self._conn is None:
             raise TableError(f"{self.path}: the table is closed")
         try:
-            with self._conn:
+            with self._lock, self._conn:
                 return fn(self._conn)
         except sqlite3.DatabaseError as exc:
             raise TableError(f"{self.path}: cannot write the wrinkle table ({one_line(exc)})") from None
