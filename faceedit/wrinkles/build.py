@@ -243,7 +243,7 @@ def build_table(source, table_path, *, workers: int | None = None, model_path: s
     t0 = time.perf_counter()
     summary = BuildSummary(total=len(entries), added=0, skipped=0, ignored=ignored)
     with WrinkleTable.open(table_path, create=True) as table:
-        todo = []
+        todo, first = [], {}
         for e in entries:
             try:
                 sha = photo_sha256(e.path)
@@ -252,7 +252,10 @@ def build_table(source, table_path, *, workers: int | None = None, model_path: s
                 continue
             if table.has_source(sha):
                 summary.skipped += 1
+            elif sha in first:
+                summary.failures.append(BuildFailure(e.path, f"the same photo (identical bytes) as {first[sha]}"))
             else:
+                first[sha] = e.path
                 todo.append(e)
         neutrals: dict[str, tuple[str, dict]] = {}   # person -> (sha, {region: patch})
         waiting: dict[str, list[tuple[PhotoEntry, dict]]] = {}
