@@ -195,12 +195,32 @@ def feature_dim(region: str) -> int:
     return len(b.angles) * len(b.wavelengths) * b.grid[0] * b.grid[1]
 
 
-def wrinkle_energy(patch: np.ndarray, region: str) -> float:
-    """The region's wrinkle energy: the mean Gabor energy of its normalized contrast over the
-    patch (all filters), a scalar >= 0 (larger = more and deeper wrinkles)."""
+def patch_mask(model, region: str, tile: int = TEXTURE_TILE) -> np.ndarray:
+    """(h,w) float32 in [0,1] at the region's ``PATCH_SIZE``: its blend mask (the soft ellipse
+    without the eye openings and lips, :func:`faceedit.wrinkles.regions.region_mask`), the part of
+    the patch the wrinkle layer changes."""
+    from faceedit.wrinkles.regions import keep_out_polygons, region_mask
+
+    box = region_boxes(model)[region]
+    x0, y0, x1, y1 = box.px(tile)
+    shape = (int(np.ceil(y1)) + 2, int(np.ceil(x1)) + 2)
+    w, (Y0, Y1, X0, X1) = region_mask(box, shape, tile, keep_out=keep_out_polygons(model))
+    full = np.zeros(shape, np.float32)
+    full[Y0:Y1, X0:X1] = w
+    return cut_patch(full, box, tile)
+
+
+def wrinkle_energy(patch: np.ndarray, region: str, mask: np.ndarray | None = None) -> float:
+    """The region's wrinkle energy: the mean Gabor energy (all filters) of the patch's normalized
+    contrast, weighted by ``mask`` (h,w) (e.g. :func:`patch_mask`; default uniform) -> a scalar
+    >= 0 (larger = more and deeper wrinkles)."""
     bank = BANKS[region]
-    return float(gabor_energy(normalise_illumination(luminance(patch)), bank).sum(0).mean())
+    e = gabor_energy(normalise_illumination(luminance(patch)), bank).sum(0)
+    if mask is None:
+        return float(e.mean())
+    w = np.asarray(mask, np.float32)
+    return float((e * w).sum() / max(float(w.sum()), 1e-6))
 
 
 __all__ = ["BANKS", "Bank", "TEXTURE_TILE", "cut_patch", "cut_patches", "face_patches", "face_texture", "feature_dim", "gabor_energy", "luminance",
-           "normalise_illumination", "patch_features", "pool", "wrinkle_energy"]
+           "normalise_illumination", "patch_features", "patch_mask", "pool", "wrinkle_energy"]
