@@ -33,6 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--size", type=int, default=512, help="output size in px with --frontal (square; default 512)")
     p.add_argument("--landmarks", type=Path, help="68-point landmark file (300-W .pts) instead of detecting")
     p.add_argument("--out", type=Path, required=True, help="output image (.png, .jpg, .tif, .webp)")
+    p.add_argument("--wrinkles", type=Path, metavar="T.sqlite", help="neutralize and synthesize expression wrinkles "
+                   "from this wrinkle table (`faceedit wrinkles build`); without it, geometry only")
     add_variants_option(p)
     add_detector_option(p)
     p.add_argument("--model", type=Path, help="compiled face model (default: the installed one)")
@@ -103,8 +105,13 @@ def run(args: argparse.Namespace) -> int:
     prepare_model(model, texture=False)
     expression, what = target_weights(args, model)  # a wrong preset or weights file before the fit
     rgb, fit, _, warnings = photo_and_fit(args.image, args.landmarks, args.variants, args.detector, model)
+    hook = None
+    if args.wrinkles is not None:
+        from faceedit.wrinkles.apply import WrinkleHook
+
+        hook = WrinkleHook.open(args.wrinkles, target="neutral" if args.neutral else args.preset)
     try:
-        result = synthesize(rgb, model, fit, expression, frontal=args.frontal, size=args.size)
+        result = synthesize(rgb, model, fit, expression, frontal=args.frontal, size=args.size, texture_hook=hook)
     except FaceEditError as exc:
         raise type(exc)(f"{args.image}: {exc}") from None
     if args.out.parent and not args.out.parent.exists():
@@ -116,4 +123,6 @@ def run(args: argparse.Namespace) -> int:
     h, w = result.image.shape[:2]
     changed = "" if args.frontal else f", {100 * result.changed.mean():.1f}% of the photo changed"
     print(f"{args.image}: {what} -> {args.out} ({w}x{h} px{changed}, {ms:.0f} ms)")
+    if hook is not None:
+        print(f"wrinkles: {hook.last.describe()}")
     return 0

@@ -42,6 +42,8 @@ NEUTRAL_BELOW = 0.2
 LAYER_SIGMA = 6.0
 #: the layer may darken or brighten a texel by at most these factors (hair, lashes in a box stay sane)
 RATIO = (0.6, 1.6)
+#: bounds of the donor layer's gain when it is scaled to the photo's skin (``scale_to_skin``)
+GAIN = (0.5, 2.0)
 
 
 def contrast(lum: np.ndarray, sigma: float) -> np.ndarray:
@@ -105,7 +107,7 @@ def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: fl
     m = patch_to_texture(box, tile, (pw, ph))
     m[0, 2] -= x0
     m[1, 2] -= y0
-    c_patch = cv2.warpAffine(np.asarray(layer, np.float32), m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+    c_patch = cv2.warpAffine(np.asarray(layer, np.float32), m, (x1 - x0, y1 - y0), flags=cv2.INTER_CUBIC,
                              borderMode=cv2.BORDER_REFLECT)
     win = out[y0:y1, x0:x1].astype(np.float32)
     c_own = contrast(luminance(win), LAYER_SIGMA * float(m[0, 0]))
@@ -132,30 +134,58 @@ class WrinkleUse:
     synthesize: dict = field(default_factory=dict)
     ms: float = 0.0
 
+    def describe(self) -> str:
+        """One line: which table rows were used, for what."""
+        parts = [f"photo {self.source}, target {self.target}"]
+        for what, d in (("neutralized", self.neutralize), ("synthesized", self.synthesize)):
+            if d:
+                rows = ", ".join(f"{r}={i}" for r, i in d["rows"].items())
+                parts.append(f"{what} x{d['amount']:.2f} from person {d['person']} (Eq. 6 distance "
+                             f"{d['distance']:.3f}; rows {rows})")
+        if len(parts) == 1:
+            parts.append("no wrinkle change")
+        return "; ".join(parts) + f" [{self.ms:.0f} ms]"
+
 
 class WrinkleHook:
     """``texture_hook(texture, context) -> texture`` over an open :class:`~faceedit.wrinkles.table.WrinkleTable`.
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
     :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales both amounts; ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
+    scales both amounts; ``scale_to_skin``: scale the donor's layer by sqrt(E_photo / E_donor), the
+    wrinkle energies (masked) of the photo's and the donor's patch in the photo's expression, so
+    the change the donor's face shows between the expressions is carried over rather than its
+    absolute wrinkle depth; ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
     leave that person's rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of
     the latest call (the rows used)."""
 
     def __init__(self, table, *, source: str | None = None, target: str | None = None,
                  weights: dict[str, float] | None = None, strength: float = 1.0, neutralize: bool = True,
-                 synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True):
+                 synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
+                 scale_to_skin: bool = True):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
         self.do_neutralize, self.do_synthesize = neutralize, synthesize
         self.exclude_person = exclude_person
         self.poisson = poisson
+        self.scale_to_skin = scale_to_skin
         self.last = WrinkleUse()
         self._lock = threading.Lock()
         self._indices: dict = {}
         self._presets: dict | None = None
         self._layers: dict = {}
+
+    @classmethod
+    def open(cls, path, target: str | None = None, **options) -> WrinkleHook:
+        """A hook over the table file ``path`` (opened read-only in use; kept open by the hook).
+        ``target``: an expression name the table does not hold is left to the weights (None)."""
+        from faceedit.wrinkles.table import WrinkleTable
+
+        table = WrinkleTable.open(path)
+        if target is not None and target != NEUTRAL and target not in table.expressions():
+            target = None
+        return cls(table, target=target, **options)
 
     # -- table data, read once ----------------------------------------------------------------
     def _index(self, expression: str, persons: frozenset | None = None):
@@ -185,6 +215,42 @@ class WrinkleHook:
         if self._presets is None:
             self._presets = preset_vectors(names)
         return self._presets
+
+    def _mask(self, region: str, model) -> np.ndarray:
+        from faceedit.wrinkles.features import patch_mask
+
+        key = ("mask", region)
+        m = self._layers.get(key)
+        if m is None:
+            m = self._layers[key] = patch_mask(model, region)
+        return m
+
+    def _own_energy(self, patch: np.ndarray, region: str, model) -> float:
+        from faceedit.wrinkles.features import wrinkle_energy
+
+        return wrinkle_energy(patch, region, self._mask(region, model))
+
+    def _energy(self, row: int, neutral: bool, model) -> float:
+        """Masked wrinkle energy of a table row's patch (or neutral patch), cached."""
+        key = ("energy", row, neutral)
+        e = self._layers.get(key)
+        if e is None:
+            patch = self.table.neutral_patch(row) if neutral else self.table.patch(row)
+            e = self._layers[key] = self._own_energy(patch, self.table.row(row).region, model)
+        return e
+
+    def _person_rows(self, person: str, expression: str, matched: dict) -> dict[str, int]:
+        """{region: row id} of ``person``'s included rows of ``expression``: the matched ones, and for
+        regions Eq. 6 did not weigh, the person's first row there."""
+        out = {}
+        for r in REGIONS:
+            if r in matched:
+                out[r] = matched[r]
+                continue
+            cand = self.table.rows(region=r, expression=expression, person=person, included=True)
+            if cand:
+                out[r] = cand[0].id
+        return out
 
     def source_label(self, feats: dict) -> str:
         """The table expression whose included rows ``feats`` {region: (D,)} match best by Eq. 6."""
@@ -218,11 +284,12 @@ class WrinkleHook:
         tgt_w = np.asarray(context.get("expression", np.zeros(len(names))), np.float64)
         target = self.target or expression_label(tgt_w, presets, expressions)[0]
         image = texture.image
-        feats0 = None
+        feats0 = cut0 = None
         if self.source:
             source = self.source
         else:  # the photo's expression: the table expression whose rows its wrinkles match best (Eq. 6)
-            feats0 = {r: patch_features(cut_patch(image, boxes[r], tile), r) for r in REGIONS}
+            cut0 = {r: cut_patch(image, boxes[r], tile) for r in REGIONS}
+            feats0 = {r: patch_features(cut0[r], r) for r in REGIONS}
             source = self.source_label(feats0)
         use = WrinkleUse(source=source, target=target)
 
@@ -231,8 +298,25 @@ class WrinkleHook:
             vec = presets.get(name) if presets else None
             return None if vec is None else intensity(w, vec)
 
-        def features(img):
-            return {r: patch_features(cut_patch(img, boxes[r], tile), r) for r in REGIONS}
+        def patches(img):
+            return {r: cut_patch(img, boxes[r], tile) for r in REGIONS}
+
+        def features(img, cut=None):
+            cut = cut or patches(img)
+            return {r: patch_features(cut[r], r) for r in REGIONS}
+
+        def transfer(img, rows: dict, own: dict, neutral_layer: bool, amount: float):
+            """Blend each region's donor layer, scaled to this face's skin (see ``scale_to_skin``)."""
+            for r, row in rows.items():
+                layer = self._layer(row, neutral=neutral_layer)
+                if self.scale_to_skin:
+                    # the donor's layer of the other expression, scaled by how this face's wrinkle
+                    # energy compares with the donor's in the photo's expression
+                    ref = self._energy(row, neutral=not neutral_layer, model=model)
+                    e_own = self._own_energy(own[r], r, model)
+                    layer = layer * float(np.clip(np.sqrt(e_own / max(ref, 1e-6)), GAIN[0], GAIN[1]))
+                img = blend_layer(img, boxes[r], tile, layer, amount, keep_out, self.poisson)
+            return img
 
         # neutralization: remove the share of the photo's expression that the target drops
         if self.do_neutralize and source != NEUTRAL and source in expressions:
@@ -243,28 +327,24 @@ class WrinkleHook:
                 share = float(np.clip(1.0 - a_tgt / a_src, 0.0, 1.0))
             amount = self.strength * share
             if amount > 0:
-                f0 = feats0 if feats0 is not None else features(image)
+                own = cut0 if cut0 is not None else patches(image)
+                f0 = feats0 if feats0 is not None else features(image, own)
                 m = match_person(self._index(source), f0, self.weights, self.exclude_person)
                 if m.person:
-                    for r in REGIONS:
-                        image = blend_layer(image, boxes[r], tile, self._layer(m.rows[r], neutral=True), amount,
-                                            keep_out, self.poisson)
-                    use.neutralize = {"person": m.person, "rows": m.rows, "distance": m.distance, "amount": amount}
+                    rows = self._person_rows(m.person, source, m.rows)
+                    image = transfer(image, rows, own, True, amount)
+                    use.neutralize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": amount}
         # synthesis: the target's wrinkles from the person whose neutral face is nearest
         if self.do_synthesize and target != NEUTRAL and target != source and target in expressions:
             a_t = amount_of(target, tgt_w)
             a = self.strength * (1.0 if a_t is None else a_t)
             if a > 0:
                 having = frozenset(r.person for r in self.table.rows(expression=target, included=True))
-                m = match_person(self._index(NEUTRAL, having), features(image), self.weights, self.exclude_person)
+                own = patches(image)
+                m = match_person(self._index(NEUTRAL, having), features(image, own), self.weights, self.exclude_person)
                 if m.person:
-                    rows = {}
-                    for r in REGIONS:
-                        cand = self.table.rows(region=r, expression=target, person=m.person, included=True)
-                        if cand:
-                            rows[r] = cand[0].id
-                            image = blend_layer(image, boxes[r], tile, self._layer(cand[0].id, neutral=False), a,
-                                                keep_out, self.poisson)
+                    rows = self._person_rows(m.person, target, {})
+                    image = transfer(image, rows, own, False, a)
                     use.synthesize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": a}
         use.ms = 1000.0 * (time.perf_counter() - t0)
         self.last = use

@@ -92,7 +92,7 @@ def cut_patch(texture: np.ndarray, box: UVBox, tile: int, size: tuple[int, int] 
         m[1, 2] -= Y0
         src = win
     w, h = size
-    return cv2.warpAffine(np.ascontiguousarray(src), m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+    return cv2.warpAffine(np.ascontiguousarray(src), m, (w, h), flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
                           borderMode=cv2.BORDER_REFLECT)
 
 
