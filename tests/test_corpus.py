@@ -44,7 +44,7 @@ def test_every_reader_has_cases_and_pending_readers_are_named():
     readers = {c.reader for c in CASES}
     assert readers == set(READERS)
     assert len(CASES) >= 40 and len({(c.reader, c.name) for c in CASES}) == len(CASES)
-    assert "wrinkle_table" in PENDING and "batch_source" in READERS
+    assert "wrinkle_table" in READERS and "batch_source" in READERS
     assert not set(PENDING) & set(READERS)
 
 

@@ -116,7 +116,9 @@ def decode_png(data: bytes, where: str) -> np.ndarray:
     """PNG bytes -> (h,w,3) uint8 RGB; TableError (``where`` names the file and row) if damaged."""
     import cv2
 
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    img = None
+    if isinstance(data, (bytes, bytearray, memoryview)) and len(data):
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if img is None:
         raise TableError(f"{where}: the stored patch image is damaged")
     return np.ascontiguousarray(img[:, :, ::-1])
@@ -141,6 +143,8 @@ class WrinkleTable:
         if path.exists() and not path.is_file():
             raise TableError(f"{path}: not a regular file, so not a wrinkle table")
         fresh = not path.exists() or path.stat().st_size == 0
+        if fresh and not create:
+            raise TableError(f"{path}: an empty file, not a wrinkle table")
         if fresh and not path.parent.is_dir():
             raise TableError(f"{path}: the folder {path.parent} does not exist")
         try:
@@ -285,7 +289,10 @@ class WrinkleTable:
 
     def feature(self, id: int) -> np.ndarray:
         """(D,) float32: the row's feature vector."""
-        return np.frombuffer(self._blob(id, "features"), "<f4").copy()
+        b = self._blob(id, "features")
+        if not isinstance(b, bytes) or len(b) % 4:
+            raise TableError(f"{self.path} row {id}: the stored feature vector is damaged")
+        return np.frombuffer(b, "<f4").copy()
 
     def features(self, region: str, expression: str, included_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The feature vectors of one region and expression -> (ids (n,) int64, F (n,D) float32)."""
@@ -293,6 +300,9 @@ class WrinkleTable:
         rs = self._q(f"SELECT id, features FROM rows{w} ORDER BY id", a)
         if not rs:
             return np.zeros(0, np.int64), np.zeros((0, 0), np.float32)
+        if not all(isinstance(r[1], bytes) for r in rs):
+            raise TableError(f"{self.path}: damaged wrinkle table (feature vectors of {region}/{expression} "
+                             "are not stored as bytes)")
         ids = np.array([r[0] for r in rs], np.int64)
         dims = {len(r[1]) for r in rs}
         if len(dims) != 1 or next(iter(dims)) % 4:

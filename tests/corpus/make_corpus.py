@@ -20,9 +20,10 @@ Readers (``READERS``, ``reader(path, ctx)``):
 - ``dataset``     faceedit.evaluation.dataset.load_dataset (evaluation folders)
 - ``identity_manifest`` faceedit.evaluation.identity.read_manifest (the ``faceedit eval-identity`` CSV)
 - ``batch_source`` faceedit.batch.read_source (``faceedit batch SOURCE``: a folder or a CSV manifest)
+- ``wrinkle_table`` faceedit.wrinkles.table.WrinkleTable (open, every row, patch and feature vector)
 
 Readers that do not exist on this branch yet have their place in ``PENDING``: add their
-reader to ``READERS`` and their cases to ``CASES`` when they land (the wrinkle table).
+reader to ``READERS`` and their cases to ``CASES`` when they land (none left).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from faceedit.errors import BatchError, FaceEditError, ImageError, LandmarkFileE
 from faceedit.evaluation.dataset import DatasetError
 from faceedit.evaluation.identity import ManifestError, read_manifest
 from faceedit.session import ProjectFileError
+from faceedit.wrinkles.table import TableError
 
 
 @dataclass
@@ -1124,6 +1126,119 @@ def _read_batch_source(path: Path, ctx: Context):
     return read_source(path)
 
 
+def _read_wrinkle_table(path: Path, ctx: Context):
+    from faceedit.wrinkles.table import WrinkleTable
+
+    with WrinkleTable.open(path) as t:
+        rows = t.rows()
+        for r in rows:
+            t.patch(r.id)
+            t.neutral_patch(r.id)
+        for region in t.regions():
+            for e in t.expressions():
+                t.features(region, e, included_only=False)
+        return len(rows)
+
+
+def _wrinkle_table(folder: Path, name: str = "wrinkles.sqlite", rows: int = 2) -> Path:
+    """A good wrinkle table with ``rows`` photos of one region each (noise patches)."""
+    from faceedit.wrinkles.table import SourcePhoto, WrinkleTable, now_iso
+
+    path = folder / name
+    with WrinkleTable.open(path, create=True) as t:
+        for k in range(rows):
+            patch = noise_rgb(48, 64, seed=k)
+            t.add_photo(SourcePhoto(f"{k:064x}", f"/photos/{k}_smiling.jpg", str(k), "smiling", "{}", now_iso()),
+                        {"glabella": (patch, patch, np.arange(8, dtype=np.float32))})
+    return path
+
+
+def _sql(path: Path, *statements: str) -> Path:
+    import sqlite3
+
+    c = sqlite3.connect(path)
+    with c:
+        for st in statements:
+            c.execute(st)
+    c.close()
+    return path
+
+
+def _two_rows(n, path):
+    assert n == 2, f"{path}: 2 rows expected, read {n}"
+
+
+@case("wrinkle_table", "good_table", None, check=_two_rows)
+def _wt_good(folder):
+    return _wrinkle_table(folder)
+
+
+@case("wrinkle_table", "text_as_sqlite", TableError, "not a wrinkle table")
+def _wt_text(folder):
+    p = folder / "table.sqlite"
+    p.write_text("person,expression,region\n1,smiling,glabella\n")
+    return p
+
+
+@case("wrinkle_table", "empty_file", TableError, "empty file")
+def _wt_empty(folder):
+    p = folder / "table.sqlite"
+    p.write_bytes(b"")
+    return p
+
+
+@case("wrinkle_table", "photo_as_sqlite", TableError, "not a wrinkle table")
+def _wt_photo(folder):
+    p = folder / "table.sqlite"
+    Image.fromarray(noise_rgb()).save(p, format="JPEG")
+    return p
+
+
+@case("wrinkle_table", "other_sqlite", TableError, "not a faceedit wrinkle table")
+def _wt_other(folder):
+    return _sql(folder / "contacts.sqlite", "CREATE TABLE people (name TEXT, phone TEXT)")
+
+
+@case("wrinkle_table", "newer_schema", TableError, "newer faceedit")
+def _wt_newer(folder):
+    return _sql(_wrinkle_table(folder), "UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+
+
+@case("wrinkle_table", "missing_rows_table", TableError, "damaged")
+def _wt_norows(folder):
+    return _sql(_wrinkle_table(folder), "DROP TABLE rows")
+
+
+@case("wrinkle_table", "truncated", TableError, "wrinkles.sqlite")
+def _wt_truncated(folder):
+    p = _wrinkle_table(folder, rows=40)
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 3])
+    return p
+
+
+@case("wrinkle_table", "patch_not_png", TableError, "patch image is damaged")
+def _wt_badpatch(folder):
+    return _sql(_wrinkle_table(folder), "UPDATE rows SET patch = X'00010203' WHERE id = 1")
+
+
+@case("wrinkle_table", "patch_of_wrong_type", TableError, "patch image is damaged")
+def _wt_textpatch(folder):
+    return _sql(_wrinkle_table(folder), "UPDATE rows SET patch = 'a text' WHERE id = 2")
+
+
+@case("wrinkle_table", "features_of_wrong_length", TableError, "differ in length")
+def _wt_badfeatures(folder):
+    return _sql(_wrinkle_table(folder), "UPDATE rows SET features = X'0000803F00' WHERE id = 1")
+
+
+@case("wrinkle_table", "folder_as_table", TableError, "folder")
+def _wt_folder(folder):
+    p = folder / "table.sqlite"
+    p.mkdir()
+    return p
+
+
 READERS: dict[str, Callable[[Path, Context], Any]] = {
     "image": _read_image,
     "landmarks": _read_landmarks,
@@ -1133,13 +1248,11 @@ READERS: dict[str, Callable[[Path, Context], Any]] = {
     "dataset": _read_dataset,
     "identity_manifest": _read_identity_manifest,
     "batch_source": _read_batch_source,
+    "wrinkle_table": _read_wrinkle_table,
 }
 
 #: readers arriving on other branches or in later issues: add a reader above and cases when they land
-PENDING = {
-    "wrinkle_table": "the expression-wrinkle table (SQLite; a later issue): not SQLite, a newer schema, "
-                     "locked by another process, rows of the wrong types",
-}
+PENDING: dict[str, str] = {}
 
 
 def build_all(out: Path) -> list[tuple[Case, Path]]:
