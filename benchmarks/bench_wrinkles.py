@@ -44,9 +44,11 @@ REGIONS_SHORT = {"eye_corner_left": "eye L", "eye_corner_right": "eye R", "glabe
                  "nasolabial_left": "naso L", "nasolabial_right": "naso R"}
 _WEIGHTS = {"default": None, "uniform": {r: 1.0 for r in REGIONS_SHORT},
             "folds": {"nasolabial_left": 1.0, "nasolabial_right": 1.0}}
-#: the candidates tuned on the even people: Eq. 6 weights x strength x layer scaled to the skin
-SETTINGS = {f"{w} x{st:g}{'' if sc else ' unscaled'}": {"weights": _WEIGHTS[w], "strength": st, "scale_to_skin": sc}
-            for w in _WEIGHTS for st in (1.0, 0.75, 0.5) for sc in (True, False)}
+#: the candidates tuned on the even people, for each task apart: Eq. 6 weights x strength
+#: (the layer scaled to the skin; one unscaled candidate for comparison)
+SETTINGS = {f"{w} x{st:g}": {"weights": _WEIGHTS[w], "strength": st} for w in _WEIGHTS for st in (1.0, 0.7, 0.5, 0.35)}
+SETTINGS["default x1 unscaled"] = {"weights": None, "strength": 1.0, "scale_to_skin": False}
+TASKS = ("neutralize", "synthesize")
 
 
 def build(path: Path = TABLE, workers: int | None = None) -> dict:
@@ -100,7 +102,15 @@ def _faces(model, table, people):
     return out
 
 
-def _energy_rows(model, table, faces, people, setting: dict):
+def _hook_options(setting: dict, task: str) -> dict:
+    opts = dict(setting)
+    if task == "synthesize":
+        opts["synthesis_strength"] = opts.pop("strength", 1.0)
+    return opts
+
+
+def _energy_rows(model, table, faces, people, settings: dict, tasks=TASKS):
+    """``settings`` {task: setting}."""
     from faceedit.expression.presets import load_preset, weights_vector
     from faceedit.render.frontalize import frontal_parts
     from faceedit.wrinkles.apply import WrinkleHook
@@ -112,8 +122,10 @@ def _energy_rows(model, table, faces, people, setting: dict):
     for p in people:
         e_real = {e: _energies(model, atlas, faces[p, e][2].image) for e in ("neutral", "smiling")}
         for task, src, dst, target in (("neutralize", "smiling", "neutral", zero), ("synthesize", "neutral", "smiling", smile)):
+            if task not in tasks:
+                continue
             rgb, fit, tex = faces[p, src]
-            hook = WrinkleHook(table, exclude_person=p, **setting)
+            hook = WrinkleHook(table, exclude_person=p, **_hook_options(settings[task], task))
             out = hook(tex, {"model": model, "fit": fit, "expression": target,
                              "source_expression": np.asarray(fit.expression), "atlas": atlas})
             e_geo = e_real[src]                       # geometry only: the photo's own texture
@@ -138,11 +150,11 @@ def _summary(rows, task: str) -> dict:
     return out
 
 
-def _score(rows) -> float:
-    """Tuning objective (even people): mean over both tasks and the two nasolabial regions, and half
+def _score(rows, tasks=TASKS) -> float:
+    """Tuning objective (even people): mean over the tasks and the two nasolabial regions, and half
     weight on the rest, of gap_wrinkles / gap_geometry."""
     s, n = 0.0, 0.0
-    for task in ("neutralize", "synthesize"):
+    for task in tasks:
         summ = _summary(rows, task)
         for reg, v in summ.items():
             k = 1.0 if reg.startswith("nasolabial") else 0.5
@@ -151,7 +163,7 @@ def _score(rows) -> float:
     return s / n
 
 
-def _identity(model, table, faces, people, setting: dict):
+def _identity(model, table, faces, people, settings: dict):
     from faceedit.evaluation.embedding import face_descriptor
     from faceedit.expression.presets import load_preset, weights_vector
     from faceedit.expression.synthesize import synthesize
@@ -191,14 +203,17 @@ def loo(args) -> None:
     t0 = time.perf_counter()
     faces = _faces(model, table, people)
     print(f"{len(people)} people ({len(even)} even for tuning, {len(odd)} odd for the report), textures in "
-          f"{time.perf_counter() - t0:.0f} s")
-    scores = {}
+          f"{time.perf_counter() - t0:.0f} s", flush=True)
+    scores = {t: {} for t in TASKS}
     for name, setting in SETTINGS.items():
-        scores[name] = _score(_energy_rows(model, table, faces, even, setting))
-        print(f"  tune (even): {name:<14} objective {scores[name]:.3f} (wrinkle gap / geometry gap, lower is better)")
-    best = min(scores, key=scores.get)
+        for task in TASKS:
+            scores[task][name] = _score(_energy_rows(model, table, faces, even, {task: setting}, (task,)), (task,))
+        print(f"  tune (even): {name:<20} objective (wrinkle gap / geometry gap, lower is better): "
+              + ", ".join(f"{t} {scores[t][name]:.3f}" for t in TASKS), flush=True)
+    best = {t: min(scores[t], key=scores[t].get) for t in TASKS}
     print(f"chosen on the even people: {best}")
-    rows = _energy_rows(model, table, faces, odd, SETTINGS[best])
+    chosen = {t: SETTINGS[best[t]] for t in TASKS}
+    rows = _energy_rows(model, table, faces, odd, chosen)
     report = {"setting": best, "tuning": scores, "people_tune": even, "people_report": odd, "rows": rows}
     for task in ("neutralize", "synthesize"):
         summ = _summary(rows, task)
@@ -224,7 +239,7 @@ def loo(args) -> None:
         print(f"  {r['person']} {r['task']:<10} {g:.3f} -> {w:.3f}  (photo read as {r['source_label']}, donor {r['donor']})")
     if not args.no_identity:
         t0 = time.perf_counter()
-        ident = _identity(model, table, faces, odd, SETTINGS[best])
+        ident = _identity(model, table, faces, odd, chosen)
         report["identity"] = ident
         for task in ("neutralize", "synthesize"):
             sel = [r for r in ident if r["task"] == task]

@@ -152,7 +152,7 @@ class WrinkleHook:
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
     :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales both amounts; ``scale_to_skin``: scale the donor's layer by sqrt(E_photo / E_donor), the
+    scales both amounts (``synthesis_strength``, when given, the synthesis one); ``scale_to_skin``: scale the donor's layer by sqrt(E_photo / E_donor), the
     wrinkle energies (masked) of the photo's and the donor's patch in the photo's expression, so
     the change the donor's face shows between the expressions is carried over rather than its
     absolute wrinkle depth; ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
@@ -162,10 +162,11 @@ class WrinkleHook:
     def __init__(self, table, *, source: str | None = None, target: str | None = None,
                  weights: dict[str, float] | None = None, strength: float = 1.0, neutralize: bool = True,
                  synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
-                 scale_to_skin: bool = True):
+                 scale_to_skin: bool = True, synthesis_strength: float | None = None):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
+        self.synthesis_strength = float(strength if synthesis_strength is None else synthesis_strength)
         self.do_neutralize, self.do_synthesize = neutralize, synthesize
         self.exclude_person = exclude_person
         self.poisson = poisson
@@ -337,7 +338,7 @@ class WrinkleHook:
         # synthesis: the target's wrinkles from the person whose neutral face is nearest
         if self.do_synthesize and target != NEUTRAL and target != source and target in expressions:
             a_t = amount_of(target, tgt_w)
-            a = self.strength * (1.0 if a_t is None else a_t)
+            a = self.synthesis_strength * (1.0 if a_t is None else a_t)
             if a > 0:
                 having = frozenset(r.person for r in self.table.rows(expression=target, included=True))
                 own = patches(image)
