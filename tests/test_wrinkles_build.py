@@ -189,3 +189,26 @@ def test_cli_info_list_export_match(built, model_path, capsys, tmp_path):
     damaged.write_bytes(table.read_bytes()[:4096] + b"\0" * 100)
     assert main(["wrinkles", "info", str(damaged)]) == 1
     assert "damaged.sqlite" in capsys.readouterr().err
+
+
+def test_synthesize_with_wrinkles(built, model, model_path, capsys, tmp_path):
+    """`faceedit synthesize --wrinkles`: the smile's wrinkles come from the table, the change stays
+    inside the synthesis's changed area, and without the option the result is geometry only."""
+    from faceedit.cli import main
+    from faceedit.io.images import load_image
+
+    _, _, table, *_ = built
+    photo = str(shared_path("data", "london-set", "020_neutral.jpg"))
+    geo, wr = tmp_path / "geo.png", tmp_path / "wr.png"
+    assert main(["synthesize", photo, "--preset", "smiling", "--model", str(model_path), "--out", str(geo)]) == 0
+    assert "wrinkles:" not in capsys.readouterr().out
+    assert main(["synthesize", photo, "--preset", "smiling", "--model", str(model_path), "--wrinkles", str(table),
+                 "--out", str(wr)]) == 0
+    out = capsys.readouterr().out
+    assert "wrinkles: photo neutral, target smiling; synthesized x1.00 from person" in out
+    a, b = load_image(geo).rgb.astype(int), load_image(wr).rgb.astype(int)
+    diff = np.abs(a - b).max(2) > 0
+    assert diff.any() and diff.mean() < 0.05       # a few small regions of the face
+    assert main(["synthesize", photo, "--neutral", "--model", str(model_path), "--wrinkles", str(tmp_path / "none.sqlite"),
+                 "--out", str(tmp_path / "x.png")]) == 1
+    assert "none.sqlite" in capsys.readouterr().err

@@ -104,12 +104,12 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(args.model) if args.model else load_model()
     prepare_model(model, texture=False)
     expression, what = target_weights(args, model)  # a wrong preset or weights file before the fit
-    rgb, fit, _, warnings = photo_and_fit(args.image, args.landmarks, args.variants, args.detector, model)
     hook = None
     if args.wrinkles is not None:
         from faceedit.wrinkles.apply import WrinkleHook
 
         hook = WrinkleHook.open(args.wrinkles, target="neutral" if args.neutral else args.preset)
+    rgb, fit, _, warnings = photo_and_fit(args.image, args.landmarks, args.variants, args.detector, model)
     try:
         result = synthesize(rgb, model, fit, expression, frontal=args.frontal, size=args.size, texture_hook=hook)
     except FaceEditError as exc:
