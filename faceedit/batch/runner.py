@@ -134,27 +134,41 @@ def _local(jobs: list[Job], options: BatchOptions, out: str, workers: int | None
         for job in jobs:
             yield job, process_job(job.to_dict(), opts, out)
         return
+    results = process_pool(jobs, lambda pool, job: pool.submit(process_job, job.to_dict(), opts, out), workers,
+                           init_worker, (options.model,))
+    try:
+        for job, fut in results:
+            yield job, _result(fut, job, out)
+    finally:
+        results.close()  # a stop: cancel what has not started, wait for what runs
+
+
+def process_pool(items: list, submit: Callable, workers: int, initializer: Callable, initargs: tuple) -> Iterator[tuple]:
+    """Run ``items`` on a local ``forkserver`` process pool of ``workers`` processes (``initializer(*initargs)``
+    in each; the batch's ``init_worker`` loads the model and leaves SIGINT to the parent) -> yields
+    ``(item, finished future)`` as they finish.  ``submit(pool, item) -> future``.  At most two items
+    are queued per worker, so closing the generator (a stop) cancels the rest at once and waits
+    for the running ones."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("forkserver"),
-                               initializer=init_worker, initargs=(options.model,))
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=multiprocessing.get_context("forkserver"),
+                               initializer=initializer, initargs=initargs)
     try:
-        # at most two photos queued per worker, so a stop cancels the rest at once
         pending: dict = {}
-        queue = iter(jobs)
-        for job in queue:
-            pending[pool.submit(process_job, job.to_dict(), opts, out)] = job
+        queue = iter(items)
+        for item in queue:
+            pending[submit(pool, item)] = item
             if len(pending) >= 2 * workers:
                 break
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
-                job = pending.pop(fut)
-                yield job, _result(fut, job, out)
+                item = pending.pop(fut)
+                yield item, fut
                 nxt = next(queue, None)
                 if nxt is not None:
-                    pending[pool.submit(process_job, nxt.to_dict(), opts, out)] = nxt
+                    pending[submit(pool, nxt)] = nxt
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

@@ -12,7 +12,7 @@ with a logged reason.
 
 Every photo is fitted (landmarks detected, :func:`faceedit.fit.fit_face`), its UV texture
 filled (:func:`faceedit.wrinkles.features.face_texture`) and its five patches and feature
-vectors computed, in worker processes (the process pool of :mod:`faceedit.batch`: forkserver,
+vectors computed, in worker processes (:func:`faceedit.batch.runner.process_pool`: forkserver,
 the model loaded once per worker, SIGINT left to the parent).  The main process alone writes the
 table: each photo is one transaction (its source record and its rows), so a stop or a crash
 leaves whole photos only.  Each expression photo is paired with its person's neutral photo
@@ -332,34 +332,22 @@ def _run(todo: list[PhotoEntry], workers: int, model_path, variants, detector) -
         for e in todo:
             yield e, process_photo(e.__dict__, model_path, variants, detector)
         return
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
+    from faceedit.batch.runner import process_pool
     from faceedit.batch.worker import init_worker
 
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=multiprocessing.get_context("forkserver"),
-                               initializer=init_worker, initargs=(model_path,))
+    def submit(pool, e: PhotoEntry):
+        return pool.submit(process_photo, e.__dict__, model_path, variants, detector)
+
+    results = process_pool(todo, submit, workers, init_worker, (model_path,))
     try:
-        pending: dict = {}
-        queue = iter(todo)
-        for e in queue:
-            pending[pool.submit(process_photo, e.__dict__, model_path, variants, detector)] = e
-            if len(pending) >= 2 * workers:
-                break
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                e = pending.pop(fut)
-                try:
-                    res = fut.result()
-                except Exception as exc:  # the worker process died
-                    res = {"status": "failed", "reason": f"the worker stopped: {type(exc).__name__}: {exc}"}
-                yield e, res
-                nxt = next(queue, None)
-                if nxt is not None:
-                    pending[pool.submit(process_photo, nxt.__dict__, model_path, variants, detector)] = nxt
+        for e, fut in results:
+            try:
+                res = fut.result()
+            except Exception as exc:  # the worker process died
+                res = {"status": "failed", "reason": f"the worker stopped: {type(exc).__name__}: {exc}"}
+            yield e, res
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        results.close()
 
 
 def write_failure_log(path, summary: BuildSummary) -> Path | None:
