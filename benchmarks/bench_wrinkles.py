@@ -46,7 +46,7 @@ _WEIGHTS = {"default": None, "uniform": {r: 1.0 for r in REGIONS_SHORT},
             "folds": {"nasolabial_left": 1.0, "nasolabial_right": 1.0}}
 #: the candidates tuned on the even people, for each task apart: Eq. 6 weights x strength
 #: (the layer scaled to the skin; one unscaled candidate for comparison)
-SETTINGS = {f"{w} x{st:g}": {"weights": _WEIGHTS[w], "strength": st} for w in _WEIGHTS for st in (1.0, 0.7, 0.5, 0.35)}
+SETTINGS = {f"{w} x{st:g}": {"weights": _WEIGHTS[w], "strength": st} for w in _WEIGHTS for st in (1.0, 0.7, 0.5)}
 SETTINGS["default x1 unscaled"] = {"weights": None, "strength": 1.0, "scale_to_skin": False}
 TASKS = ("neutralize", "synthesize")
 

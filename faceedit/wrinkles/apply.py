@@ -5,8 +5,9 @@ so the renderer warps them to the output geometry like the rest of the skin.
 No Qt.  Per region, the *wrinkle layer* is the luminance contrast Y / (local mean of Y) - 1
 (:func:`contrast`: the same high-pass detail the features see, without the skin colour).  A
 region's new texture is the photo's texture with its contrast moved toward the layer of a
-table patch, ``T * (1 + c_new) / (1 + c_own)`` with ``c_new = (1 - a) c_own + a c_patch`` and ``a``
-the blend amount times the region's soft mask (zero in the eye openings and lips), and then
+table patch, ``T * (1 + c_new) / (1 + c_own)`` with ``c_new = sqrt(1 - a) c_own + sqrt(a) c_patch``
+(the wrinkle energy moves linearly with ``a``) and ``a`` the blend amount times the region's soft
+mask (zero in the eye openings and lips), and then
 Poisson-blended into the texture (:func:`faceedit.render.poisson.poisson_blend`), so skin tone and
 lighting stay the photo's and no seam shows.
 
@@ -111,8 +112,10 @@ def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: fl
                              borderMode=cv2.BORDER_REFLECT)
     win = out[y0:y1, x0:x1].astype(np.float32)
     c_own = contrast(luminance(win), LAYER_SIGMA * float(m[0, 0]))
-    a = np.float32(amount) * wgt
-    c_new = c_own + a * (c_patch - c_own)
+    a = np.clip(np.float32(amount) * wgt, 0.0, 1.0)
+    # energy-preserving mix: for layers that are not correlated, the result's wrinkle energy goes
+    # linearly from the photo's (a = 0) to the patch's (a = 1); a plain linear mix would dip between
+    c_new = np.sqrt(1.0 - a) * c_own + np.sqrt(a) * c_patch
     ratio = np.clip((1.0 + c_new) / np.maximum(1.0 + c_own, 0.05), RATIO[0], RATIO[1])
     guide = win * ratio[:, :, None]
     if poisson:
