@@ -90,6 +90,12 @@ def _energies(model, atlas, image) -> dict[str, float]:
     return {r: wrinkle_energy(p[r], r, patch_mask(model, r)) for r in REGIONS_SHORT}
 
 
+def _features(model, atlas, image) -> dict:
+    from faceedit.wrinkles.features import cut_patches, patch_features
+
+    return {r: patch_features(p, r) for r, p in cut_patches(image, model, atlas).items()}
+
+
 def _faces(model, table, people):
     """Per person: (rgb, fit, 512-tile filled texture) of the neutral and the smiling photo."""
     from faceedit.wrinkles.features import face_texture
@@ -125,12 +131,15 @@ def _energy_rows(model, table, faces, people, settings: dict, tasks=TASKS):
             if task not in tasks:
                 continue
             rgb, fit, tex = faces[p, src]
-            hook = WrinkleHook(table, exclude_person=p, **_hook_options(settings[task], task))
+            # the photo's expression is known here (the file name); the label the hook would read
+            # from the wrinkles alone is recorded beside it
+            hook = WrinkleHook(table, exclude_person=p, source=src, **_hook_options(settings[task], task))
             out = hook(tex, {"model": model, "fit": fit, "expression": target,
                              "source_expression": np.asarray(fit.expression), "atlas": atlas})
+            label = hook.source_label({r: f for r, f in _features(model, atlas, tex.image).items()})
             e_geo = e_real[src]                       # geometry only: the photo's own texture
             e_wr = _energies(model, atlas, out.image)
-            rows.append({"person": p, "task": task, "source_label": hook.last.source,
+            rows.append({"person": p, "task": task, "source_label": label,
                          "donor": (hook.last.neutralize or hook.last.synthesize).get("person", ""),
                          "gap_geometry": {r: abs(e_geo[r] - e_real[dst][r]) for r in REGIONS_SHORT},
                          "gap_wrinkles": {r: abs(e_wr[r] - e_real[dst][r]) for r in REGIONS_SHORT},
@@ -180,7 +189,7 @@ def _identity(model, table, faces, people, settings: dict):
             box = (*lm.min(0), *lm.max(0))
             d_real = face_descriptor(real, box)
             geo = synthesize(rgb, model, fit, target)
-            hook = WrinkleHook(table, exclude_person=p, **setting)
+            hook = WrinkleHook(table, exclude_person=p, source=src, **_hook_options(settings[task], task))
             wr = synthesize(rgb, model, fit, target, cache=geo.cache, texture_hook=hook)
             out.append({"person": p, "task": task,
                         "geometry": float(np.linalg.norm(face_descriptor(geo.image, box) - d_real)),
@@ -229,14 +238,15 @@ def loo(args) -> None:
     acc = np.mean([r["source_label"] == "smiling" for r in lab])
     lab_n = [r for r in rows if r["task"] == "synthesize"]
     acc_n = np.mean([r["source_label"] == "neutral" for r in lab_n])
-    print(f"\nexpression told from the wrinkles (Eq. 6 over each expression's rows): smiling photos {100 * acc:.0f}% "
-          f"smiling, neutral photos {100 * acc_n:.0f}% neutral")
+    print(f"\nexpression told from the wrinkles alone (Eq. 6 over each expression's rows; the runs above are "
+          f"given the file's label): smiling photos {100 * acc:.0f}% smiling, neutral photos {100 * acc_n:.0f}% neutral")
     report["label_accuracy"] = {"smiling": float(acc), "neutral": float(acc_n)}
     print("\nper person (odd): naso L+R gap geometry -> wrinkles")
     for r in rows:
         g = r["gap_geometry"]["nasolabial_left"] + r["gap_geometry"]["nasolabial_right"]
         w = r["gap_wrinkles"]["nasolabial_left"] + r["gap_wrinkles"]["nasolabial_right"]
-        print(f"  {r['person']} {r['task']:<10} {g:.3f} -> {w:.3f}  (photo read as {r['source_label']}, donor {r['donor']})")
+        print(f"  {r['person']} {r['task']:<10} {g:.3f} -> {w:.3f}  (donor {r['donor']}; the wrinkles alone read "
+              f"the photo as {r['source_label']})")
     if not args.no_identity:
         t0 = time.perf_counter()
         ident = _identity(model, table, faces, odd, chosen)

@@ -45,6 +45,8 @@ LAYER_SIGMA = 6.0
 RATIO = (0.6, 1.6)
 #: bounds of the donor layer's gain when it is scaled to the photo's skin (``scale_to_skin``)
 GAIN = (0.5, 2.0)
+#: how many of Eq. 6's nearest people give the median wrinkle-energy change the layer is scaled to
+PEERS = 5
 
 
 def contrast(lum: np.ndarray, sigma: float) -> np.ndarray:
@@ -155,10 +157,10 @@ class WrinkleHook:
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
     :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales both amounts (``synthesis_strength``, when given, the synthesis one); ``scale_to_skin``: scale the donor's layer by sqrt(E_photo / E_donor), the
-    wrinkle energies (masked) of the photo's and the donor's patch in the photo's expression, so
-    the change the donor's face shows between the expressions is carried over rather than its
-    absolute wrinkle depth; ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
+    scales both amounts (``synthesis_strength``, when given, the synthesis one); ``scale_to_skin``:
+    scale the donor's layer so its wrinkle energy (masked) is the photo's times the median change
+    between the two expressions among Eq. 6's ``PEERS`` nearest people (the change is carried over,
+    not the donor's absolute wrinkle depth; gain within ``GAIN``); ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
     leave that person's rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of
     the latest call (the rows used)."""
 
@@ -274,7 +276,7 @@ class WrinkleHook:
 
     def _apply(self, texture, context: dict):
         from faceedit.wrinkles.features import cut_patch, patch_features
-        from faceedit.wrinkles.match import match_person
+        from faceedit.wrinkles.match import match_persons
 
         t0 = time.perf_counter()
         model, atlas = context["model"], context["atlas"]
@@ -309,16 +311,19 @@ class WrinkleHook:
             cut = cut or patches(img)
             return {r: patch_features(cut[r], r) for r in REGIONS}
 
-        def transfer(img, rows: dict, own: dict, neutral_layer: bool, amount: float):
+        def transfer(img, rows: dict, own: dict, neutral_layer: bool, amount: float, peers: list[dict]):
             """Blend each region's donor layer, scaled to this face's skin (see ``scale_to_skin``)."""
             for r, row in rows.items():
                 layer = self._layer(row, neutral=neutral_layer)
                 if self.scale_to_skin:
-                    # the donor's layer of the other expression, scaled by how this face's wrinkle
-                    # energy compares with the donor's in the photo's expression
-                    ref = self._energy(row, neutral=not neutral_layer, model=model)
-                    e_own = self._own_energy(own[r], r, model)
-                    layer = layer * float(np.clip(np.sqrt(e_own / max(ref, 1e-6)), GAIN[0], GAIN[1]))
+                    # the donor's layer of the other expression at the energy this face should have
+                    # there: its own energy times the median change (other / photo's expression)
+                    # of the nearest people (``peers``: their rows), robust to one donor's extremes
+                    ratios = [self._energy(p[r], neutral_layer, model) / max(self._energy(p[r], not neutral_layer, model), 1e-6)
+                              for p in peers if r in p]
+                    e_goal = self._own_energy(own[r], r, model) * float(np.median(ratios))
+                    e_layer = self._energy(row, neutral_layer, model)
+                    layer = layer * float(np.clip(np.sqrt(e_goal / max(e_layer, 1e-6)), GAIN[0], GAIN[1]))
                 img = blend_layer(img, boxes[r], tile, layer, amount, keep_out, self.poisson)
             return img
 
@@ -333,10 +338,12 @@ class WrinkleHook:
             if amount > 0:
                 own = cut0 if cut0 is not None else patches(image)
                 f0 = feats0 if feats0 is not None else features(image, own)
-                m = match_person(self._index(source), f0, self.weights, self.exclude_person)
-                if m.person:
+                found = match_persons(self._index(source), f0, self.weights, self.exclude_person, PEERS)
+                m = found[0] if found else None
+                if m is not None:
                     rows = self._person_rows(m.person, source, m.rows)
-                    image = transfer(image, rows, own, True, amount)
+                    peers = [self._person_rows(f.person, source, f.rows) for f in found]
+                    image = transfer(image, rows, own, True, amount, peers)
                     use.neutralize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": amount}
         # synthesis: the target's wrinkles from the person whose neutral face is nearest
         if self.do_synthesize and target != NEUTRAL and target != source and target in expressions:
@@ -345,10 +352,14 @@ class WrinkleHook:
             if a > 0:
                 having = frozenset(r.person for r in self.table.rows(expression=target, included=True))
                 own = patches(image)
-                m = match_person(self._index(NEUTRAL, having), features(image, own), self.weights, self.exclude_person)
-                if m.person:
+                found = match_persons(self._index(NEUTRAL, having), features(image, own), self.weights,
+                                      self.exclude_person, PEERS)
+                m = found[0] if found else None
+                if m is not None:
                     rows = self._person_rows(m.person, target, {})
-                    image = transfer(image, rows, own, False, a)
+                    # the peers' rows of the target expression (their neutral patch is on each row)
+                    peers = [self._person_rows(f.person, target, {}) for f in found]
+                    image = transfer(image, rows, own, False, a, peers)
                     use.synthesize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": a}
         use.ms = 1000.0 * (time.perf_counter() - t0)
         self.last = use

@@ -126,14 +126,22 @@ def match_person(index: FeatureIndex, features: dict[str, np.ndarray], weights: 
     """Eq. 6: the person whose rows (one per region) minimise the lambda-weighted sum of the
     region distances.  A person with several rows in a region counts with their nearest one.
     ``exclude_person``: leave that person's rows out (leave-one-out evaluation)."""
+    found = match_persons(index, features, weights, exclude_person, k=1)
+    return found[0] if found else PersonMatch(index.expression, "", float("inf"), weights=normalise_weights(weights))
+
+
+def match_persons(index: FeatureIndex, features: dict[str, np.ndarray], weights: dict[str, float] | None = None,
+                  exclude_person: str | None = None, k: int = 1) -> list[PersonMatch]:
+    """Eq. 6's ``k`` best people, nearest first (fewer when fewer have every weighted region)."""
     w = normalise_weights(weights)
     regions = [r for r in REGIONS if w[r] > 0]
     total = None
     nearest: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    names: list[str] = []
     for region in regions:
         ids, F = index.ids.get(region), index.F.get(region)
         if ids is None or ids.size == 0 or region not in features:
-            return PersonMatch(index.expression, "", float("inf"), weights=w)
+            return []
         codes, names = index.codes(region)
         d = distances(features[region], F)
         best = np.full(len(names), np.inf)
@@ -143,14 +151,18 @@ def match_person(index: FeatureIndex, features: dict[str, np.ndarray], weights: 
         arg[codes[hit]] = ids[hit]
         nearest[region] = (best, arg)
         total = w[region] * best if total is None else total + w[region] * best
+    if total is None:
+        return []
     if exclude_person is not None and exclude_person in names:
         total[names.index(exclude_person)] = np.inf
-    if total is None or not np.isfinite(total).any():
-        return PersonMatch(index.expression, "", float("inf"), weights=w)
-    k = int(np.argmin(total))
-    rows = {r: int(nearest[r][1][k]) for r in regions}
-    dists = {r: float(nearest[r][0][k]) for r in regions}
-    return PersonMatch(index.expression, names[k], float(total[k]), rows, dists, w)
+    out = []
+    for j in np.argsort(total, kind="stable")[:max(1, int(k))]:
+        if not np.isfinite(total[j]):
+            break
+        out.append(PersonMatch(index.expression, names[j], float(total[j]),
+                               {r: int(nearest[r][1][j]) for r in regions},
+                               {r: float(nearest[r][0][j]) for r in regions}, w))
+    return out
 
 
 def match_table(table, features: dict[str, np.ndarray], expressions=None, weights: dict[str, float] | None = None,
@@ -184,5 +196,5 @@ def parse_weights(text: str) -> dict[str, float]:
     return normalise_weights(out)
 
 
-__all__ = ["match_table", "parse_weights", "LAMBDA", "FeatureIndex", "PersonMatch", "RegionMatch", "distances", "match_person", "match_regions",
+__all__ = ["match_persons", "match_table", "parse_weights", "LAMBDA", "FeatureIndex", "PersonMatch", "RegionMatch", "distances", "match_person", "match_regions",
            "normalise_weights"]
