@@ -184,14 +184,16 @@ def _identity(model, table, faces, people, settings: dict):
     for p in people:
         for task, src, dst, target in (("neutralize", "smiling", "neutral", zero), ("synthesize", "neutral", "smiling", smile)):
             rgb, fit, _ = faces[p, src]
-            real = faces[p, dst][0]
+            real, real_fit, _ = faces[p, dst]
             lm = np.asarray(fit.target_landmarks)
             box = (*lm.min(0), *lm.max(0))
-            d_real = face_descriptor(real, box)
+            lm_r = np.asarray(real_fit.target_landmarks)
+            d_real = face_descriptor(real, (*lm_r.min(0), *lm_r.max(0)))   # each photo in its own face box
             geo = synthesize(rgb, model, fit, target)
             hook = WrinkleHook(table, exclude_person=p, source=src, **_hook_options(settings[task], task))
             wr = synthesize(rgb, model, fit, target, cache=geo.cache, texture_hook=hook)
             out.append({"person": p, "task": task,
+                        "input": float(np.linalg.norm(face_descriptor(rgb, box) - d_real)),
                         "geometry": float(np.linalg.norm(face_descriptor(geo.image, box) - d_real)),
                         "wrinkles": float(np.linalg.norm(face_descriptor(wr.image, box) - d_real))})
     return out
@@ -255,8 +257,10 @@ def loo(args) -> None:
             sel = [r for r in ident if r["task"] == task]
             g = np.array([r["geometry"] for r in sel])
             w = np.array([r["wrinkles"] for r in sel])
-            print(f"identity {task}: dlib distance to the real photo: geometry only {g.mean():.4f}, with wrinkles "
-                  f"{w.mean():.4f} (higher for {int((w > g).sum())} of {len(sel)} people; {time.perf_counter() - t0:.0f} s)")
+            i = np.array([r["input"] for r in sel])
+            print(f"identity {task}: dlib distance to the real photo: the input photo {i.mean():.4f}, geometry only "
+                  f"{g.mean():.4f}, with wrinkles {w.mean():.4f} (higher for {int((w > g).sum())} of {len(sel)} people; "
+                  f"{time.perf_counter() - t0:.0f} s)")
             report[f"identity_{task}"] = {"geometry": float(g.mean()), "wrinkles": float(w.mean()),
                                           "worse": int((w > g).sum()), "n": len(sel)}
     OUT.mkdir(parents=True, exist_ok=True)

@@ -120,7 +120,7 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
     tex = face_texture(read.rgb, model, fit, 512)
     atlas = frontal_parts(model, 512).atlas
     with WrinkleTable.open(table) as t:
-        hook = WrinkleHook(t, exclude_person="010")
+        hook = WrinkleHook(t, exclude_person="010", strength=1.0)
         ctx = {"model": model, "fit": fit, "expression": np.zeros(model.n_expression),
                "source_expression": np.asarray(fit.expression), "atlas": atlas}
         out = hook(tex, ctx)
@@ -149,16 +149,18 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         fitn = fit_face(model, readn.landmarks)
         texn = face_texture(readn.rgb, model, fitn, 512)
         from faceedit.expression.presets import load_preset, weights_vector
+        from faceedit.wrinkles.apply import SYNTHESIS_STRENGTH
 
         smile = weights_vector(load_preset("smiling").weights, model.expression_names)
-        syn = WrinkleHook(t, target="smiling", exclude_person="011")
+        syn = WrinkleHook(t, target="smiling", exclude_person="011", synthesis_strength=1.0)
         ctxn = dict(ctx, fit=fitn, source_expression=np.asarray(fitn.expression), expression=smile)
         outn = syn(texn, ctxn)
         assert syn.last.source == "neutral" and syn.last.synthesize["person"] != "011"
         assert syn.last.synthesize["amount"] == pytest.approx(1.0)
         half = WrinkleHook(t, exclude_person="011")                        # target read from the weights
         half(texn, dict(ctxn, expression=0.5 * smile))
-        assert half.last.target == "smiling" and half.last.synthesize["amount"] == pytest.approx(0.5)
+        assert half.last.target == "smiling"
+        assert half.last.synthesize["amount"] == pytest.approx(0.5 * SYNTHESIS_STRENGTH)
         b, a = cut_patches(texn.image, model, atlas), cut_patches(outn.image, model, atlas)
         for r in REGIONS:
             donor = t.patch(syn.last.synthesize["rows"][r])
@@ -205,7 +207,7 @@ def test_synthesize_with_wrinkles(built, model, model_path, capsys, tmp_path):
     assert main(["synthesize", photo, "--preset", "smiling", "--model", str(model_path), "--wrinkles", str(table),
                  "--out", str(wr)]) == 0
     out = capsys.readouterr().out
-    assert "wrinkles: photo neutral, target smiling; synthesized x1.00 from person" in out
+    assert "wrinkles: photo neutral, target smiling; synthesized x0.50 from person" in out
     a, b = load_image(geo).rgb.astype(int), load_image(wr).rgb.astype(int)
     diff = np.abs(a - b).max(2) > 0
     assert diff.any() and diff.mean() < 0.05       # a few small regions of the face

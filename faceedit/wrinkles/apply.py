@@ -45,6 +45,10 @@ LAYER_SIGMA = 6.0
 RATIO = (0.6, 1.6)
 #: bounds of the donor layer's gain when it is scaled to the photo's skin (``scale_to_skin``)
 GAIN = (0.5, 2.0)
+#: default amounts of neutralization and of synthesis (x the expression's intensity): chosen on the
+#: even-numbered London people by benchmarks/bench_wrinkles.py loo (the odd ones are the report)
+STRENGTH = 0.7
+SYNTHESIS_STRENGTH = 0.5
 #: how many of Eq. 6's nearest people give the median wrinkle-energy change the layer is scaled to
 PEERS = 5
 
@@ -157,7 +161,8 @@ class WrinkleHook:
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
     :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales both amounts (``synthesis_strength``, when given, the synthesis one); ``scale_to_skin``:
+    scales the neutralization (default ``STRENGTH``), ``synthesis_strength`` the synthesis (default
+    ``SYNTHESIS_STRENGTH``; None = ``strength``); ``scale_to_skin``:
     scale the donor's layer so its wrinkle energy (masked) is the photo's times the median change
     between the two expressions among Eq. 6's ``PEERS`` nearest people (the change is carried over,
     not the donor's absolute wrinkle depth; gain within ``GAIN``); ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
@@ -165,9 +170,9 @@ class WrinkleHook:
     the latest call (the rows used)."""
 
     def __init__(self, table, *, source: str | None = None, target: str | None = None,
-                 weights: dict[str, float] | None = None, strength: float = 1.0, neutralize: bool = True,
+                 weights: dict[str, float] | None = None, strength: float = STRENGTH, neutralize: bool = True,
                  synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
-                 scale_to_skin: bool = True, synthesis_strength: float | None = None):
+                 scale_to_skin: bool = True, synthesis_strength: float | None = SYNTHESIS_STRENGTH):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
@@ -378,5 +383,5 @@ def _restrict(index, persons: frozenset):
     return FeatureIndex.from_arrays(index.expression, ids, F, keep)
 
 
-__all__ = ["LAYER_SIGMA", "NEUTRAL_BELOW", "WrinkleHook", "WrinkleUse", "blend_layer", "contrast",
+__all__ = ["LAYER_SIGMA", "NEUTRAL_BELOW", "STRENGTH", "SYNTHESIS_STRENGTH", "WrinkleHook", "WrinkleUse", "blend_layer", "contrast",
            "expression_label", "intensity", "preset_vectors"]
