@@ -31,8 +31,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
+from faceedit.batch.runner import Progress
 from faceedit.errors import FaceEditError
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".webp")
@@ -63,18 +63,10 @@ class BuildFailure:
     reason: str
 
 
-@dataclass
-class BuildProgress:
-    """``done`` of ``total`` photos (``skipped`` already in the table, ``failed``), ``elapsed`` s,
-    ``rate`` photos/s of this run's processed photos, ``last`` photo."""
-
-    done: int
-    total: int
-    skipped: int
-    failed: int
-    elapsed: float
-    rate: float
-    last: str = ""
+#: progress of a build: ``done`` of ``total`` photos (``skipped`` already in the table, ``failed``),
+#: ``elapsed`` s, ``rate`` photos/s of this run's processed photos, ``eta`` s, ``last`` photo
+#: (the batch's :class:`faceedit.batch.runner.Progress`)
+BuildProgress = Progress
 
 
 @dataclass
@@ -263,9 +255,10 @@ def build_table(source, table_path, *, workers: int | None = None, model_path: s
         def report(last: str) -> None:
             if progress is not None:
                 el = time.perf_counter() - t0
-                progress(BuildProgress(summary.added + summary.skipped + len(summary.failures), summary.total,
-                                       summary.skipped, len(summary.failures), el,
-                                       summary.processed / el if el > 0 else 0.0, last))
+                done = summary.added + summary.skipped + len(summary.failures)
+                rate = summary.processed / el if el > 0 else 0.0
+                progress(BuildProgress(done, summary.total, summary.skipped, len(summary.failures), el, rate,
+                                       (summary.total - done) / rate if rate > 0 else None, last))
 
         def neutral_of(person: str):
             if person not in neutrals:
