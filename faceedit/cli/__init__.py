@@ -19,6 +19,7 @@ from faceedit.errors import FaceEditError
 # subcommand modules, in the order `faceedit --help` lists them
 COMMAND_MODULES = ("model_cmd", "landmarks_cmd", "fit_cmd", "frontalize_cmd", "synthesize_cmd", "presets_cmd",
                    "batch_cmd", "eval_cmd", "identity_cmd",
+                   "wrinkles_cmd",
                    "editor_cmd")
 
 
