@@ -17,6 +17,11 @@ State (N_LM = 68 landmarks, K = number of expression shapes):
 - ``fit``: the current ``faceedit.fit.FitResult`` (or None);
 - ``overrides`` {expression name: weight}: sliders the user set; every other
   shape keeps the fitted weight.  :meth:`Session.expression` combines them;
+- ``expression_source``: where the user's expression came from (JSON-safe dict, or None for
+  slider edits only): a preset with its intensity (and a second preset mixed in), a transfer
+  from another photo or project, or a neutralization (see :func:`check_expression_source`);
+- ``view_options``: the result view's options (JSON-safe dict; the view interprets them, the
+  project file keeps them);
 - ``faces``: every face the detector found (``faceedit.landmarks.detect.Face``: box,
   score, landmarks) and ``face_index`` the one whose landmarks are edited (None when the
   landmarks came from a file or there was no detection).
@@ -52,7 +57,7 @@ N_LANDMARKS = 68
 METHODS = ("adaptive", "fixed", "candidates")
 
 PROJECT_FORMAT = "faceedit-project"
-PROJECT_VERSION = 2
+PROJECT_VERSION = 3
 PROJECT_SUFFIX = ".faceedit"
 MANIFEST_NAME = "project.json"
 EMBEDDED_IMAGE_NAME = "photo.png"
@@ -65,6 +70,10 @@ METHOD = "method"
 FIT = "fit"              # a new FitResult (or None)
 EXPRESSION = "expression"  # detail: tuple of changed expression names, or None for all
 FACES = "faces"          # the detected faces, or which of them is edited, changed
+VIEW = "view"            # the result view options (``view_options``) changed
+
+#: kinds of ``Session.expression_source``
+SOURCE_KINDS = ("preset", "transfer", "neutral")
 
 
 class ProjectFileError(FaceEditError):
@@ -160,6 +169,8 @@ class Session:
         self.overrides: dict[str, float] = {}
         self.faces: tuple[Face, ...] = ()
         self.face_index: int | None = None
+        self.expression_source: dict | None = None
+        self.view_options: dict[str, Any] = {}
         self.input_revision = 0  # bumps whenever the fit inputs (landmarks, method) change
         self._fit_cache: OrderedDict[bytes, Any] = OrderedDict()
 
@@ -228,6 +239,7 @@ class Session:
         self.locked = np.zeros(N_LANDMARKS, dtype=bool)
         self.fit = None
         self.overrides = {}
+        self.expression_source = None
         self.faces = ()
         self.face_index = None
         self._fit_cache.clear()
@@ -337,6 +349,28 @@ class Session:
         self.overrides = {k: float(np.clip(v, 0.0, 1.0)) for k, v in overrides.items()}
         self.changed.emit(EXPRESSION, None)
 
+    def expression_state(self) -> tuple[dict[str, float], dict | None]:
+        """(overrides, expression_source) as copies: what an expression edit changes (for undo)."""
+        src = None if self.expression_source is None else json.loads(json.dumps(self.expression_source))
+        return dict(self.overrides), src
+
+    def set_expression_state(self, overrides: dict[str, float], source: dict | None) -> None:
+        """Replace the overrides and where they came from in one change (a preset applied, a
+        transfer, a neutralization, or their undo); ``source`` is checked by
+        :func:`check_expression_source` (ValueError when malformed)."""
+        for name in overrides:
+            self._check_name(name)
+        self.expression_source = check_expression_source(source)
+        self.overrides = {k: float(np.clip(v, 0.0, 1.0)) for k, v in overrides.items()}
+        self.changed.emit(EXPRESSION, None)
+
+    def set_view_options(self, options: dict[str, Any]) -> None:
+        """Replace the result view options (JSON-safe; not an edit of the face, not undoable)."""
+        options = json.loads(json.dumps(dict(options)))
+        if options != self.view_options:
+            self.view_options = options
+            self.changed.emit(VIEW, None)
+
     def assign(self, other: Session) -> None:
         """Take over another session's whole state (e.g. a loaded project); observers hear
         IMAGE first, then FACES, LANDMARKS, LOCKS, METHOD, FIT and EXPRESSION."""
@@ -351,16 +385,63 @@ class Session:
         self.method = other.method
         self.fit = other.fit
         self.overrides = dict(other.overrides)
+        self.expression_source = other.expression_state()[1]
+        self.view_options = dict(other.view_options)
         self.faces = tuple(other.faces)
         self.face_index = other.face_index
         self._fit_cache = OrderedDict(other._fit_cache)
         self.input_revision += 1
-        for kind in (IMAGE, FACES, LANDMARKS, LOCKS, METHOD, FIT, EXPRESSION):
+        for kind in (IMAGE, FACES, LANDMARKS, LOCKS, METHOD, FIT, EXPRESSION, VIEW):
             self.changed.emit(kind, None)
 
     def _check_name(self, name: str) -> None:
         if name not in self._name_index:
             raise KeyError(f"unknown expression {name!r}")
+
+
+def _weights_doc(doc: Any, what: str) -> dict[str, float]:
+    """{name: finite weight} from JSON; ValueError naming ``what`` otherwise."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{what} must be an object of shape name -> weight")
+    out = {}
+    for name, w in doc.items():
+        if not isinstance(name, str) or isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w):
+            raise ValueError(f"{what}: the weight of {name!r} is not a number")
+        out[name] = float(w)
+    return out
+
+
+def check_expression_source(doc: Any) -> dict | None:
+    """Validate a ``Session.expression_source`` (JSON) -> a clean copy, or None; ValueError says
+    what is malformed.  Forms (docs/FILE_FORMATS.md):
+
+    - ``{"kind": "preset", "preset": NAME, "intensity": F >= 0, "mix": NAME or null,
+      "mix_amount": F in [0,1], "base": {shape: w}}`` (``base``: the preset's weights, mixed,
+      before the intensity: the overrides are ``scale(base, intensity)``);
+    - ``{"kind": "transfer", "source": PATH, "from": "photo" | "project"}``;
+    - ``{"kind": "neutral"}``.
+    """
+    if doc is None:
+        return None
+    if not isinstance(doc, dict) or doc.get("kind") not in SOURCE_KINDS:
+        raise ValueError(f"the expression source must be an object with a kind in {SOURCE_KINDS}")
+    kind = doc["kind"]
+    if kind == "neutral":
+        return {"kind": "neutral"}
+    if kind == "transfer":
+        src, frm = doc.get("source"), doc.get("from")
+        if not isinstance(src, str) or frm not in ("photo", "project"):
+            raise ValueError("a transfer source needs a path 'source' and 'from' photo or project")
+        return {"kind": "transfer", "source": src, "from": frm}
+    name, mix = doc.get("preset"), doc.get("mix")
+    intensity, amount = doc.get("intensity", 1.0), doc.get("mix_amount", 0.0)
+    if not isinstance(name, str) or not name or (mix is not None and not isinstance(mix, str)):
+        raise ValueError("a preset source needs the preset's name (and the mixed preset's, or null)")
+    for label, v, hi in (("intensity", intensity, 10.0), ("mix_amount", amount, 1.0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= hi:
+            raise ValueError(f"the preset {label} must be a number from 0 to {hi:g}, got {v!r}")
+    return {"kind": "preset", "preset": name, "intensity": float(intensity), "mix": mix,
+            "mix_amount": float(amount), "base": _weights_doc(doc.get("base", {}), "the preset weights")}
 
 
 # -- project files ------------------------------------------------------------------
@@ -437,6 +518,8 @@ def project_manifest(session: Session, project_path: Path, embed_image: bool) ->
         "weights": {k: float(v) for k, v in sorted(session.overrides.items())},
         "faces": [face_to_dict(f) for f in session.faces],
         "face": session.face_index,
+        "expression_source": session.expression_state()[1],
+        "result_view": dict(session.view_options),
     }
 
 
@@ -525,7 +608,13 @@ def _v1_to_v2(manifest: dict) -> dict:
     return {**manifest, "version": 2, "faces": [], "face": None}
 
 
-_MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _v1_to_v2}
+def _v2_to_v3(manifest: dict) -> dict:
+    """Version 3 added where the expression came from (preset and intensity, transfer,
+    neutralization) and the result view's options; a version-2 project has slider edits only."""
+    return {**manifest, "version": 3, "expression_source": None, "result_view": {}}
+
+
+_MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _v1_to_v2, 2: _v2_to_v3}
 
 
 def _migrate(manifest: dict, path: Path) -> dict:
@@ -614,6 +703,11 @@ def load_project(
                     session.overrides[name] = float(np.clip(float(w), 0.0, 1.0))
                 else:
                     warnings.append(f"the installed face model has no expression {name!r}; its weight was dropped")
+            session.expression_source = check_expression_source(manifest.get("expression_source"))
+            view = manifest.get("result_view") or {}
+            if not isinstance(view, dict):
+                raise ValueError("result_view must be an object")
+            session.view_options = view
         except ProjectFileError:
             raise
         except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:

@@ -291,12 +291,85 @@ def test_version_1_projects_still_open_without_faces(model, photo, landmarks, tm
     manifest["version"] = 1
     _write_manifest(path, manifest, {"photo.png": png})
     s2, info = load_project(path, model.expression_names)
-    assert info.version == 2 and s2.faces == () and s2.face_index is None
+    assert info.version == S.PROJECT_VERSION and s2.faces == () and s2.face_index is None
     np.testing.assert_allclose(s2.landmarks, landmarks)
     again = save_project(s2, tmp_path / "v2.faceedit")
     with zipfile.ZipFile(again) as z:
         m2 = json.loads(z.read("project.json"))
-    assert m2["version"] == 2 and m2["faces"] == [] and m2["face"] is None
+    assert m2["version"] == S.PROJECT_VERSION and m2["faces"] == [] and m2["face"] is None
+
+
+def test_expression_source_and_view_options_round_trip(model, photo, landmarks, fit, tmp_path):
+    """Version 3 keeps where the expression came from (a preset mixed with another, its intensity,
+    the preset weights) and the result view options; they reopen identically."""
+    s = new_session(model, photo, landmarks, fit)
+    base = {"mouthSmile_L": 0.8, "mouthSmile_R": 0.8, "cheekSquint_L": 0.3}
+    source = {"kind": "preset", "preset": "my smile", "intensity": 0.5, "mix": "surprised", "mix_amount": 0.25,
+              "base": base}
+    seen = []
+    s.changed.connect(lambda kind, detail: seen.append(kind))
+    s.set_expression_state({k: v * 0.5 for k, v in base.items()}, source)
+    assert seen == [S.EXPRESSION] and s.expression_source["preset"] == "my smile"
+    s.set_view_options({"mode": "frontal", "compare": "split", "split": 0.3})
+    s.set_view_options({"mode": "frontal", "compare": "split", "split": 0.3})  # unchanged: no event
+    assert seen == [S.EXPRESSION, S.VIEW]
+    path = save_project(s, tmp_path / "expr.faceedit")
+    s2, info = load_project(path, model.expression_names)
+    assert info.version == S.PROJECT_VERSION == 3 and info.warnings == []
+    assert s2.overrides == s.overrides and s2.expression_source == s.expression_source
+    assert s2.view_options == {"mode": "frontal", "compare": "split", "split": 0.3}
+    np.testing.assert_array_equal(s2.expression(), s.expression())
+    b = Session(model.expression_names)
+    b.assign(s2)
+    assert b.expression_state() == s2.expression_state() and b.view_options == s2.view_options
+    # a transfer and a neutralization round-trip too; a new photo forgets the source
+    for src in ({"kind": "transfer", "source": "/x/other.faceedit", "from": "project"}, {"kind": "neutral"}):
+        s.set_expression_state({"jawOpen": 0.0}, src)
+        s3, _ = load_project(save_project(s, tmp_path / "t.faceedit"), model.expression_names)
+        assert s3.expression_source == src
+    s.set_image(photo[1], photo[0])
+    assert s.expression_source is None and s.overrides == {}
+
+
+def test_malformed_expression_source_is_a_damaged_file(model, photo, landmarks, tmp_path):
+    s = new_session(model, photo, landmarks)
+    with pytest.raises(ValueError, match="kind"):
+        s.set_expression_state({}, {"kind": "magic"})
+    path = save_project(s, tmp_path / "bad.faceedit")
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    for bad, why in (({"kind": "preset", "preset": "smiling", "intensity": float("nan")}, "intensity"),
+                     ({"kind": "preset", "preset": "smiling", "base": {"jawOpen": "x"}}, "jawOpen"),
+                     ({"kind": "transfer", "source": 3, "from": "photo"}, "transfer"),
+                     ("smiling", "kind")):
+        _write_manifest(path, dict(manifest, expression_source=bad), {"photo.png": png})
+        with pytest.raises(ProjectFileError, match=f"damaged.*{why}"):
+            load_project(path, model.expression_names)
+    _write_manifest(path, dict(manifest, result_view=[1]), {"photo.png": png})
+    with pytest.raises(ProjectFileError, match="damaged.*result_view"):
+        load_project(path, model.expression_names)
+
+
+def test_version_2_projects_open_with_slider_edits_only(model, photo, landmarks, fit, tmp_path):
+    """A version-2 file (FaceEdit before issue 9: no expression source, no result view options)
+    opens with its slider overrides and upgrades to the current version when saved again."""
+    s = new_session(model, photo, landmarks, fit)
+    s.set_weight("jawOpen", 0.4)
+    path = save_project(s, tmp_path / "v2.faceedit")
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    for key in ("expression_source", "result_view"):
+        manifest.pop(key)
+    manifest["version"] = 2
+    _write_manifest(path, manifest, {"photo.png": png})
+    s2, info = load_project(path, model.expression_names)
+    assert info.version == 3 and s2.overrides == {"jawOpen": 0.4}
+    assert s2.expression_source is None and s2.view_options == {}
+    with zipfile.ZipFile(save_project(s2, tmp_path / "v3.faceedit")) as z:
+        m3 = json.loads(z.read("project.json"))
+    assert m3["version"] == 3 and m3["expression_source"] is None and m3["result_view"] == {}
 
 
 def test_detected_faces_and_the_chosen_one_round_trip(model, photo, landmarks, tmp_path):
@@ -360,7 +433,8 @@ def test_assign_takes_over_another_session(model, photo, landmarks, fit):
     kinds = []
     b.changed.connect(lambda k, d: kinds.append(k))
     b.assign(a)
-    assert kinds[0] == S.IMAGE and set(kinds) == {S.IMAGE, S.FACES, S.LANDMARKS, S.LOCKS, S.METHOD, S.FIT, S.EXPRESSION}
+    assert kinds[0] == S.IMAGE and set(kinds) == {S.IMAGE, S.FACES, S.LANDMARKS, S.LOCKS, S.METHOD, S.FIT, S.EXPRESSION,
+                                                     S.VIEW}
     assert b.fit is fit and b.cached_fit() is fit and b.overrides == {"jawOpen": 0.2}
     b.move_landmark(0, (0.0, 0.0))
     assert a.landmarks[0, 0] != 0.0 or landmarks[0, 0] == 0.0  # copies, not shared arrays

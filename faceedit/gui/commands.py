@@ -11,6 +11,7 @@ import numpy as np
 from PySide6.QtGui import QUndoCommand
 
 WEIGHT_COMMAND_ID = 1001
+EXPRESSION_COMMAND_ID = 1002
 
 
 class MoveLandmarksCommand(QUndoCommand):
@@ -85,20 +86,37 @@ class SetWeightCommand(QUndoCommand):
         self.controller.session.set_weight(self.name, self.old)
 
 
-class SetOverridesCommand(QUndoCommand):
-    """Replace all slider overrides at once (e.g. reset the expression)."""
+class SetExpressionCommand(QUndoCommand):
+    """Replace the whole expression edit: the slider overrides {name: w} and where they came from
+    (``Session.expression_source``: a preset and its intensity, a transfer, a neutralization).
+    ``merge``: a key (e.g. "intensity"); consecutive commands with the same key merge into one
+    undo step until :meth:`close` (the intensity slider was released)."""
 
-    def __init__(self, controller, old: dict, new: dict, text: str = "Reset expression") -> None:
+    def __init__(self, controller, old: tuple, new: tuple, text: str, merge: str | None = None) -> None:
         super().__init__(text)
         self.controller = controller
-        self.old = dict(old)
-        self.new = dict(new)
+        self.old = (dict(old[0]), old[1])
+        self.new = (dict(new[0]), new[1])
+        self.merge = merge
+        self.closed = False
+
+    def id(self) -> int:
+        return EXPRESSION_COMMAND_ID if self.merge else -1
+
+    def mergeWith(self, other) -> bool:
+        if self.closed or not isinstance(other, SetExpressionCommand) or other.merge != self.merge:
+            return False
+        self.new = other.new
+        return True
+
+    def close(self) -> None:
+        self.closed = True
 
     def redo(self) -> None:
-        self.controller.session.set_overrides(self.new)
+        self.controller.session.set_expression_state(*self.new)
 
     def undo(self) -> None:
-        self.controller.session.set_overrides(self.old)
+        self.controller.session.set_expression_state(*self.old)
 
 
 class SetMethodCommand(QUndoCommand):

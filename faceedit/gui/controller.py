@@ -74,6 +74,7 @@ class EditorController(QObject):
     imageOpened = Signal(object)           # Path or None
     projectPathChanged = Signal(object)    # Path or None
     idle = Signal()                        # nothing is running any more
+    weightDragEnded = Signal()             # an expression slider was released (end_weight_drag)
 
     TEXTURE_TILE = TEXTURE_TILE  # px per UV tile of the skin texture (faceedit.precompute)
     #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
@@ -108,6 +109,8 @@ class EditorController(QObject):
         self.detect_level: int | None = None  # the last detector upsample level run on this photo
         self._cold_pending = False
         self._user_cancel = False
+        #: an expression slider moves (set_weight / a merged set_expression) and was not released yet
+        self.weight_dragging = False
         self.session.changed.connect(self._on_session_changed)
 
     # -- state ----------------------------------------------------------------------------
@@ -618,21 +621,36 @@ class EditorController(QObject):
         old = s.overrides.get(name)
         if value is not None and old is not None and abs(old - value) < 1e-9:
             return
+        self.weight_dragging = True
         self.undo_stack.push(C.SetWeightCommand(self, name, old, value))
 
     def end_weight_drag(self) -> None:
-        """The slider was released: the next move starts a new undo step."""
+        """The slider was released: the next move starts a new undo step; views that show a
+        preview during the drag hear ``weightDragEnded``."""
         top = self.undo_stack.command(self.undo_stack.index() - 1) if self.undo_stack.index() > 0 else None
-        if isinstance(top, C.SetWeightCommand):
+        if isinstance(top, (C.SetWeightCommand, C.SetExpressionCommand)):
             top.close()
+        self.weight_dragging = False
+        self.weightDragEnded.emit()
 
     def reset_weights(self) -> None:
+        """Give every slider back to the fit (and forget the preset or transfer they came from)."""
         s = self.session
-        if s.overrides:
-            self.undo_stack.push(C.SetOverridesCommand(self, s.overrides, {}))
+        if s.overrides or s.expression_source is not None:
+            self.set_expression({}, None, "Reset expression")
+
+    def set_expression(self, overrides: dict, source: dict | None, text: str, merge: str | None = None) -> None:
+        """Replace the overrides and their ``Session.expression_source`` in one undo step (``merge``:
+        consecutive calls with that key, e.g. an intensity drag, merge until :meth:`end_weight_drag`)."""
+        new = (dict(overrides), source)
+        if new == self.session.expression_state():
+            return
+        self.weight_dragging = merge is not None
+        self.undo_stack.push(C.SetExpressionCommand(self, self.session.expression_state(), new, text, merge))
 
     def set_overrides(self, overrides: dict, text: str = "Set expression") -> None:
-        self.undo_stack.push(C.SetOverridesCommand(self, self.session.overrides, overrides, text))
+        """Replace the slider overrides in one undo step (keeping where the expression came from)."""
+        self.set_expression(overrides, self.session.expression_source, text)
 
     def set_method(self, method: str) -> None:
         s = self.session
