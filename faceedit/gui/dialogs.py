@@ -99,6 +99,20 @@ class Dialogs:
     def question(self, title: str, text: str) -> bool:
         return self._show("question", title, text)
 
+    def ask_text(self, title: str, text: str, default: str = "") -> str | None:
+        """Ask for one line of text (e.g. a preset's name) -> the text, or None when cancelled.
+        A responder may answer the text itself (a str), True (take ``default``) or False (cancel)."""
+        self.history.append(("text", title, text))
+        if self.responder is not None:
+            answer = self.responder("text", title, text)
+            if isinstance(answer, str):
+                return answer
+            return default if answer else None
+        from PySide6.QtWidgets import QInputDialog
+
+        value, ok = QInputDialog.getText(self.parent, title, text, text=default)
+        return value if ok else None
+
     def unsaved_changes(self, title: str, text: str) -> str:
         """Ask Save / Discard / Cancel about unsaved edits -> "save", "discard" or "cancel"
         (closing the box, or Esc, is "cancel")."""

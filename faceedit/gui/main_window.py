@@ -36,12 +36,14 @@ from PySide6.QtWidgets import (
 from faceedit import __version__
 from faceedit.errors import FaceEditError
 from faceedit.gui.dialogs import Dialogs
+from faceedit.gui import expression_dock as _expression_dock  # noqa: F401  (registers the Expression presets dock)
 from faceedit.gui import fit_check as _fit_check  # noqa: F401  (registers the Landmark check panel)
 from faceedit.gui import inspector as _inspector  # noqa: F401  (registers File > Open Evaluation Report)
 from faceedit.gui import pins_tool as _pins_tool  # noqa: F401  (registers Edit > Place Five Pins)
 from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 import faceedit.gui.result_view  # noqa: E402,F401  (registers the frontal result dock and File > Export > Frontal Image)
+import faceedit.gui.synthesis_view  # noqa: E402,F401  (registers the Result dock and File > Export > Result Image)
 from faceedit.session import (
     EXPRESSION,
     FACES,

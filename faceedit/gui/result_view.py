@@ -299,20 +299,22 @@ class ResultView(QWidget):
 def _make_result_view(window) -> ResultView:
     view = ResultView(window)
     window.result_view = view
-    _add_export_action(window, view)
+    add_export_action(window, "export_frontal", "&Frontal Image…", view.export_dialog)
     return view
 
 
-def _add_export_action(window, view: ResultView) -> None:
-    """File > Export > Frontal Image…, next to the other exports (found through their action)."""
+def add_export_action(window, name: str, text: str, slot) -> QAction:
+    """Add ``text`` to File > Export, next to the other exports (found through their action), as
+    ``window.actions_by_name[name]``."""
     anchor = getattr(window, "actions_by_name", {}).get("export_overlay")
-    act = QAction("&Frontal Image…", window)
-    act.setObjectName("export_frontal")
-    act.triggered.connect(view.export_dialog)
+    act = QAction(text, window)
+    act.setObjectName(name)
+    act.triggered.connect(slot)
     menus = [m for m in (anchor.associatedObjects() if anchor is not None else []) if hasattr(m, "addAction")]
     if menus:
         menus[0].addAction(act)
-    window.actions_by_name["export_frontal"] = act
+    window.actions_by_name[name] = act
+    return act
 
 
 register_panel(PanelSpec("frontal", "Frontal result", _make_result_view, Qt.RightDockWidgetArea, True, 30))

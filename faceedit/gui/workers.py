@@ -93,3 +93,57 @@ class TaskRunner:
     def wait(self, timeout_ms: int = 30000) -> bool:
         """Block until every task ended (for shutdown and tests)."""
         return self.pool.waitForDone(timeout_ms)
+
+
+class LatestTask:
+    """One kind of view computation where only the newest inputs matter (a result image).
+
+    ``request(start)`` calls ``start() -> Task`` (reading the newest inputs) when nothing runs.  While
+    one runs, requests collapse into one pending start, made when the running one ends (its
+    ``done``/``failed`` handlers call :meth:`ended`); a newer request cancels the running one when it
+    began less than ``restart_s`` ago or when ``supersede`` (its inputs are gone), so the newest
+    starts at once.  During a drag this keeps results coming instead of cancelling each."""
+
+    def __init__(self, restart_s: float = 0.15) -> None:
+        self.restart_s = restart_s
+        self.task: Task | None = None
+        self.pending = False
+        self._start: Callable[[], Task] | None = None
+        self._started = 0.0
+
+    def request(self, start: Callable[[], Task], supersede: bool = False) -> None:
+        import time
+
+        self._start = start
+        if self.task is not None:
+            self.pending = True
+            if supersede or time.perf_counter() - self._started < self.restart_s:
+                self.task.cancel()
+            return
+        self._run()
+
+    def _run(self) -> None:
+        import time
+
+        self._started = time.perf_counter()
+        self.task = self._start()
+
+    def ended(self) -> bool:
+        """The running task ended (call first in its handlers): start the pending request, if any
+        -> True when one started."""
+        self.task = None
+        if self.pending and self._start is not None:
+            self.pending = False
+            self._run()
+            return True
+        return False
+
+    def cancel(self) -> None:
+        """Drop the pending request and cancel the running one."""
+        self.pending = False
+        if self.task is not None:
+            self.task.cancel()
+
+    @property
+    def busy(self) -> bool:
+        return self.task is not None or self.pending
