@@ -425,25 +425,26 @@ class ExpressionDock(QWidget):
     def _show_source(self) -> None:
         """Put the list, sliders and status where the session's expression source says (no edits)."""
         src = self.session.expression_source
+        preset = src if src is not None and src["kind"] == "preset" else {"intensity": 1.0, "mix_amount": 0.0, "mix": None}
+        for w, v in ((self.intensity, round(preset["intensity"] * SLIDER_STEPS)),
+                     (self.mix_amount, round(preset["mix_amount"] * SLIDER_STEPS))):
+            w.blockSignals(True)
+            w.setValue(int(v))
+            w.blockSignals(False)
+        self.intensity_value.setText(f"{self.intensity.value()}%")
+        self.mix_value.setText(f"{self.mix_amount.value()}%")
+        self.mix_box.blockSignals(True)
+        self.mix_box.setCurrentIndex(max(0, self.mix_box.findData(preset["mix"])) if preset["mix"] else 0)
+        self.mix_box.blockSignals(False)
+        if src is not None and src["kind"] == "preset":
+            self.list.blockSignals(True)
+            self.select(src["preset"])
+            self.list.blockSignals(False)
         self._update_buttons()
         if src is None:
             self.status.setText("Expression: the fitted one" + (" with your slider edits" if self.session.overrides else ""))
             return
         if src["kind"] == "preset":
-            for w, v in ((self.intensity, round(src["intensity"] * SLIDER_STEPS)),
-                         (self.mix_amount, round(src["mix_amount"] * SLIDER_STEPS))):
-                w.blockSignals(True)
-                w.setValue(int(v))
-                w.blockSignals(False)
-            self.intensity_value.setText(f"{self.intensity.value()}%")
-            self.mix_value.setText(f"{self.mix_amount.value()}%")
-            self.mix_box.blockSignals(True)
-            self.mix_box.setCurrentIndex(max(0, self.mix_box.findData(src["mix"])) if src["mix"] else 0)
-            self.mix_box.blockSignals(False)
-            self.list.blockSignals(True)
-            self.select(src["preset"])
-            self.list.blockSignals(False)
-            self._update_buttons()
             mixed = f" mixed with {src['mix']} {100 * src['mix_amount']:.0f}%" if src["mix"] else ""
             missing = "" if src["preset"] in self.presets else " (no longer in your presets)"
             self.status.setText(f"Expression: preset {src['preset']}{missing} at {100 * src['intensity']:.0f}%{mixed}")

@@ -452,6 +452,10 @@ class MainWindow(QMainWindow):
                 self.tabifyDockWidget(self.docks["fit"], self.docks["legend"])
                 self.docks["fit"].raise_()
                 legend.triggered.connect(lambda on: on and self.docks["legend"].raise_())
+        for first, second in (("frontal", "synthesis"),):  # tabs, the second in front
+            if first in self.docks and second in self.docks:
+                self.tabifyDockWidget(self.docks[first], self.docks[second])
+                self.docks[second].raise_()
         self._update_actions()
         self._update_title()
 

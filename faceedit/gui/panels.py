@@ -72,3 +72,20 @@ def register_action(spec: ActionSpec) -> ActionSpec:
 def registered_actions(menu: str) -> list[ActionSpec]:
     """The actions registered for ``menu``, in order."""
     return sorted((a for a in _ACTIONS.values() if a.menu == menu), key=lambda a: (a.order, a.id))
+
+
+def panel_shown(widget) -> bool:
+    """True when a panel is on screen: its dock is open and, when tabbed, its tab is in front (a
+    tab behind another counts as visible to Qt but has no visible region)."""
+    return widget.isVisible() and not widget.visibleRegion().isEmpty()
+
+
+def on_panel_shown(widget, callback: Callable[[], None]) -> None:
+    """Call ``callback()`` whenever ``widget``'s dock comes on screen (opened, or its tab raised);
+    call it from the widget's ``showEvent`` (the dock is its parent by then); connects once."""
+    from PySide6.QtWidgets import QDockWidget
+
+    dock = widget.parentWidget()
+    if isinstance(dock, QDockWidget) and not getattr(widget, "_dock_watched", False):
+        widget._dock_watched = True
+        dock.visibilityChanged.connect(lambda on: on and callback())

@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
 )
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.panels import PanelSpec, register_panel
+from faceedit.gui.panels import PanelSpec, on_panel_shown, panel_shown, register_panel
 from faceedit.gui.workers import Task
 from faceedit.session import EXPRESSION, FIT, IMAGE
 
@@ -93,6 +93,8 @@ class ResultView(QWidget):
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
         self._running_fit = None  # the fit the running task frontalizes
         self._started = 0.0
+        self._stale = False  # a request came while the view was hidden
+        self._force = False  # request even while the view has no visible region yet (it is being shown)
         lay = QVBoxLayout(self)
         opts = QHBoxLayout()
         self.neutral_box = QCheckBox("Neutral geometry")
@@ -170,6 +172,10 @@ class ResultView(QWidget):
         s = self.session
         if s.fit is None or s.image is None:
             return
+        if not self._force and not panel_shown(self):  # a closed dock or a tab behind another: catch up when shown
+            self._stale = True
+            return
+        self._stale = False
         if self._task is not None:
             self._pending = True
             if (supersede and self._running_fit is not s.fit) or time.perf_counter() - self._started < self.RESTART_S:
@@ -249,6 +255,18 @@ class ResultView(QWidget):
     def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
         super().resizeEvent(event)
         self._show()
+
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().showEvent(event)
+        on_panel_shown(self, self._catch_up)
+
+    def _catch_up(self) -> None:
+        """The dock came on screen (its region may follow only later): compute what it missed."""
+        if self._stale:
+            self._stale = False
+            self._force = True
+            self.request()
+            self._force = False
 
     # -- export ---------------------------------------------------------------------------
     def export_dialog(self) -> None:

@@ -7,7 +7,8 @@ new image off the UI thread (``gui/workers.LatestTask``: a newer request cancels
 barely began, else starts when it ends).  While an expression slider is held
 (``controller.weight_dragging``) it renders ``quality="preview"``; on release
 (``controller.weightDragEnded``), or ``FULL_AFTER_MS`` after the last preview, at full quality.
-The ``SynthesisCache`` of the (photo, fit) is reused, so a slider move only re-renders.
+The ``SynthesisCache`` of the (photo, fit) is reused, so a slider move only re-renders.  Only a
+shown dock computes (a closed one, or a tab behind another, catches up when shown).
 
 Options: the photo's own pose or frontal; after / before / split (before on the left of the split
 line, after on the right); zoom to the face.  ``texture_hook`` (None) is passed to ``synthesize``
@@ -35,7 +36,7 @@ from PySide6.QtWidgets import (
 )
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.panels import PanelSpec, register_panel
+from faceedit.gui.panels import PanelSpec, on_panel_shown, panel_shown, register_panel
 from faceedit.gui.workers import LatestTask, Task
 from faceedit.session import EXPRESSION, FIT, IMAGE, VIEW
 
@@ -113,9 +114,11 @@ class SynthesisView(QWidget):
         self.shown_quality: str | None = None
         self.last_update_ms = float("nan")
         self.error: str | None = None
-        self._caches: dict = {}     # (id(fit), frontal) -> SynthesisCache of that fit
+        self._cache = None          # (fit, SynthesisCache): reused while only the weights change
         self._latest = LatestTask(self.RESTART_S)
         self._requested_at = 0.0
+        self._stale = False         # a request came while the view was hidden
+        self._force = False         # request even while the view has no visible region yet (being shown)
         self._full_timer = QTimer(self)
         self._full_timer.setSingleShot(True)
         self._full_timer.timeout.connect(lambda: self.request("full"))
@@ -200,7 +203,7 @@ class SynthesisView(QWidget):
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
             self._latest.cancel()
-            self._caches.clear()
+            self._cache = None
             self.result = self.before = self.shown_image = None
             self.image_label.setPixmap(QPixmap())
             self.image_label.setText("No fit yet")
@@ -228,14 +231,19 @@ class SynthesisView(QWidget):
         s = self.session
         if s.fit is None or s.image is None:
             return
+        if not self._force and not panel_shown(self):  # a closed dock or a tab behind another: catch up when shown
+            self._stale = True
+            return
+        self._stale = False
         if quality is None:
             quality = "preview" if self.controller.weight_dragging else "full"
         self._full_timer.stop()
         self._requested_at = time.perf_counter()
         self._latest.request(lambda: self._start(quality), supersede)
 
-    def _cache_key(self, fit, frontal: bool):
-        return (id(fit), frontal)
+    def _cache_for(self, fit):
+        """The SynthesisCache of ``fit`` (None before its first synthesis)."""
+        return self._cache[1] if self._cache is not None and self._cache[0] is fit else None
 
     def _start(self, quality: str) -> Task:
         from faceedit.expression.synthesize import synthesize
@@ -244,9 +252,7 @@ class SynthesisView(QWidget):
         fit, photo, model = s.fit, s.image, self.model
         expression, fitted = s.expression(), s.fitted_expression()
         frontal, size, hook = self.frontal, self.FRONTAL_SIZE, self.texture_hook
-        key = self._cache_key(fit, frontal)
-        entry = self._caches.get(key)
-        cache = entry[1] if entry is not None and entry[0] is fit else None
+        cache = self._cache_for(fit)
         before_key = (id(fit), frontal, photo.shape)
         need_before = frontal and (self.before is None or self.before[0] != before_key)
         requested_at = self._requested_at
@@ -266,8 +272,7 @@ class SynthesisView(QWidget):
             r, before = out
             if self.session.image is not photo:
                 return
-            self._caches = {key: (fit, r.cache)} | {k: v for k, v in self._caches.items()
-                                                     if k != key and v[0] is self.session.fit}
+            self._cache = (fit, r.cache)
             if before is not None:
                 self.before = (before_key, before)
             self.result = r
@@ -338,6 +343,18 @@ class SynthesisView(QWidget):
         super().resizeEvent(event)
         self._show()
 
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().showEvent(event)
+        on_panel_shown(self, self._catch_up)
+
+    def _catch_up(self) -> None:
+        """The dock came on screen (its region may follow only later): compute what it missed."""
+        if self._stale:
+            self._stale = False
+            self._force = True
+            self.request("full")
+            self._force = False
+
     # -- export -----------------------------------------------------------------------------
     def export_dialog(self) -> None:
         s = self.session
@@ -364,8 +381,7 @@ class SynthesisView(QWidget):
             path = path.with_name(path.name + ".png")
         fit, photo, model, expression = s.fit, s.image, self.model, s.expression()
         frontal, size, hook = self.frontal, self.FRONTAL_SIZE, self.texture_hook
-        entry = self._caches.get(self._cache_key(fit, frontal))
-        cache = entry[1] if entry is not None and entry[0] is fit else None
+        cache = self._cache_for(fit)
 
         def work(report, should_cancel):
             report("Exporting the result image…", -1.0)

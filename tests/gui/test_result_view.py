@@ -24,6 +24,7 @@ def _wait_result(qtbot, view, previous=None):
 def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_window, qtbot, tmp_path):
     win = fitted_window
     view = win.result_view
+    win.docks["frontal"].raise_()  # a tab behind the Result dock: shown, it catches up
     assert "frontal" in win.docks and win.docks["frontal"].isVisible()
     r = _wait_result(qtbot, view)
     size = view.SIZE
@@ -88,6 +89,7 @@ def test_a_new_fit_outside_a_drag_supersedes_the_running_frontalization(fitted_w
 
     win = fitted_window
     view, s = win.result_view, win.controller.session
+    win.docks["frontal"].raise_()
     r0 = _wait_result(qtbot, view)
     lm = np.asarray(s.landmarks, np.float64)
     fit_a = fit_face(win.model, lm + np.array([3.0, 0.0]))
