@@ -7,6 +7,8 @@ new image off the UI thread (``gui/workers.LatestTask``: a newer request cancels
 barely began, else starts when it ends).  While an expression slider is held
 (``controller.weight_dragging``) it renders ``quality="preview"``; on release
 (``controller.weightDragEnded``), or ``FULL_AFTER_MS`` after the last preview, at full quality.
+Requests made in one event-loop pass go as one (a click on a slider, move and release, is one
+full-quality synthesis, not a preview cancelled by it).
 The ``SynthesisCache`` of the (photo, fit) is reused, so a slider move only re-renders.  Only a
 shown dock computes (a closed one, or a tab behind another, catches up when shown).
 
@@ -91,7 +93,9 @@ def compose(before: np.ndarray, after: np.ndarray, compare: str, split: float) -
 
 class SynthesisView(QWidget):
     """The result dock.  ``resultChanged(SynthesisResult)`` fires when a new image is shown
-    (``result``, its ``quality`` in ``shown_quality``, request-to-shown time in ``last_update_ms``)."""
+    (``result``, its ``quality`` in ``shown_quality``, request-to-shown time in ``last_update_ms``;
+    ``last_phases`` {"wait": request to the worker starting, "work": the worker's synthesis,
+    "deliver": its end to the image shown} ms)."""
 
     resultChanged = Signal(object)
     exported = Signal(object)  # the Path written by export_to
@@ -113,12 +117,18 @@ class SynthesisView(QWidget):
         self.shown_image: np.ndarray | None = None
         self.shown_quality: str | None = None
         self.last_update_ms = float("nan")
+        self.last_phases: dict[str, float] = {}
         self.error: str | None = None
         self._cache = None          # (fit, SynthesisCache): reused while only the weights change
         self._latest = LatestTask(self.RESTART_S)
         self._requested_at = 0.0
         self._stale = False         # a request came while the view was hidden
         self._force = False         # request even while the view has no visible region yet (being shown)
+        self._kick = QTimer(self)   # requests wait for the end of the event-loop pass, then go as one
+        self._kick.setSingleShot(True)
+        self._kick.setInterval(0)
+        self._kick.timeout.connect(self._send)
+        self._asked = ("full", False)
         self._full_timer = QTimer(self)
         self._full_timer.setSingleShot(True)
         self._full_timer.timeout.connect(lambda: self.request("full"))
@@ -198,10 +208,12 @@ class SynthesisView(QWidget):
     def _teardown(self) -> None:
         self.session.changed.disconnect(self._on_session)
         self._full_timer.stop()
+        self._kick.stop()
         self._latest.cancel()
 
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
+            self._kick.stop()
             self._latest.cancel()
             self._cache = None
             self.result = self.before = self.shown_image = None
@@ -222,7 +234,7 @@ class SynthesisView(QWidget):
                     self._show()
 
     def _drag_ended(self) -> None:
-        if self.shown_quality == "preview" or self._latest.busy:
+        if self.shown_quality == "preview" or self.busy:
             self.request("full", supersede=True)
 
     def request(self, quality: str | None = None, supersede: bool = False) -> None:
@@ -238,7 +250,15 @@ class SynthesisView(QWidget):
         if quality is None:
             quality = "preview" if self.controller.weight_dragging else "full"
         self._full_timer.stop()
-        self._requested_at = time.perf_counter()
+        if not self._kick.isActive():
+            self._requested_at = time.perf_counter()
+            self._asked = (quality, supersede)
+        else:  # several requests in one event-loop pass (a click: move and release) make one
+            self._asked = ("full" if "full" in (quality, self._asked[0]) else "preview", supersede or self._asked[1])
+        self._kick.start()
+
+    def _send(self) -> None:
+        quality, supersede = self._asked
         self._latest.request(lambda: self._start(quality), supersede)
 
     def _cache_for(self, fit):
@@ -256,8 +276,10 @@ class SynthesisView(QWidget):
         before_key = (id(fit), frontal, photo.shape)
         need_before = frontal and (self.before is None or self.before[0] != before_key)
         requested_at = self._requested_at
+        phases: dict[str, float] = {}
 
         def work(report, should_cancel):
+            phases["start"] = time.perf_counter()
             report("Synthesizing the expression…", -1.0)
             r = synthesize(photo, model, fit, expression, frontal=frontal, size=size, cache=cache, quality=quality,
                            texture_hook=hook, cancel=should_cancel)
@@ -265,6 +287,7 @@ class SynthesisView(QWidget):
             if need_before:
                 before = synthesize(photo, model, fit, fitted, frontal=True, size=size, cache=r.cache,
                                     quality="full", texture_hook=hook, cancel=should_cancel).image
+            phases["end"] = time.perf_counter()
             return r, before
 
         def done(out):
@@ -278,8 +301,11 @@ class SynthesisView(QWidget):
             self.result = r
             self.shown_quality = quality
             self.error = None
-            self.last_update_ms = (time.perf_counter() - requested_at) * 1000
             self._show()
+            now = time.perf_counter()
+            self.last_update_ms = (now - requested_at) * 1000
+            self.last_phases = {"wait": (phases["start"] - requested_at) * 1000,
+                                "work": (phases["end"] - phases["start"]) * 1000, "deliver": (now - phases["end"]) * 1000}
             self.resultChanged.emit(r)
             if quality == "preview" and not started:
                 self._full_timer.start(self.FULL_AFTER_MS)
@@ -298,7 +324,7 @@ class SynthesisView(QWidget):
 
     @property
     def busy(self) -> bool:
-        return self._latest.busy
+        return self._latest.busy or self._kick.isActive()
 
     # -- display ----------------------------------------------------------------------------
     def before_image(self) -> np.ndarray | None:
