@@ -80,12 +80,38 @@ def panel_shown(widget) -> bool:
     return widget.isVisible() and not widget.visibleRegion().isEmpty()
 
 
-def on_panel_shown(widget, callback: Callable[[], None]) -> None:
-    """Call ``callback()`` whenever ``widget``'s dock comes on screen (opened, or its tab raised);
-    call it from the widget's ``showEvent`` (the dock is its parent by then); connects once."""
-    from PySide6.QtWidgets import QDockWidget
+class ShownOnly:
+    """Mixin (before QWidget) for a panel that computes only while on screen: its request calls
+    :meth:`skip_hidden` first; when the dock comes on screen again (opened, its tab raised)
+    :meth:`catch_up` (the panel's) runs if a request was skipped meanwhile."""
 
-    dock = widget.parentWidget()
-    if isinstance(dock, QDockWidget) and not getattr(widget, "_dock_watched", False):
-        widget._dock_watched = True
-        dock.visibilityChanged.connect(lambda on: on and callback())
+    _stale = False  # a request was skipped while hidden
+    _force = False  # catching up: the region may be empty still while the dock is being shown
+
+    def skip_hidden(self) -> bool:
+        """True (and remember to catch up) when the panel is not on screen."""
+        if not self._force and not panel_shown(self):
+            self._stale = True
+            return True
+        self._stale = False
+        return False
+
+    def catch_up(self) -> None:  # the panel's: compute what it missed
+        raise NotImplementedError
+
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().showEvent(event)
+        from PySide6.QtWidgets import QDockWidget
+
+        dock = self.parentWidget()
+        if isinstance(dock, QDockWidget) and not getattr(self, "_dock_watched", False):
+            self._dock_watched = True
+            dock.visibilityChanged.connect(lambda on: on and self._catch_up())
+
+    def _catch_up(self) -> None:
+        if self._stale:
+            self._stale, self._force = False, True
+            try:
+                self.catch_up()
+            finally:
+                self._force = False

@@ -17,21 +17,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QAction, QImage, QPixmap
-from PySide6.QtWidgets import (
-    QCheckBox,
-    QComboBox,
-    QFileDialog,
-    QHBoxLayout,
-    QLabel,
-    QSizePolicy,
-    QVBoxLayout,
-    QWidget,
-)
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QCheckBox, QComboBox
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.panels import PanelSpec, on_panel_shown, panel_shown, register_panel
+from faceedit.gui.image_dock import ImageDock, add_export_action, export_image
+from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.gui.workers import Task
 from faceedit.session import EXPRESSION, FIT, IMAGE
 
@@ -67,36 +58,22 @@ def diagnostic_image(result, mode: str) -> np.ndarray:
     return rgb
 
 
-class ResultView(QWidget):
+class ResultView(ImageDock):
     """The frontal result dock.  ``resultChanged(FrontalResult)`` fires when a new image is shown;
     ``result`` is the current one (None before the first), computed at ``SIZE`` px; the export
     renders at ``EXPORT_SIZE``."""
-
-    resultChanged = Signal(object)
-    exported = Signal(object)  # the Path written by export_to
 
     SIZE = 384          # shown in the dock (a smaller face tile: faster updates)
     EXPORT_SIZE = 512   # File > Export > Frontal Image
     RESTART_S = 0.15  # a newer request cancels a computation younger than this (else it waits for it)
 
     def __init__(self, window) -> None:
-        super().__init__()
-        self.setObjectName("result-view")
-        self.window_ = window
-        self.controller = window.controller
-        self.session = self.controller.session
-        self.model = window.model
-        self.result = None
-        self.error: str | None = None
+        super().__init__(window, "result-view", "frontal")
         self._task: Task | None = None
         self._pending = False
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
         self._running_fit = None  # the fit the running task frontalizes
         self._started = 0.0
-        self._stale = False  # a request came while the view was hidden
-        self._force = False  # request even while the view has no visible region yet (it is being shown)
-        lay = QVBoxLayout(self)
-        opts = QHBoxLayout()
         self.neutral_box = QCheckBox("Neutral geometry")
         self.neutral_box.setObjectName("frontal-neutral")
         self.background_box = QComboBox()
@@ -107,20 +84,7 @@ class ResultView(QWidget):
         self.show_box.setObjectName("frontal-show")
         for key, text in SHOW_MODES:
             self.show_box.addItem(text, key)
-        for wdg in (self.neutral_box, self.background_box, self.show_box):
-            opts.addWidget(wdg)
-        opts.addStretch(1)
-        lay.addLayout(opts)
-        self.image_label = QLabel("No fit yet")
-        self.image_label.setObjectName("frontal-image")
-        self.image_label.setAlignment(Qt.AlignCenter)
-        self.image_label.setMinimumSize(256, 256)
-        self.image_label.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Expanding)
-        lay.addWidget(self.image_label, 1)
-        self.info = QLabel("")
-        self.info.setObjectName("frontal-info")
-        self.info.setWordWrap(True)
-        lay.addWidget(self.info)
+        self.add_options(self.neutral_box, self.background_box, self.show_box)
         self.neutral_box.toggled.connect(lambda _on: self.request())
         self.background_box.currentIndexChanged.connect(lambda _i: self.request())
         self.show_box.currentIndexChanged.connect(lambda _i: self._show())
@@ -154,9 +118,7 @@ class ResultView(QWidget):
                 self._task.cancel()  # its result is for the old photo
             self._pending = False
             self._texture = None
-            self.result = None
-            self.image_label.setPixmap(QPixmap())
-            self.image_label.setText("No fit yet")
+            self.show_message("No fit yet")
         elif kind == FIT:
             # a fit outside a drag (the drop's settling fit, an undo, a method change) supersedes
             # the one being frontalized: restart now instead of finishing a result nobody sees
@@ -172,10 +134,8 @@ class ResultView(QWidget):
         s = self.session
         if s.fit is None or s.image is None:
             return
-        if not self._force and not panel_shown(self):  # a closed dock or a tab behind another: catch up when shown
-            self._stale = True
+        if self.skip_hidden():  # a closed dock or a tab behind another: catch up when shown
             return
-        self._stale = False
         if self._task is not None:
             self._pending = True
             if (supersede and self._running_fit is not s.fit) or time.perf_counter() - self._started < self.RESTART_S:
@@ -221,12 +181,7 @@ class ResultView(QWidget):
                 return
             if isinstance(exc, Cancelled) or self.session.image is not photo:
                 return
-            self.result = None
-            self.error = str(exc) if isinstance(exc, FaceEditError) else f"frontalization failed: {exc}"
-            self.image_label.setPixmap(QPixmap())
-            self.image_label.setText(self.error)
-            self.info.setText("")
-            self.resultChanged.emit(None)
+            self.show_message(str(exc) if isinstance(exc, FaceEditError) else f"frontalization failed: {exc}", error=True)
 
         self._started = time.perf_counter()
         self._task = self.controller.runner.start(Task(work, "frontalize"), done, failed)
@@ -239,42 +194,19 @@ class ResultView(QWidget):
         r = self.result
         if r is None:
             return
-        img = np.ascontiguousarray(diagnostic_image(r, self.show_mode))
-        h, w = img.shape[:2]
-        qimg = QImage(img.data, w, h, 3 * w, QImage.Format_RGB888).copy()
-        self.shown_image = img
-        pm = QPixmap.fromImage(qimg)
-        side = max(64, min(self.image_label.width(), self.image_label.height()))
-        self.image_label.setPixmap(pm.scaled(side, side, Qt.KeepAspectRatio, Qt.SmoothTransformation))
+        self.show_pixels(diagnostic_image(r, self.show_mode), square=True)
         ms = r.work_ms
         text = f"{100 * r.filled_fraction:.0f}% of the face from the mirror side · {ms:.0f} ms"
         if r.warnings:
             text += " · " + "; ".join(r.warnings)
         self.info.setText(text)
 
-    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().resizeEvent(event)
-        self._show()
-
-    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().showEvent(event)
-        on_panel_shown(self, self._catch_up)
-
-    def _catch_up(self) -> None:
-        """The dock came on screen (its region may follow only later): compute what it missed."""
-        if self._stale:
-            self._stale = False
-            self._force = True
-            self.request()
-            self._force = False
+    def catch_up(self) -> None:
+        self.request()
 
     # -- export ---------------------------------------------------------------------------
     def export_dialog(self) -> None:
-        s = self.session
-        stem = Path(s.image_path).stem if s.image_path else "face"
-        start = Path(s.image_path).parent if s.image_path else Path.home()
-        path, _ = QFileDialog.getSaveFileName(self, "Export frontal image", str(start / f"{stem}_frontal.png"),
-                                              "PNG image (*.png);;JPEG image (*.jpg)")
+        path = self.ask_export_path("Export frontal image", "_frontal.png", "PNG image (*.png);;JPEG image (*.jpg)")
         if path:
             self.export_to(path)
 
@@ -282,7 +214,6 @@ class ResultView(QWidget):
         """Write the frontal image at ``EXPORT_SIZE`` px (RGBA PNG, or RGB for a photo background;
         atomic), computed off the UI thread with the view's options; ``exported(Path)`` fires when
         it is written.  Returns the Task (None when there is nothing to export)."""
-        from faceedit.io.images import save_image
         from faceedit.render.frontalize import frontalize
 
         path = Path(path)
@@ -297,21 +228,11 @@ class ResultView(QWidget):
         fit, photo, model, expression = s.fit, s.image, self.model, s.expression()
         neutral, background, size = self.neutral, self.background, self.EXPORT_SIZE
 
-        def work(report, should_cancel):
-            report("Exporting the frontal image…", -1.0)
-            r = frontalize(photo, model, fit, neutral=neutral, size=size, background=background,
-                           expression=expression, should_cancel=should_cancel)
-            return save_image(path, r.image)
+        def render(should_cancel):
+            return frontalize(photo, model, fit, neutral=neutral, size=size, background=background,
+                              expression=expression, should_cancel=should_cancel).image
 
-        def done(written):
-            self.window_.status_label.setText(f"Exported {written}")
-            self.exported.emit(Path(written))
-
-        def failed(exc):
-            if not isinstance(exc, Cancelled):
-                self.window_.dialogs.exception(exc, "export the frontal image")
-
-        return self.controller.runner.start(Task(work, "export frontal image"), done, failed)
+        return export_image(self, path, render, "frontal image")
 
 
 def _make_result_view(window) -> ResultView:
@@ -319,20 +240,6 @@ def _make_result_view(window) -> ResultView:
     window.result_view = view
     add_export_action(window, "export_frontal", "&Frontal Image…", view.export_dialog)
     return view
-
-
-def add_export_action(window, name: str, text: str, slot) -> QAction:
-    """Add ``text`` to File > Export, next to the other exports (found through their action), as
-    ``window.actions_by_name[name]``."""
-    anchor = getattr(window, "actions_by_name", {}).get("export_overlay")
-    act = QAction(text, window)
-    act.setObjectName(name)
-    act.triggered.connect(slot)
-    menus = [m for m in (anchor.associatedObjects() if anchor is not None else []) if hasattr(m, "addAction")]
-    if menus:
-        menus[0].addAction(act)
-    window.actions_by_name[name] = act
-    return act
 
 
 register_panel(PanelSpec("frontal", "Frontal result", _make_result_view, Qt.RightDockWidgetArea, True, 30))

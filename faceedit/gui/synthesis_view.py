@@ -23,22 +23,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import Qt, QTimer, Signal
-from PySide6.QtGui import QImage, QPixmap
-from PySide6.QtWidgets import (
-    QCheckBox,
-    QComboBox,
-    QFileDialog,
-    QHBoxLayout,
-    QLabel,
-    QSizePolicy,
-    QSlider,
-    QVBoxLayout,
-    QWidget,
-)
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QCheckBox, QComboBox, QSlider
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.panels import PanelSpec, on_panel_shown, panel_shown, register_panel
+from faceedit.gui.image_dock import ImageDock, add_export_action, export_image
+from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.gui.workers import LatestTask, Task
 from faceedit.session import EXPRESSION, FIT, IMAGE, VIEW
 
@@ -91,39 +81,26 @@ def compose(before: np.ndarray, after: np.ndarray, compare: str, split: float) -
     return out
 
 
-class SynthesisView(QWidget):
+class SynthesisView(ImageDock):
     """The result dock.  ``resultChanged(SynthesisResult)`` fires when a new image is shown
     (``result``, its ``quality`` in ``shown_quality``, request-to-shown time in ``last_update_ms``;
     ``last_phases`` {"wait": request to the worker starting, "work": the worker's synthesis,
     "deliver": its end to the image shown} ms)."""
-
-    resultChanged = Signal(object)
-    exported = Signal(object)  # the Path written by export_to
 
     FRONTAL_SIZE = 512    # the frontal synthesis shown and exported
     FULL_AFTER_MS = 250   # a preview not followed by a release is redone at full quality after this
     RESTART_S = 0.15
 
     def __init__(self, window) -> None:
-        super().__init__()
-        self.setObjectName("synthesis-view")
-        self.window_ = window
-        self.controller = window.controller
-        self.session = self.controller.session
-        self.model = window.model
+        super().__init__(window, "synthesis-view", "synthesis")
         self.texture_hook = None
-        self.result = None
         self.before = None          # (key, image) of the "before" side for the current fit and mode
-        self.shown_image: np.ndarray | None = None
         self.shown_quality: str | None = None
         self.last_update_ms = float("nan")
         self.last_phases: dict[str, float] = {}
-        self.error: str | None = None
         self._cache = None          # (fit, SynthesisCache): reused while only the weights change
         self._latest = LatestTask(self.RESTART_S)
         self._requested_at = 0.0
-        self._stale = False         # a request came while the view was hidden
-        self._force = False         # request even while the view has no visible region yet (being shown)
         self._kick = QTimer(self)   # requests wait for the end of the event-loop pass, then go as one
         self._kick.setSingleShot(True)
         self._kick.setInterval(0)
@@ -132,8 +109,6 @@ class SynthesisView(QWidget):
         self._full_timer = QTimer(self)
         self._full_timer.setSingleShot(True)
         self._full_timer.timeout.connect(lambda: self.request("full"))
-        lay = QVBoxLayout(self)
-        opts = QHBoxLayout()
         self.mode_box = self._combo("synthesis-mode", MODES)
         self.compare_box = self._combo("synthesis-compare", COMPARE)
         self.split_slider = QSlider(Qt.Horizontal)
@@ -142,20 +117,7 @@ class SynthesisView(QWidget):
         self.split_slider.setToolTip("Where the split line is: before on its left, after on its right")
         self.zoom_box = QCheckBox("Zoom to face")
         self.zoom_box.setObjectName("synthesis-zoom")
-        for w in (self.mode_box, self.compare_box, self.split_slider, self.zoom_box):
-            opts.addWidget(w)
-        opts.addStretch(1)
-        lay.addLayout(opts)
-        self.image_label = QLabel("No fit yet")
-        self.image_label.setObjectName("synthesis-image")
-        self.image_label.setAlignment(Qt.AlignCenter)
-        self.image_label.setMinimumSize(256, 256)
-        self.image_label.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Expanding)
-        lay.addWidget(self.image_label, 1)
-        self.info = QLabel("")
-        self.info.setObjectName("synthesis-info")
-        self.info.setWordWrap(True)
-        lay.addWidget(self.info)
+        self.add_options(self.mode_box, self.compare_box, self.split_slider, self.zoom_box)
         self._show_options(view_options(self.session.view_options.get(OPTIONS_KEY)))
         self.mode_box.currentIndexChanged.connect(lambda _i: self._options_changed(render=True))
         for sig in (self.compare_box.currentIndexChanged, self.split_slider.valueChanged, self.zoom_box.toggled):
@@ -216,9 +178,8 @@ class SynthesisView(QWidget):
             self._kick.stop()
             self._latest.cancel()
             self._cache = None
-            self.result = self.before = self.shown_image = None
-            self.image_label.setPixmap(QPixmap())
-            self.image_label.setText("No fit yet")
+            self.before = None
+            self.show_message("No fit yet")
         elif kind == FIT:
             self.request(supersede=not self.controller.dragging)
         elif kind == EXPRESSION:
@@ -243,10 +204,8 @@ class SynthesisView(QWidget):
         s = self.session
         if s.fit is None or s.image is None:
             return
-        if not self._force and not panel_shown(self):  # a closed dock or a tab behind another: catch up when shown
-            self._stale = True
+        if self.skip_hidden():  # a closed dock or a tab behind another: catch up when shown
             return
-        self._stale = False
         if quality is None:
             quality = "preview" if self.controller.weight_dragging else "full"
         self._full_timer.stop()
@@ -313,12 +272,7 @@ class SynthesisView(QWidget):
         def failed(exc):
             if self._latest.ended() or isinstance(exc, Cancelled) or self.session.image is not photo:
                 return
-            self.result = None
-            self.error = str(exc) if isinstance(exc, FaceEditError) else f"synthesis failed: {exc}"
-            self.image_label.setPixmap(QPixmap())
-            self.image_label.setText(self.error)
-            self.info.setText("")
-            self.resultChanged.emit(None)
+            self.show_message(str(exc) if isinstance(exc, FaceEditError) else f"synthesis failed: {exc}", error=True)
 
         return self.controller.runner.start(Task(work, "synthesize"), done, failed)
 
@@ -353,11 +307,7 @@ class SynthesisView(QWidget):
         img = self.displayed()
         if img is None:
             return
-        h, w = img.shape[:2]
-        self.shown_image = img
-        pm = QPixmap.fromImage(QImage(img.data, w, h, 3 * w, QImage.Format_RGB888).copy())
-        self.image_label.setPixmap(pm.scaled(max(64, self.image_label.width()), max(64, self.image_label.height()),
-                                             Qt.KeepAspectRatio, Qt.SmoothTransformation))
+        self.show_pixels(img)
         r = self.result
         total = sum(r.timings.values()) if r.timings else float("nan")
         text = f"{self.shown_quality} · {total:.0f} ms synthesis · {self.last_update_ms:.0f} ms to show"
@@ -365,29 +315,13 @@ class SynthesisView(QWidget):
             text += " · " + "; ".join(r.warnings)
         self.info.setText(text)
 
-    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().resizeEvent(event)
-        self._show()
-
-    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().showEvent(event)
-        on_panel_shown(self, self._catch_up)
-
-    def _catch_up(self) -> None:
-        """The dock came on screen (its region may follow only later): compute what it missed."""
-        if self._stale:
-            self._stale = False
-            self._force = True
-            self.request("full")
-            self._force = False
+    def catch_up(self) -> None:
+        self.request("full")
 
     # -- export -----------------------------------------------------------------------------
     def export_dialog(self) -> None:
-        s = self.session
-        stem = Path(s.image_path).stem if s.image_path else "face"
-        start = Path(s.image_path).parent if s.image_path else Path.home()
-        path, _ = QFileDialog.getSaveFileName(self, "Export result image", str(start / f"{stem}_result.png"),
-                                              "PNG image (*.png);;JPEG image (*.jpg);;TIFF image (*.tif);;WebP image (*.webp)")
+        path = self.ask_export_path("Export result image", "_result.png",
+                                    "PNG image (*.png);;JPEG image (*.jpg);;TIFF image (*.tif);;WebP image (*.webp)")
         if path:
             self.export_to(path)
 
@@ -396,7 +330,6 @@ class SynthesisView(QWidget):
         frontal image; neither split nor zoomed) atomically (``faceedit.io.images.save_image``),
         off the UI thread; ``exported(Path)`` fires when written.  None when there is nothing yet."""
         from faceedit.expression.synthesize import synthesize
-        from faceedit.io.images import save_image
 
         path = Path(path)
         s = self.session
@@ -409,26 +342,15 @@ class SynthesisView(QWidget):
         frontal, size, hook = self.frontal, self.FRONTAL_SIZE, self.texture_hook
         cache = self._cache_for(fit)
 
-        def work(report, should_cancel):
-            report("Exporting the result image…", -1.0)
+        def render(should_cancel):
             r = synthesize(photo, model, fit, expression, frontal=frontal, size=size, cache=cache, quality="full",
                            texture_hook=hook, cancel=should_cancel)
-            return save_image(path, np.ascontiguousarray(r.image[:, :, :3]))
+            return np.ascontiguousarray(r.image[:, :, :3])
 
-        def done(written):
-            self.window_.status_label.setText(f"Exported {written}")
-            self.exported.emit(Path(written))
-
-        def failed(exc):
-            if not isinstance(exc, Cancelled):
-                self.window_.dialogs.exception(exc, "export the result image")
-
-        return self.controller.runner.start(Task(work, "export result image"), done, failed)
+        return export_image(self, path, render, "result image")
 
 
 def _make_synthesis_view(window) -> SynthesisView:
-    from faceedit.gui.result_view import add_export_action
-
     view = SynthesisView(window)
     window.synthesis_view = view
     add_export_action(window, "export_result", "&Result Image…", view.export_dialog)
