@@ -278,18 +278,24 @@ def test_older_versions_are_migrated_or_refused(model, photo, landmarks, tmp_pat
     assert info.version == cur + 1 and s2.method == "fixed"
 
 
+def _saved_as_version(session, path, version, new_keys):
+    """``session`` saved to ``path`` as an older FaceEdit wrote it: without the keys added since
+    ``version``."""
+    save_project(session, path)
+    with zipfile.ZipFile(path) as z:
+        manifest = json.loads(z.read("project.json"))
+        png = z.read("photo.png")
+    for key in new_keys:
+        manifest.pop(key)
+    _write_manifest(path, dict(manifest, version=version), {"photo.png": png})
+    return path
+
+
 def test_version_1_projects_still_open_without_faces(model, photo, landmarks, tmp_path):
     """Version 2 records the detected faces; a version-1 file (written as FaceEdit 0.x did,
     without them) opens with its landmarks and no faces, and saving it again writes version 2."""
     s = new_session(model, photo, landmarks)
-    path = save_project(s, tmp_path / "v1.faceedit")
-    with zipfile.ZipFile(path) as z:
-        manifest = json.loads(z.read("project.json"))
-        png = z.read("photo.png")
-    for key in ("faces", "face"):
-        manifest.pop(key)
-    manifest["version"] = 1
-    _write_manifest(path, manifest, {"photo.png": png})
+    path = _saved_as_version(s, tmp_path / "v1.faceedit", 1, ("faces", "face", "expression_source", "result_view"))
     s2, info = load_project(path, model.expression_names)
     assert info.version == S.PROJECT_VERSION and s2.faces == () and s2.face_index is None
     np.testing.assert_allclose(s2.landmarks, landmarks)
@@ -356,14 +362,7 @@ def test_version_2_projects_open_with_slider_edits_only(model, photo, landmarks,
     opens with its slider overrides and upgrades to the current version when saved again."""
     s = new_session(model, photo, landmarks, fit)
     s.set_weight("jawOpen", 0.4)
-    path = save_project(s, tmp_path / "v2.faceedit")
-    with zipfile.ZipFile(path) as z:
-        manifest = json.loads(z.read("project.json"))
-        png = z.read("photo.png")
-    for key in ("expression_source", "result_view"):
-        manifest.pop(key)
-    manifest["version"] = 2
-    _write_manifest(path, manifest, {"photo.png": png})
+    path = _saved_as_version(s, tmp_path / "v2.faceedit", 2, ("expression_source", "result_view"))
     s2, info = load_project(path, model.expression_names)
     assert info.version == 3 and s2.overrides == {"jawOpen": 0.4}
     assert s2.expression_source is None and s2.view_options == {}
