@@ -155,7 +155,7 @@ def main(argv=None) -> int:
     for key, v in phases.items():
         if v:
             print(f"{key} phases (median ms): " + ", ".join(
-                f"{p} {statistics.median(d[p] for d in v):.0f}" for p in ("wait", "work", "deliver")))
+                f"{p} {statistics.median(d[p] for d in v):.0f}" for p in ("wait", "work", "work_cpu", "deliver")))
     print(f"slider move -> the view's request (UI thread: 3D view update and redraw, FACS panel): "
           f"{stats(before_request)}")
     full, prev = statistics.median(rows["move+release"]), statistics.median(rows["preview"])

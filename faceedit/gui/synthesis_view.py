@@ -84,8 +84,8 @@ def compose(before: np.ndarray, after: np.ndarray, compare: str, split: float) -
 class SynthesisView(ImageDock):
     """The result dock.  ``resultChanged(SynthesisResult)`` fires when a new image is shown
     (``result``, its ``quality`` in ``shown_quality``, request-to-shown time in ``last_update_ms``;
-    ``last_phases`` {"wait": request to the worker starting, "work": the worker's synthesis,
-    "deliver": its end to the image shown} ms)."""
+    ``last_phases`` {"wait": request to the worker starting, "work": the worker's synthesis (wall;
+    "work_cpu" its thread's CPU), "deliver": its end to the image shown} ms)."""
 
     FRONTAL_SIZE = 512    # the frontal synthesis shown and exported
     FULL_AFTER_MS = 250   # a preview not followed by a release is redone at full quality after this
@@ -238,7 +238,7 @@ class SynthesisView(ImageDock):
         phases: dict[str, float] = {}
 
         def work(report, should_cancel):
-            phases["start"] = time.perf_counter()
+            phases["start"], cpu = time.perf_counter(), time.thread_time()
             report("Synthesizing the expression…", -1.0)
             r = synthesize(photo, model, fit, expression, frontal=frontal, size=size, cache=cache, quality=quality,
                            texture_hook=hook, cancel=should_cancel)
@@ -246,7 +246,7 @@ class SynthesisView(ImageDock):
             if need_before:
                 before = synthesize(photo, model, fit, fitted, frontal=True, size=size, cache=r.cache,
                                     quality="full", texture_hook=hook, cancel=should_cancel).image
-            phases["end"] = time.perf_counter()
+            phases["end"], phases["cpu"] = time.perf_counter(), (time.thread_time() - cpu) * 1000
             return r, before
 
         def done(out):
@@ -264,7 +264,8 @@ class SynthesisView(ImageDock):
             now = time.perf_counter()
             self.last_update_ms = (now - requested_at) * 1000
             self.last_phases = {"wait": (phases["start"] - requested_at) * 1000,
-                                "work": (phases["end"] - phases["start"]) * 1000, "deliver": (now - phases["end"]) * 1000}
+                                "work": (phases["end"] - phases["start"]) * 1000, "work_cpu": phases["cpu"],
+                                "deliver": (now - phases["end"]) * 1000}
             self.resultChanged.emit(r)
             if quality == "preview" and not started:
                 self._full_timer.start(self.FULL_AFTER_MS)
