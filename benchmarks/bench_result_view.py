@@ -14,7 +14,8 @@ For each, after a warm-up move (the SynthesisCache of the fit is built once), pe
 
 Times are wall ms from the call in the UI thread to the view's ``resultChanged`` (the pixmap is set
 by then), so they include the 3D view's redraw of the same move, which runs in the UI thread
-first; the synthesis's own time (``sum(result.timings)``, worker thread) is given beside them.
+first (``--no-3d`` leaves that redraw out, to see the dock's own latency); the synthesis's own
+time (``sum(result.timings)``, worker thread, and its thread CPU) is given beside them.
 Targets (issue 9, this machine): full re-synthesis of a 1024 px photo after a move <= 80 ms median,
 preview during a drag <= 40 ms.
 """
@@ -55,6 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=8)
     ap.add_argument("--photos", type=int, default=6)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--no-3d", action="store_true",
+                    help="diagnosis: the 3D view does not redraw (to see the Result dock's own latency)")
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -72,6 +75,8 @@ def main(argv=None) -> int:
     win.show()
     ctrl, view = win.controller, win.synthesis_view
     win.docks["synthesis"].raise_()
+    if args.no_3d:
+        win.mesh_view.render = lambda *a, **k: None
     shown: list[tuple[float, str, object]] = []
     view.resultChanged.connect(lambda r: shown.append((time.perf_counter(), view.shown_quality, r)))
 
@@ -140,7 +145,8 @@ def main(argv=None) -> int:
                 phases["full"].append(dict(view.last_phases))
             idle()
     load = os.getloadavg()[0]
-    print(f"photos: {', '.join(used)}; {args.repeats} repeats each; load average {load:.1f}")
+    print(f"photos: {', '.join(used)}; {args.repeats} repeats each; load average {load:.1f}"
+          + ("; 3D view redraw off" if args.no_3d else ""))
 
     def stats(v):
         v = [x for x in v if x == x]
