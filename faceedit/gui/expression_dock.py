@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QFont
 from PySide6.QtWidgets import (
@@ -318,7 +319,8 @@ class ExpressionDock(QWidget):
                 "Replace preset", f"You already have a preset called {name!r}. Replace it?"):
             return None
         try:
-            path = save_user_preset(name, weights_dict(self.session.expression(), self.names), self.user_dir,
+            shown = np.clip(self.session.expression(), 0.0, 1.0)  # a fit may sit a hair outside [0, 1]
+            path = save_user_preset(name, weights_dict(shown, self.names), self.user_dir,
                                     description="saved in the FaceEdit editor")
         except Exception as exc:  # noqa: BLE001 - reported
             self.window_.dialogs.exception(exc, f"save the preset {name!r}")
