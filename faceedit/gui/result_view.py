@@ -24,8 +24,9 @@ from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui.image_dock import ImageDock, add_export_action, export_image
 from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.gui.workers import Task
-from faceedit.session import EXPRESSION, FIT, IMAGE
+from faceedit.session import EXPRESSION, FIT, IMAGE, VIEW
 
+OPTIONS_KEY = "frontal"  # this dock's entry in Session.view_options (saved in the project)
 SHOW_MODES = (("result", "Result"), ("filled", "Filled texels"), ("confidence", "Photo confidence"))
 
 
@@ -85,9 +86,10 @@ class ResultView(ImageDock):
         for key, text in SHOW_MODES:
             self.show_box.addItem(text, key)
         self.add_options(self.neutral_box, self.background_box, self.show_box)
-        self.neutral_box.toggled.connect(lambda _on: self.request())
-        self.background_box.currentIndexChanged.connect(lambda _i: self.request())
-        self.show_box.currentIndexChanged.connect(lambda _i: self._show())
+        self._show_options(self.session.view_options.get(OPTIONS_KEY))
+        self.neutral_box.toggled.connect(lambda _on: self._options_changed(True))
+        self.background_box.currentIndexChanged.connect(lambda _i: self._options_changed(True))
+        self.show_box.currentIndexChanged.connect(lambda _i: self._options_changed(False))
         self.session.changed.connect(self._on_session)
         window.teardown_hooks.append(self._teardown)
         if self.session.fit is not None:
@@ -105,6 +107,32 @@ class ResultView(ImageDock):
     @property
     def show_mode(self) -> str:
         return self.show_box.currentData()
+
+    @property
+    def options(self) -> dict:
+        """The options as saved in ``Session.view_options[OPTIONS_KEY]``."""
+        return {"neutral": self.neutral, "background": self.background, "show": self.show_mode}
+
+    def _show_options(self, saved) -> None:
+        """Put the widgets where saved options say (anything unknown keeps the widget's value)."""
+        saved = saved if isinstance(saved, dict) else {}
+        for w in (self.neutral_box, self.background_box, self.show_box):
+            w.blockSignals(True)
+        if isinstance(saved.get("neutral"), bool):
+            self.neutral_box.setChecked(saved["neutral"])
+        for box, key in ((self.background_box, "background"), (self.show_box, "show")):
+            i = box.findData(saved.get(key)) if isinstance(saved.get(key), str) else -1
+            if i >= 0:
+                box.setCurrentIndex(i)
+        for w in (self.neutral_box, self.background_box, self.show_box):
+            w.blockSignals(False)
+
+    def _options_changed(self, render: bool) -> None:
+        self.session.set_view_options({**self.session.view_options, OPTIONS_KEY: self.options})
+        if render:
+            self.request()
+        else:
+            self._show()
 
     # -- updates --------------------------------------------------------------------------
     def _teardown(self) -> None:
@@ -125,6 +153,13 @@ class ResultView(ImageDock):
             self.request(supersede=not self.controller.dragging)
         elif kind == EXPRESSION:
             self.request()
+        elif kind == VIEW and self.session.view_options.get(OPTIONS_KEY) != self.options:
+            before = self.options
+            self._show_options(self.session.view_options.get(OPTIONS_KEY))
+            if (before["neutral"], before["background"]) != (self.neutral, self.background):
+                self.request()
+            else:
+                self._show()
 
     def request(self, supersede: bool = False) -> None:
         """Compute the frontal image for the current fit and sliders off the UI thread.  While one

@@ -211,6 +211,8 @@ def test_a_user_preset_and_view_options_reopen_identically(editor, qtbot, tmp_pa
     ctrl.end_weight_drag()
     view.compare_box.setCurrentIndex(view.compare_box.findData("split"))
     view.split_slider.setValue(30)
+    front = win.result_view  # the Frontal result tab's options are saved too
+    front.show_box.setCurrentIndex(front.show_box.findData("filled"))
     view.mode_box.setCurrentIndex(view.mode_box.findData("frontal"))
     r_frontal = _settled(qtbot, win)
     assert r_frontal.image.shape == (view.FRONTAL_SIZE, view.FRONTAL_SIZE, 3)
@@ -220,9 +222,11 @@ def test_a_user_preset_and_view_options_reopen_identically(editor, qtbot, tmp_pa
     np.testing.assert_array_equal(split[:, x + 1:], r_frontal.image[:, x + 1:])
     state, options = s.expression_state(), dict(s.view_options)
     assert options["synthesis"] == {"mode": "frontal", "compare": "split", "split": 0.3, "zoom": True}
+    assert options["frontal"] == {"neutral": False, "background": "none", "show": "filled"}
     expression = s.expression()
     project = tmp_path / "smile.faceedit"
     assert win.save_project_to(project)
+    front.show_box.setCurrentIndex(front.show_box.findData("result"))  # reopening must bring "filled" back
     # the preset file is gone: the project still reopens with its weights and says so
     assert dock.delete_selected() and not path.exists()
     assert rec.kinds("question") and "my smile" not in dock.presets
@@ -235,6 +239,8 @@ def test_a_user_preset_and_view_options_reopen_identically(editor, qtbot, tmp_pa
     assert s.expression_state() == state and s.view_options == options
     np.testing.assert_array_equal(s.expression(), expression)
     assert view.options == options["synthesis"] and view.split_slider.isVisibleTo(view)
+    assert front.show_mode == "filled"
+    front.show_box.setCurrentIndex(front.show_box.findData("result"))
     np.testing.assert_array_equal(r.image, r_frontal.image)
     assert "my smile (no longer in your presets) at 80%" in dock.status.text()
 
