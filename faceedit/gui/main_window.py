@@ -42,6 +42,7 @@ from faceedit.gui import pins_tool as _pins_tool  # noqa: F401  (registers Edit 
 from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 import faceedit.gui.result_view  # noqa: E402,F401  (registers the frontal result dock and File > Export > Frontal Image)
+import faceedit.gui.wrinkle_browser  # noqa: E402,F401  (registers the wrinkle-patch browser dock and its File actions)
 from faceedit.session import (
     EXPRESSION,
     FACES,
