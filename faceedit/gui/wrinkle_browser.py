@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
-from PySide6.QtCore import QItemSelectionModel, QSize, Qt, Signal
+from PySide6.QtCore import QItemSelectionModel, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QUndoStack
 from PySide6.QtWidgets import (
     QAbstractItemView,
@@ -30,24 +30,32 @@ from PySide6.QtWidgets import (
     QFileDialog,
     QFormLayout,
     QHBoxLayout,
+    QInputDialog,
     QLabel,
     QLineEdit,
     QListView,
+    QMenu,
     QPlainTextEdit,
+    QProgressBar,
     QPushButton,
     QSplitter,
+    QTabWidget,
     QToolBar,
+    QToolButton,
     QTreeWidget,
     QTreeWidgetItem,
     QVBoxLayout,
     QWidget,
 )
 
-from faceedit.errors import FaceEditError
+from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui.panels import ActionSpec, PanelSpec, register_action, register_panel
 from faceedit.gui.recent import RecentFiles
+from faceedit.gui.workers import Task, TaskRunner
 from faceedit.gui.wrinkle_commands import DeleteRowsCommand, UpdateRowsCommand
+from faceedit.gui.wrinkle_match import MatchesPane, face_wrinkles, match_face
 from faceedit.gui.wrinkle_model import ID_ROLE, PatchListModel, region_label, rgb_pixmap
+from faceedit.session import FIT, IMAGE
 
 TABLE_FILTER = "Wrinkle tables (*.sqlite *.db);;All files (*)"
 #: suggestions in the flag box (any text is a flag; empty = not flagged)
@@ -111,10 +119,16 @@ class ThumbnailView(QListView):
 class WrinkleBrowser(QWidget):
     """The dock's widget.  ``table`` the open WrinkleTable (None before one is opened);
     ``undo_stack`` its edits; ``message`` what the status line says (e.g. why a table did not open).
-    Signals: ``tableChanged(table or None)``, ``rowsChanged()`` after any edit, undo or redo."""
+    Signals: ``tableChanged(table or None)``, ``rowsChanged()`` after any edit, undo or redo,
+    ``matchesChanged(FaceMatches or None)`` when the current face's matches are new,
+    ``buildFinished(BuildSummary or None)`` when adding photos ended (None: stopped or failed)."""
 
     tableChanged = Signal(object)
     rowsChanged = Signal()
+    matchesChanged = Signal(object)
+    buildFinished = Signal(object)
+
+    MATCH_DELAY_MS = 250  # fits in a row (a landmark drag) collapse into one match
 
     def __init__(self, window) -> None:
         super().__init__()
@@ -130,7 +144,21 @@ class WrinkleBrowser(QWidget):
         self._all_rows: list = []
         self._group: tuple[str | None, str | None] = (None, None)
         self._restored = False
+        self._torn_down = False
+        self.runner = TaskRunner()
+        self.matches = None          # FaceMatches of the current fit (None before)
+        self._face = None            # FaceWrinkles of the last fit matched (reused while the fit stays)
+        self.match_task: Task | None = None
+        self._match_pending = False
+        self.build_task: Task | None = None
+        self.last_build = None       # BuildSummary of the last add
+        self._match_timer = QTimer(self)
+        self._match_timer.setSingleShot(True)
+        self._match_timer.setInterval(self.MATCH_DELAY_MS)
+        self._match_timer.timeout.connect(self._start_match)
         self._build()
+        self.session.changed.connect(self._on_session)
+        self.rowsChanged.connect(self.request_matches)
         window.teardown_hooks.append(self._teardown)
 
     # -- building ---------------------------------------------------------------------------
@@ -148,6 +176,22 @@ class WrinkleBrowser(QWidget):
             act.setObjectName(f"wrinkle-{key}")
             act.setToolTip(tip)
             self.actions[key] = act
+        add_menu = QMenu(self)
+        for key, text, slot in (("add_folder", "Add Photo Folder…", self.add_photos_dialog),
+                                ("add_manifest", "Add Photos from a CSV Manifest…", self.add_manifest_dialog),
+                                ("add_current", "Add the Current Photo…", self.add_current_dialog)):
+            act = add_menu.addAction(text, slot)
+            act.setObjectName(f"wrinkle-{key}")
+            self.actions[key] = act
+        self.add_button = QToolButton()
+        self.add_button.setObjectName("wrinkle-add")
+        self.add_button.setText("Add Photos")
+        self.add_button.setToolTip("Fit photos and add their wrinkle patches to the table (in the background). "
+                                   "Folders of PERSON_EXPRESSION.jpg, PERSON.EXPRESSION.png or PERSON/EXPRESSION.jpg; "
+                                   "each expression is paired with the person's neutral photo")
+        self.add_button.setPopupMode(QToolButton.InstantPopup)
+        self.add_button.setMenu(add_menu)
+        bar.addWidget(self.add_button)
         bar.addSeparator()
         undo = self.undo_stack.createUndoAction(self, "Undo")
         undo.setObjectName("wrinkle-undo")
@@ -163,6 +207,18 @@ class WrinkleBrowser(QWidget):
         self.path_label.setWordWrap(True)
         self.path_label.setTextInteractionFlags(Qt.TextSelectableByMouse)
         lay.addWidget(self.path_label)
+        busy = QHBoxLayout()
+        self.progress = QProgressBar()
+        self.progress.setObjectName("wrinkle-progress")
+        self.cancel_button = QPushButton("Stop")
+        self.cancel_button.setObjectName("wrinkle-cancel")
+        self.cancel_button.setToolTip("Stop adding photos (the photos added so far stay in the table)")
+        self.cancel_button.clicked.connect(self.cancel_build)
+        busy.addWidget(self.progress, 1)
+        busy.addWidget(self.cancel_button)
+        for w in (self.progress, self.cancel_button):
+            w.setVisible(False)
+        lay.addLayout(busy)
 
         split = QSplitter(Qt.Horizontal)
         # groups
@@ -187,8 +243,14 @@ class WrinkleBrowser(QWidget):
         self.view.selectionModel().selectionChanged.connect(lambda *_: self._show_selection())
         self.view.deleteRequested.connect(self.delete_selected)
         split.addWidget(self.view)
-        # details of the selection
-        split.addWidget(self._build_details())
+        # details of the selection, the current face's matches
+        self.tabs = QTabWidget()
+        self.tabs.setObjectName("wrinkle-tabs")
+        self.tabs.addTab(self._build_details(), "Row")
+        self.matches_pane = MatchesPane(self.model.thumbnail_now)
+        self.matches_pane.rowActivated.connect(self.show_row)
+        self.tabs.addTab(self.matches_pane, "Matches")
+        split.addWidget(self.tabs)
         split.setStretchFactor(0, 0)
         split.setStretchFactor(1, 1)
         split.setStretchFactor(2, 0)
@@ -266,7 +328,22 @@ class WrinkleBrowser(QWidget):
                                self.note_edit, self.note_button, self.delete_button)
         return box
 
+    def dispose(self) -> None:
+        """Stop background work and detach from the window (a browser that goes before its window)."""
+        self._teardown()
+        try:
+            self.window_.teardown_hooks.remove(self._teardown)
+        except ValueError:
+            pass
+
     def _teardown(self) -> None:
+        if self._torn_down:
+            return
+        self._torn_down = True
+        self.session.changed.disconnect(self._on_session)
+        self._match_timer.stop()
+        self.runner.cancel_all()
+        self.runner.wait(60000)
         self.close_table()
 
     def showEvent(self, event) -> None:  # noqa: N802 - Qt API
@@ -274,6 +351,8 @@ class WrinkleBrowser(QWidget):
         if not self._restored:
             self._restored = True
             self.restore_last_table()
+        if self.matches is None or self.matches.face.fit is not self.session.fit:
+            self.request_matches()
 
     # -- tables -----------------------------------------------------------------------------
     def restore_last_table(self) -> bool:
@@ -337,7 +416,10 @@ class WrinkleBrowser(QWidget):
         self.status.setText(f"{len(rows)} rows, {len(table.persons())} people, "
                             f"{len(table.expressions())} expressions")
         self.message = self.status.text()
+        self.matches = None
+        self.matches_pane.set_expressions(table.expressions())
         self.tableChanged.emit(table)
+        self.request_matches()
         return True
 
     def close_table(self) -> None:
@@ -350,10 +432,14 @@ class WrinkleBrowser(QWidget):
         self._all_rows = []
         self.groups.clear()
         self._set_enabled()
+        self.matches = None
+        self.matches_pane.set_expressions([])
+        self.matches_pane.set_matches(None)
         self.tableChanged.emit(None)
 
     def _set_enabled(self) -> None:
         have = self.table is not None
+        self.add_button.setEnabled(have and self.build_task is None)
         self.filter.setEnabled(have)
         if not have:
             for w in self.detail_widgets:
@@ -623,8 +709,204 @@ class WrinkleBrowser(QWidget):
             return
         self._all_rows = self.table.rows()
         self._fill_groups()
+        self.matches_pane.set_expressions(self.table.expressions())
         self.status.setText(f"{len(self._all_rows)} rows")
         self.rowsChanged.emit()
+
+    # -- the current face's matches ---------------------------------------------------------
+    def _on_session(self, kind, detail) -> None:
+        if kind == IMAGE:
+            self._match_timer.stop()
+            if self.match_task is not None:
+                self.match_task.cancel()
+            self._match_pending = False
+            self._face = None
+            self.matches = None
+            self.matches_pane.set_matches(None)
+            self.matchesChanged.emit(None)
+        elif kind == FIT:
+            self.request_matches()
+
+    def request_matches(self) -> None:
+        """Match the current fit against the table, soon (requests in a row collapse), off the
+        UI thread; while the dock is hidden nothing runs (it matches when shown)."""
+        if self.table is None or self.session.fit is None or self.session.image is None or not self.isVisible():
+            return
+        self._match_timer.start()
+
+    def _start_match(self) -> None:
+        if self.table is None or self.session.fit is None:
+            return
+        if self.match_task is not None:  # one at a time: the newest inputs run when it ends
+            self._match_pending = True
+            return
+        s = self.session
+        fit, photo, model, path = s.fit, s.image, self.controller.model, self.table.path
+        face = self._face if self._face is not None and self._face.fit is fit else None
+
+        def work(report, should_cancel):
+            f = face if face is not None else face_wrinkles(photo, model, fit)
+            if should_cancel():
+                raise Cancelled("wrinkle matching cancelled")
+            return match_face(path, f)
+
+        def finish():
+            self.match_task = None
+            if self._match_pending:
+                self._match_pending = False
+                self._start_match()
+
+        def done(result):
+            if self.session.fit is result.face.fit and self.table is not None and str(self.table.path) == result.table:
+                self._face = result.face
+                self.matches = result
+                self.matches_pane.set_matches(result)
+                self.matchesChanged.emit(result)
+            else:
+                self._match_pending = True  # the inputs moved on while it ran
+            finish()
+
+        def failed(exc):
+            if not isinstance(exc, Cancelled) and not self._match_pending:
+                text = str(exc) if isinstance(exc, FaceEditError) else f"{type(exc).__name__}: {exc}"
+                self.matches = None
+                self.matches_pane.set_matches(None, f"Could not match this face: {text}")
+                self.matchesChanged.emit(None)
+            finish()
+
+        self.matches_pane.info.setText("Matching…")
+        self.match_task = self.runner.start(Task(work, "wrinkle match"), done, failed)
+
+    # -- adding photos ----------------------------------------------------------------------
+    def _start_dir(self) -> Path:
+        img = self.session.image_path
+        return Path(img).parent if img else Path.home()
+
+    def add_photos_dialog(self) -> None:
+        if self.table is None:
+            self.dialogs.warning("No wrinkle table open", "Open a wrinkle table or make a new one first "
+                                 "(File > Open Wrinkle Table… or New Wrinkle Table…): the photos are added to it.")
+            return
+        path = QFileDialog.getExistingDirectory(
+            self, "Add a folder of photos (PERSON_EXPRESSION.jpg, PERSON.EXPRESSION.png or PERSON/EXPRESSION.jpg)",
+            str(self._start_dir()))
+        if path:
+            self.add_photos(path)
+
+    def add_manifest_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Add the photos of a manifest (person, expression, image)",
+                                              str(self._start_dir()), "CSV manifests (*.csv);;All files (*)")
+        if path:
+            self.add_photos(path)
+
+    def add_current_dialog(self) -> None:
+        """Add the photo open in the editor: ask whose it is and its expression."""
+        from faceedit.wrinkles.table import EXPRESSIONS
+
+        img = self.session.image_path
+        if img is None or self.table is None:
+            self.dialogs.warning("No photo", "Open a photo (and a wrinkle table) first.")
+            return
+        person, ok = QInputDialog.getText(self, "Add the current photo", "Person (the same name for all their photos):",
+                                          text=Path(img).stem.split("_")[0])
+        if not ok or not person.strip():
+            return
+        names = list(EXPRESSIONS) + [e for e in self.table.expressions() if e not in EXPRESSIONS]
+        expr, ok = QInputDialog.getItem(self, "Add the current photo", "Expression in this photo:", names, 0, True)
+        if ok and expr.strip():
+            self.add_current(person.strip(), expr.strip())
+
+    def add_current(self, person: str, expression: str, workers: int | None = None) -> Task | None:
+        from faceedit.wrinkles.build import PhotoEntry, expression_name
+
+        img = self.session.image_path
+        if img is None:
+            return None
+        return self.add_photos(entries=[PhotoEntry(person, expression_name(expression), str(Path(img).resolve()))],
+                               workers=workers)
+
+    def add_photos(self, source=None, entries=None, workers: int | None = None) -> Task | None:
+        """Add the photos of ``source`` (a folder or CSV manifest; or ``entries``, PhotoEntry list)
+        to the open table with ``faceedit.wrinkles.build.build_table``, in the background (fitted
+        in ``workers`` processes, default the cores) with progress; :meth:`cancel_build` stops it
+        after the photos being fitted (each photo is written whole).  -> the Task."""
+        from faceedit.wrinkles.build import build_table, read_build_source
+
+        if self.table is None or self.build_task is not None:
+            return None
+        if entries is None:
+            try:
+                entries, ignored = read_build_source(source)
+            except FaceEditError as exc:
+                self.report_error(exc, "add the photos")
+                return None
+        else:
+            ignored = []
+        path = self.table.path
+
+        def work(report, should_cancel):
+            def progress(p):
+                report(f"Adding photos: {p.done} of {p.total} ({p.skipped} already in the table, {p.failed} failed)"
+                       + (f", {p.rate:.2f} photos/s" if p.rate > 0 else ""), p.done / p.total if p.total else -1.0)
+
+            summary = build_table(None, path, workers=workers, entries=entries, progress=progress,
+                                  should_stop=should_cancel)
+            summary.ignored = list(ignored) + list(summary.ignored)
+            return summary
+
+        def done(summary):
+            self._build_ended()
+            self.last_build = summary
+            self._show_build(summary)
+            self.buildFinished.emit(summary)
+
+        def failed(exc):
+            self._build_ended()
+            if isinstance(exc, Cancelled):
+                self.status.setText("Stopped adding photos: the photos added so far are in the table.")
+            else:
+                self.report_error(exc, "add the photos")
+            self.buildFinished.emit(None)
+
+        self.build_task = Task(work, "add photos to the wrinkle table")
+        for w in (self.progress, self.cancel_button):
+            w.setVisible(True)
+        self.cancel_button.setEnabled(True)
+        self.progress.setRange(0, 0)
+        self.status.setText(f"Adding {len(entries)} photos…")
+        self._set_enabled()
+        return self.runner.start(self.build_task, done, failed, self._on_build_progress)
+
+    def _on_build_progress(self, text: str, fraction: float) -> None:
+        self.status.setText(text)
+        if fraction < 0:
+            self.progress.setRange(0, 0)
+        else:
+            self.progress.setRange(0, 1000)
+            self.progress.setValue(int(1000 * fraction))
+
+    def cancel_build(self) -> None:
+        if self.build_task is not None:
+            self.build_task.cancel()
+            self.cancel_button.setEnabled(False)
+            self.status.setText("Stopping after the photos being fitted…")
+
+    def _build_ended(self) -> None:
+        self.build_task = None
+        for w in (self.progress, self.cancel_button):
+            w.setVisible(False)
+        self._set_enabled()
+        if self.table is not None:
+            self.rows_removed_or_restored()
+
+    def _show_build(self, summary) -> None:
+        text = (f"Added {summary.added} photos ({summary.skipped} already in the table, "
+                f"{len(summary.failures)} failed, {len(summary.ignored)} ignored) in {summary.elapsed:.1f} s")
+        self.status.setText(text)
+        problems = [f"{Path(f.path).name}: {f.reason}" for f in summary.failures + summary.ignored]
+        if problems:
+            more = f"\n… and {len(problems) - 12} more" if len(problems) > 12 else ""
+            self.dialogs.warning("Some photos were not added", text + ".\n\n" + "\n".join(problems[:12]) + more)
 
 
 # -- registration ---------------------------------------------------------------------------------
@@ -652,5 +934,7 @@ register_action(ActionSpec("open_wrinkle_table", "File", "Open &Wrinkle Table…
                            lambda w: (b := _browser_of(w)) and b.open_dialog(), order=60))
 register_action(ActionSpec("new_wrinkle_table", "File", "New Wrinkle Table…",
                            lambda w: (b := _browser_of(w)) and b.new_dialog(), order=61))
+register_action(ActionSpec("add_wrinkle_photos", "File", "Add Photos to Wrinkle Table…",
+                           lambda w: (b := _browser_of(w)) and b.add_photos_dialog(), order=62))
 
 __all__ = ["FLAGS", "ThumbnailView", "WrinkleBrowser", "recent_tables"]

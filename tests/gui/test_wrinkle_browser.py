@@ -16,50 +16,52 @@ LONDON = ("data", "london-set")
 
 
 # -- tables made from real patches ------------------------------------------------------------------
-def _real_patches(person: str, expression: str):
-    """{region: (patch, neutral patch, features)} cut from the London photos of ``person``."""
-    from faceedit.io.images import load_image
-    from faceedit.wrinkles.regions import REGIONS
+def london_entries(persons=("001", "002")):
+    from faceedit.wrinkles.build import PhotoEntry
 
-    expr = load_image(shared_path(*LONDON, f"{person}_{expression}.jpg")).rgb
-    neutral = load_image(shared_path(*LONDON, f"{person}_neutral.jpg")).rgb
-    boxes = {"eye_corner_left": (560, 880), "eye_corner_right": (560, 400), "glabella": (520, 640),
-             "nasolabial_left": (800, 800), "nasolabial_right": (800, 480)}
-    out = {}
-    for k, region in enumerate(REGIONS):
-        y, x = boxes[region]
-        p = np.ascontiguousarray(expr[y:y + 96, x:x + 112])
-        n = np.ascontiguousarray(neutral[y:y + 96, x:x + 112])
-        f = p.reshape(-1, 3).mean(0).astype(np.float32) / 255.0
-        out[region] = (p, n, np.concatenate([f, [k]]).astype(np.float32))
-    return out
+    return [PhotoEntry(p, e, str(shared_path(*LONDON, f"{p}_{e}.jpg"))) for p in persons for e in ("neutral", "smiling")]
 
 
-def make_table(path, n_people: int, persons=("001", "002", "003", "004")):
-    """A table of ``n_people`` x 2 photos (smiling and neutral) x 5 regions, cycling through the
-    real patches of ``persons`` (copies get their own person names and source hashes)."""
+@pytest.fixture(scope="module")
+def built_table(tmp_path_factory):
+    """A table built by faceedit.wrinkles.build from London photos 001 and 002 (20 rows)."""
+    from faceedit.wrinkles.build import build_table
+
+    path = tmp_path_factory.mktemp("wrinkles") / "built.sqlite"
+    summary = build_table(None, path, workers=1, entries=london_entries())
+    assert summary.added == 4 and not summary.failures, summary.failures
+    return path
+
+
+@pytest.fixture
+def small_table(built_table, tmp_path):
+    """A fresh copy of the built table (tests edit it)."""
+    path = tmp_path / "small.sqlite"
+    shutil.copy(built_table, path)
+    return path
+
+
+def replicate(source, path, copies: int):
+    """A table of ``copies`` x the photos of ``source``: their real patches, neutral patches and
+    features added again through the table API under new person names and hashes."""
     from faceedit.wrinkles.table import SourcePhoto, WrinkleTable, now_iso
 
-    real = {(p, e): _real_patches(p, e) for p in persons for e in ("smiling", "neutral")}
+    with WrinkleTable.open(source) as src:
+        photos = {}
+        for r in src.rows():
+            photos.setdefault((r.person, r.expression, r.source_path), {})[r.region] = (
+                src.patch(r.id), src.neutral_patch(r.id), src.feature(r.id))
     with WrinkleTable.open(path, create=True) as t:
-        for i in range(n_people):
-            src = persons[i % len(persons)]
-            name = f"{i:04d}"
-            for e in ("smiling", "neutral"):
-                photo = SourcePhoto(sha256=f"{i:032x}{e[:1] * 32}", path=f"/london/{src}_{e}.jpg", person=name,
-                                    expression=e, fit="{}", added_at=now_iso())
-                t.add_photo(photo, real[(src, e)], neutral_sha256=f"{i:032x}{'n' * 32}")
+        for i in range(copies):
+            for k, ((person, expression, spath), regions) in enumerate(sorted(photos.items())):
+                sha = f"{i:08x}{k:056x}"
+                t.add_photo(SourcePhoto(sha, spath, f"{person}-{i:03d}", expression, "{}", now_iso()), regions)
     return path
 
 
 @pytest.fixture(scope="module")
-def small_table(tmp_path_factory):
-    return make_table(tmp_path_factory.mktemp("wrinkles") / "small.sqlite", 3)
-
-
-@pytest.fixture(scope="module")
-def big_table(tmp_path_factory):
-    return make_table(tmp_path_factory.mktemp("wrinkles") / "big.sqlite", 300)  # 3000 rows
+def big_table(built_table, tmp_path_factory):
+    return replicate(built_table, tmp_path_factory.mktemp("wrinkles") / "big.sqlite", 150)  # 3000 rows
 
 
 @pytest.fixture
@@ -85,26 +87,25 @@ def test_groups_by_region_and_expression(browser, small_table):
 
     assert browser.open_table(small_table)
     root = browser.groups.topLevelItem(0)
-    assert root.text(1) == "30"
+    assert root.text(1) == "20"
     with WrinkleTable.open(small_table) as t:
         for i in range(root.childCount()):
             reg = root.child(i)
             region, _ = reg.data(0, GROUP_ROLE)
-            assert int(reg.text(1)) == t.count(region=region) == 6
+            assert int(reg.text(1)) == t.count(region=region) == 4
             for j in range(reg.childCount()):
                 g = reg.child(j).data(0, GROUP_ROLE)
-                assert int(reg.child(j).text(1)) == t.count(region=g[0], expression=g[1]) == 3
+                assert int(reg.child(j).text(1)) == t.count(region=g[0], expression=g[1]) == 2
     browser.select_group("glabella", "smiling")
     shown = browser.shown_rows()
-    assert len(shown) == 3 and {r.region for r in shown} == {"glabella"} and {r.expression for r in shown} == {"smiling"}
-    browser.filter.setText("0001")
-    assert [r.person for r in browser.shown_rows()] == ["0001"]
+    assert len(shown) == 2 and {r.region for r in shown} == {"glabella"} and {r.expression for r in shown} == {"smiling"}
+    browser.filter.setText("002")
+    assert [r.person for r in browser.shown_rows()] == ["002"]
     browser.filter.setText("")
 
 
-def test_edits_persist_and_undo(browser, small_table, tmp_path):
-    path = tmp_path / "edit.sqlite"
-    shutil.copy(small_table, path)
+def test_edits_persist_and_undo(browser, small_table):
+    path = small_table
     assert browser.open_table(path)
     browser.select_group("nasolabial_left", "smiling")
     ids = browser.model.ids()
@@ -153,7 +154,7 @@ def test_edits_persist_and_undo(browser, small_table, tmp_path):
     assert _on_disk(path, a) is None and browser.model.position(a) is None
     stack.undo()
     row = _on_disk(path, a)
-    assert row is not None and row.person == "0000" and browser.table.count() == n
+    assert row is not None and row.person == "001" and browser.table.count() == n
     with WrinkleTable.open(path) as t:
         np.testing.assert_array_equal(t.patch(a), before[0])
         np.testing.assert_array_equal(t.feature(a), before[1])
@@ -161,13 +162,12 @@ def test_edits_persist_and_undo(browser, small_table, tmp_path):
     assert browser.controller.undo_stack.isClean() and browser.controller.undo_stack.count() == 0
 
 
-def test_refused_write_is_reported_and_not_pushed(browser, small_table, tmp_path):
+def test_refused_write_is_reported_and_not_pushed(browser, small_table):
     """Another program (the CLI, a second editor) deleted a row meanwhile: an edit of it and a row
     before it is refused as a whole, said so, and not pushed."""
     from faceedit.wrinkles.table import WrinkleTable
 
-    path = tmp_path / "shared.sqlite"
-    shutil.copy(small_table, path)
+    path = small_table
     assert browser.open_table(path)
     ids = browser.model.ids()
     with WrinkleTable.open(path) as other:
@@ -213,7 +213,7 @@ def test_last_table_is_remembered(browser, small_table, fitted_window):
     try:
         assert other.restore_last_table() and other.table.path == small_table
     finally:
-        other.close_table()
+        other.dispose()
         other.deleteLater()
 
 
@@ -235,3 +235,103 @@ def test_thumbnails_are_lazy_at_3000_rows(browser, big_table, qtbot):
     assert max(model.position(i) for i in end) == 2999
     assert model.loaded <= len(visible) + len(end) + 40
     assert model.loaded < 300
+
+
+def _wait_matches(browser, qtbot, fit):
+    qtbot.waitUntil(lambda: browser.matches is not None and browser.matches.face.fit is fit
+                    and browser.match_task is None and not browser._match_timer.isActive(), timeout=60000)
+    return browser.matches
+
+
+def test_matches_of_the_current_face(browser, small_table, qtbot, model):
+    """Eq. 5 per region and Eq. 6 over the table's smiling rows for the session's fit, as the engine
+    computes them; excluding the matched row moves the match to the other person, undo puts it back."""
+    from faceedit.gui.wrinkle_match import face_wrinkles
+    from faceedit.wrinkles.match import match_table
+    from faceedit.wrinkles.regions import REGIONS
+    from faceedit.wrinkles.table import WrinkleTable
+
+    s = browser.session
+    assert browser.open_table(small_table)
+    m = _wait_matches(browser, qtbot, s.fit)
+    face = face_wrinkles(s.image, model, s.fit)
+    with WrinkleTable.open(small_table) as t:
+        expected = match_table(t, face.features, ["smiling"])["smiling"]
+        smiling = {r.id: r for r in t.rows(expression="smiling")}
+    regions, person = m.by_expression["smiling"]
+    assert browser.matches_pane.expression == "smiling"
+    for r in REGIONS:
+        assert regions[r].row == expected[0][r].row and smiling[regions[r].row].region == r
+        assert regions[r].distance == pytest.approx(expected[0][r].distance, rel=1e-5)
+        assert regions[r].distance > 0
+    assert person.person == expected[1].person in ("001", "002")
+    shown = {key: (rid, d) for key, rid, _, d in browser.matches_pane.rows()}
+    assert set(shown) == set(REGIONS) | {"all"}
+    for r in REGIONS:
+        assert shown[r][0] == regions[r].row and shown[r][1] == pytest.approx(regions[r].distance)
+    assert shown["all"][1] == pytest.approx(person.distance)
+    assert m.used_rows("smiling") == person.rows
+
+    # exclude the nasolabial match: the other person's row matches now (the features are reused)
+    region = "nasolabial_left"
+    first = regions[region].row
+    assert browser.set_included([first], False)
+    m2 = _wait_matches(browser, qtbot, s.fit)
+    qtbot.waitUntil(lambda: browser.matches is not m, timeout=30000)
+    m2 = browser.matches
+    assert m2.face is m.face
+    new = m2.by_expression["smiling"][0][region]
+    assert new.row != first and smiling[new.row].person != smiling[first].person
+    browser.undo_stack.undo()
+    qtbot.waitUntil(lambda: browser.matches is not m2, timeout=30000)
+    assert browser.matches.by_expression["smiling"][0][region].row == first
+    # double-clicking a match shows that row
+    line = next(i for i, (key, *_rest) in enumerate(browser.matches_pane.rows()) if key == "glabella")
+    browser.matches_pane.grid.cellDoubleClicked.emit(line, 0)
+    assert browser.selected_ids() == [regions["glabella"].row]
+
+
+def test_add_photos_in_the_background(browser, tmp_path, qtbot):
+    """File > Add Photos: the build runs off the UI thread with progress; a bad photo is reported
+    with its reason; adding again skips what is in the table; Stop keeps whole photos only."""
+    from faceedit.wrinkles.build import PhotoEntry
+    from faceedit.wrinkles.table import WrinkleTable
+
+    path = tmp_path / "new.sqlite"
+    assert browser.open_table(path, create=True) and browser.table.count() == 0
+    bad = tmp_path / "zz_neutral.jpg"
+    bad.write_bytes(b"not a photo" * 100)
+    manifest = tmp_path / "photos.csv"
+    manifest.write_text("person,expression,image\n"
+                        f"003,neutral,{shared_path(*LONDON, '003_neutral.jpg')}\n"
+                        f"003,smiling,{shared_path(*LONDON, '003_smiling.jpg')}\n"
+                        f"zz,neutral,{bad}\n", encoding="utf-8")
+    browser.dialogs.history.clear()
+    seen = []
+    with qtbot.waitSignal(browser.buildFinished, timeout=120000) as blocker:
+        task = browser.add_photos(manifest, workers=1)
+        assert task is not None and browser.build_task is task and browser.progress.isVisible()
+        task.signals.progress.connect(lambda text, f: seen.append((text, f)))
+        assert browser.add_photos(manifest) is None  # one build at a time
+    summary = blocker.args[0]
+    assert summary.added == 2 and len(summary.failures) == 1
+    assert any("Adding photos: 1 of 3" in t for t, _ in seen)
+    with WrinkleTable.open(path) as t:
+        assert t.count() == 10 and t.persons() == ["003"]
+    assert browser.model.rowCount() == 10 and not browser.progress.isVisible()
+    warn = [d for d in browser.dialogs.history if d[0] == "warning"]
+    assert warn and "zz_neutral.jpg" in warn[-1][2]
+    with qtbot.waitSignal(browser.buildFinished, timeout=120000) as blocker:
+        browser.add_photos(manifest, workers=1)
+    assert blocker.args[0].added == 0 and blocker.args[0].skipped == 2
+
+    # Stop: the photo being fitted is finished and written whole, nothing after it
+    entries = [PhotoEntry(p, e, str(shared_path(*LONDON, f"{p}_{e}.jpg"))) for p in ("004", "005")
+               for e in ("neutral", "smiling")]
+    with qtbot.waitSignal(browser.buildFinished, timeout=120000) as blocker:
+        task = browser.add_photos(entries=entries, workers=1)
+        browser.cancel_build()
+    assert blocker.args[0] is None and "Stopped" in browser.status.text()
+    with WrinkleTable.open(path) as t:
+        n = t.count()
+        assert n % 5 == 0 and 10 <= n < 30
