@@ -55,6 +55,7 @@ from faceedit.gui.workers import Task, TaskRunner
 from faceedit.gui.wrinkle_commands import DeleteRowsCommand, UpdateRowsCommand
 from faceedit.gui.wrinkle_match import MatchesPane, face_wrinkles, match_face
 from faceedit.gui.wrinkle_model import ID_ROLE, PatchListModel, region_label, rgb_pixmap
+from faceedit.gui.wrinkle_preview import PreviewPane, preview_patch
 from faceedit.session import FIT, IMAGE
 
 TABLE_FILTER = "Wrinkle tables (*.sqlite *.db);;All files (*)"
@@ -150,6 +151,9 @@ class WrinkleBrowser(QWidget):
         self._face = None            # FaceWrinkles of the last fit matched (reused while the fit stays)
         self.match_task: Task | None = None
         self._match_pending = False
+        self.preview_task: Task | None = None
+        self._preview_pending: int | None = None
+        self._preview_cache = None   # (fit, SynthesisCache) reused between previewed rows
         self.build_task: Task | None = None
         self.last_build = None       # BuildSummary of the last add
         self._match_timer = QTimer(self)
@@ -250,6 +254,10 @@ class WrinkleBrowser(QWidget):
         self.matches_pane = MatchesPane(self.model.thumbnail_now)
         self.matches_pane.rowActivated.connect(self.show_row)
         self.tabs.addTab(self.matches_pane, "Matches")
+        self.preview_pane = PreviewPane()
+        self.preview_pane.previewRequested.connect(self.request_preview)
+        self.tabs.addTab(self.preview_pane, "Preview")
+        self.tabs.currentChanged.connect(lambda _i: self._auto_preview())
         split.addWidget(self.tabs)
         split.setStretchFactor(0, 0)
         split.setStretchFactor(1, 1)
@@ -558,6 +566,7 @@ class WrinkleBrowser(QWidget):
         self.select_ids([row_id], scroll=True)
 
     def _show_selection(self) -> None:
+        self._auto_preview()
         ids = self.selected_ids()
         for w in self.detail_widgets:
             w.setEnabled(bool(ids))
@@ -716,6 +725,8 @@ class WrinkleBrowser(QWidget):
     # -- the current face's matches ---------------------------------------------------------
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
+            self._preview_cache = None
+            self.preview_pane.set_preview(None)
             self._match_timer.stop()
             if self.match_task is not None:
                 self.match_task.cancel()
@@ -776,6 +787,64 @@ class WrinkleBrowser(QWidget):
 
         self.matches_pane.info.setText("Matching…")
         self.match_task = self.runner.start(Task(work, "wrinkle match"), done, failed)
+
+    # -- preview of a row on the current face ---------------------------------------------
+    def _auto_preview(self) -> None:
+        """With the Preview tab in front, a newly selected single row is previewed at once."""
+        if self.tabs.currentWidget() is self.preview_pane and len(self.selected_ids()) == 1:
+            p = self.preview_pane.preview
+            if p is None or p.row != self.selected_ids()[0] or p.fit is not self.session.fit:
+                self.request_preview()
+
+    def request_preview(self, row_id: int | None = None) -> Task | None:
+        """Preview row ``row_id`` (default: the selected row) on the current face, off the UI
+        thread (one at a time; the newest request runs when the running one ends)."""
+        s = self.session
+        if row_id is None:
+            ids = self.selected_ids()
+            if len(ids) != 1:
+                self.preview_pane.set_preview(None, "Select one row to preview it on the face.")
+                return None
+            row_id = ids[0]
+        if self.table is None or s.fit is None or s.image is None:
+            self.preview_pane.set_preview(None, "Open a photo first: the row is previewed on its fitted face.")
+            return None
+        if self.preview_task is not None:
+            self._preview_pending = row_id
+            return self.preview_task
+        try:
+            row = self._row(row_id)
+            patch = self.table.patch(row_id)
+        except FaceEditError as exc:
+            self.preview_pane.set_preview(None, f"Could not preview row {row_id}: {exc}")
+            return None
+        fit, photo, model = s.fit, s.image, self.controller.model
+        cache = self._preview_cache[1] if self._preview_cache is not None and self._preview_cache[0] is fit else None
+
+        def work(report, should_cancel):
+            return preview_patch(photo, model, fit, row.id, row.region, patch, cache=cache, cancel=should_cancel)
+
+        def finish():
+            self.preview_task = None
+            nxt, self._preview_pending = self._preview_pending, None
+            if nxt is not None:
+                self.request_preview(nxt)
+
+        def done(p):
+            if self.session.fit is p.fit:
+                self._preview_cache = (p.fit, p.cache)
+                self.preview_pane.set_preview(p)
+            finish()
+
+        def failed(exc):
+            if not isinstance(exc, Cancelled):
+                text = str(exc) if isinstance(exc, FaceEditError) else f"{type(exc).__name__}: {exc}"
+                self.preview_pane.set_preview(None, f"Could not preview row {row.id} on this face: {text}")
+            finish()
+
+        self.preview_pane.info.setText(f"Previewing row {row.id}…")
+        self.preview_task = self.runner.start(Task(work, "wrinkle preview"), done, failed)
+        return self.preview_task
 
     # -- adding photos ----------------------------------------------------------------------
     def _start_dir(self) -> Path:

@@ -335,3 +335,34 @@ def test_add_photos_in_the_background(browser, tmp_path, qtbot):
     with WrinkleTable.open(path) as t:
         n = t.count()
         assert n % 5 == 0 and 10 <= n < 30
+
+
+def test_preview_a_row_on_the_current_face(browser, small_table, qtbot):
+    """The selected row's wrinkles on the fitted face: the photo changes around that region only."""
+    from faceedit.wrinkles.table import WrinkleTable
+
+    s = browser.session
+    assert browser.open_table(small_table)
+    browser.select_group("nasolabial_left", "smiling")
+    rid = browser.model.ids()[0]
+    browser.select_ids([rid])
+    browser.tabs.setCurrentWidget(browser.preview_pane)  # the Preview tab previews the selection
+    qtbot.waitUntil(lambda: browser.preview_pane.preview is not None and browser.preview_task is None, timeout=60000)
+    p = browser.preview_pane.preview
+    assert p.row == rid and p.region == "nasolabial_left" and p.fit is s.fit
+    diff = np.abs(p.image.astype(np.int16) - s.image.astype(np.int16)).max(axis=2)
+    ys, xs = np.nonzero(diff > 2)
+    assert len(xs) > 200, "the row's wrinkles changed nothing"
+    x0, y0, x1, y1 = p.crop
+    assert x0 <= xs.min() and xs.max() < x1 and y0 <= ys.min() and ys.max() < y1
+    # on the subject's left of the face: right of the nose in the photo, at the height of the mouth
+    lm = s.landmarks
+    assert np.median(xs) > lm[33, 0] and lm[33, 1] - 5 < np.median(ys) < lm[8, 1]
+    assert not np.array_equal(p.before, p.after) and p.before.shape == p.after.shape
+    # another row of another region: its own window, the cache of this fit reused
+    with WrinkleTable.open(small_table) as t:
+        other = t.rows(region="glabella", expression="smiling")[0].id
+    browser.show_row(other)
+    qtbot.waitUntil(lambda: browser.preview_pane.preview.row == other and browser.preview_task is None, timeout=60000)
+    q = browser.preview_pane.preview
+    assert q.cache is p.cache and q.region == "glabella" and q.crop != p.crop
