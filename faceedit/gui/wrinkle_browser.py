@@ -161,6 +161,15 @@ class WrinkleBrowser(QWidget):
         self._match_timer.setInterval(self.MATCH_DELAY_MS)
         self._match_timer.timeout.connect(self._start_match)
         self._build()
+        self.wrinkle_result = None   # WrinkleResult: the table's wrinkles in the Result dock
+        view = getattr(window, "synthesis_view", None)
+        if view is not None:
+            from faceedit.gui.wrinkle_result import WrinkleResult
+
+            self.wrinkle_result = WrinkleResult(self, view)
+            self.result_box.toggled.connect(self.wrinkle_result.set_enabled)
+        else:
+            self.result_box.setVisible(False)
         self.session.changed.connect(self._on_session)
         self.rowsChanged.connect(self.request_matches)
         window.teardown_hooks.append(self._teardown)
@@ -205,6 +214,12 @@ class WrinkleBrowser(QWidget):
         for act in (undo, redo):
             bar.addAction(act)
         self.actions["undo"], self.actions["redo"] = undo, redo
+        bar.addSeparator()
+        self.result_box = QCheckBox("Wrinkles in the result")
+        self.result_box.setObjectName("wrinkle-in-result")
+        self.result_box.setToolTip("The Result dock neutralizes the photo's wrinkles and synthesizes the target "
+                                   "expression's from this table, and says which rows it used")
+        bar.addWidget(self.result_box)
         lay.addWidget(bar)
         self.path_label = QLabel("No wrinkle table open: File > Open Wrinkle Table… or New…")
         self.path_label.setObjectName("wrinkle-path")
@@ -352,6 +367,8 @@ class WrinkleBrowser(QWidget):
         self._match_timer.stop()
         self.runner.cancel_all()
         self.runner.wait(60000)
+        if self.wrinkle_result is not None:
+            self.wrinkle_result.teardown()
         self.close_table()
 
     def showEvent(self, event) -> None:  # noqa: N802 - Qt API

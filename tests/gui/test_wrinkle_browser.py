@@ -366,3 +366,49 @@ def test_preview_a_row_on_the_current_face(browser, small_table, qtbot):
     qtbot.waitUntil(lambda: browser.preview_pane.preview.row == other and browser.preview_task is None, timeout=60000)
     q = browser.preview_pane.preview
     assert q.cache is p.cache and q.region == "glabella" and q.crop != p.crop
+
+
+def test_wrinkles_in_the_result_view_and_the_rows_used(browser, small_table, qtbot):
+    """Wrinkles on: the Result dock synthesizes through the table's WrinkleHook and says which
+    rows it used; an excluded row is not used any more; off: the plain synthesis again."""
+    from faceedit.wrinkles.table import WrinkleTable
+
+    win = browser.window_
+    view = win.synthesis_view
+    win.docks["synthesis"].setVisible(True)
+    win.docks["synthesis"].raise_()
+
+    def settled():
+        qtbot.waitUntil(lambda: not view.busy and view.result is not None and view.shown_quality == "full"
+                        and not view._full_timer.isActive(), timeout=90000)
+        return view.result
+
+    assert browser.open_table(small_table)
+    win.expression_dock.apply_preset("smiling", intensity=1.0)
+    plain = settled().image.copy()
+    assert view.texture_hook is None and not browser.wrinkle_result.label.isVisible()
+    browser.result_box.setChecked(True)
+    wr = browser.wrinkle_result
+    qtbot.waitUntil(lambda: wr.used is not None, timeout=90000)
+    with_wrinkles = settled().image
+    use = wr.used
+    assert view.texture_hook is wr.hook and use.target == "smiling"
+    rows = use.synthesize["rows"]
+    assert use.synthesize["person"] in ("001", "002") and len(rows) == 5
+    with WrinkleTable.open(small_table) as t:
+        for region, rid in rows.items():
+            r = t.row(rid)
+            assert r.region == region and r.expression == "smiling" and r.person == use.synthesize["person"]
+    text = wr.label.text()
+    assert wr.label.isVisible() and "Synthesized smiling wrinkles" in text and str(rows["nasolabial_left"]) in text
+    assert not np.array_equal(plain, with_wrinkles)
+    # that person's rows excluded: the other person's are used
+    person = use.synthesize["person"]
+    assert browser.set_included(list(rows.values()), False)
+    qtbot.waitUntil(lambda: wr.used is not None and wr.used.synthesize.get("person") not in (None, person),
+                    timeout=90000)
+    assert not set(wr.used.synthesize["rows"].values()) & set(rows.values())
+    browser.undo_stack.undo()
+    browser.result_box.setChecked(False)
+    assert view.texture_hook is None and not wr.label.isVisible()
+    np.testing.assert_array_equal(settled().image, plain)
