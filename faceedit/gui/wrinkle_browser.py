@@ -107,8 +107,18 @@ class ThumbnailView(QListView):
         return ix.isValid() and self.visualRect(ix).intersects(self.viewport().rect())
 
     def visible_positions(self) -> list[int]:
-        """Row positions (partly) inside the viewport."""
-        return [i for i in range(self.model().rowCount()) if self.row_visible(i)]
+        """Row positions (partly) inside the viewport, in order (found through the grid cells the
+        viewport shows, so the cost follows what is on screen, not the row count)."""
+        from PySide6.QtCore import QPoint
+
+        grid, rect = self.gridSize(), self.viewport().rect()
+        found = set()
+        for y in range(rect.top(), rect.bottom() + grid.height(), max(1, grid.height() // 2)):
+            for x in range(rect.left(), rect.right() + grid.width(), max(1, grid.width() // 2)):
+                ix = self.indexAt(QPoint(min(x, rect.right()), min(y, rect.bottom())))
+                if ix.isValid():
+                    found.add(ix.row())
+        return sorted(p for p in found if self.row_visible(p))
 
     def keyPressEvent(self, event) -> None:  # noqa: N802 - Qt API
         if event.key() in (Qt.Key_Delete, Qt.Key_Backspace) and self.selectionModel().hasSelection():
