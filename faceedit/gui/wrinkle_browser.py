@@ -52,7 +52,7 @@ from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui.panels import ActionSpec, PanelSpec, register_action, register_panel
 from faceedit.gui.recent import RecentFiles
 from faceedit.gui.workers import Task, TaskRunner
-from faceedit.gui.wrinkle_commands import DeleteRowsCommand, UpdateRowsCommand
+from faceedit.gui.wrinkle_commands import DeleteRowsCommand, UpdateRowsCommand, delete_all, update_all
 from faceedit.gui.wrinkle_match import MatchesPane, face_wrinkles, match_face
 from faceedit.gui.wrinkle_model import ID_ROLE, PatchListModel, region_label, rgb_pixmap
 from faceedit.gui.wrinkle_preview import PreviewPane, preview_patch
@@ -194,6 +194,7 @@ class WrinkleBrowser(QWidget):
         for key, text, slot, tip in (
             ("open", "Open…", self.open_dialog, "Open a wrinkle table (.sqlite)"),
             ("new", "New…", self.new_dialog, "Create an empty wrinkle table"),
+            ("reload", "Reload", self.reload, "Read the table again (after `faceedit wrinkles build` or another editor changed it)"),
         ):
             act = bar.addAction(text, slot)
             act.setObjectName(f"wrinkle-{key}")
@@ -457,6 +458,11 @@ class WrinkleBrowser(QWidget):
         self.request_matches()
         return True
 
+    def reload(self) -> None:
+        """Read the rows again (the file may have been changed by another program)."""
+        if self.table is not None:
+            self.rows_removed_or_restored()
+
     def close_table(self) -> None:
         if self.table is None:
             return
@@ -668,18 +674,11 @@ class WrinkleBrowser(QWidget):
         ids = [int(i) for i in ids]
         if self.table is None or not ids:
             return False
-        old: dict[int, dict] = {}
         try:
-            for i in ids:
-                old[i] = self.table.update(i, **fields)
+            old = update_all(self.table, ids, fields)
         except FaceEditError as exc:
-            for i, values in old.items():
-                try:
-                    self.table.update(i, **values)
-                except FaceEditError:
-                    break
             self.report_error(exc, "change the wrinkle table")
-            self.rows_changed(list(old))
+            self.rows_changed(ids)
             return False
         self.undo_stack.push(UpdateRowsCommand(self, ids, fields, old, done=True))
         self.rows_changed(ids)
@@ -693,16 +692,9 @@ class WrinkleBrowser(QWidget):
         ids = [int(i) for i in ids]
         if self.table is None or not ids:
             return False
-        snaps = []
         try:
-            for i in ids:
-                snaps.append(self.table.delete(i))
+            snaps = delete_all(self.table, ids)
         except FaceEditError as exc:
-            for s in reversed(snaps):
-                try:
-                    self.table.restore(s)
-                except FaceEditError:
-                    break
             self.report_error(exc, "delete the rows")
             self.rows_removed_or_restored()
             return False
@@ -723,8 +715,9 @@ class WrinkleBrowser(QWidget):
         for i in ids:
             try:
                 fresh[int(i)] = self.table.row(int(i))
-            except FaceEditError:
-                pass
+            except FaceEditError:  # gone (another program changed the file): read the rows again
+                self.rows_removed_or_restored()
+                return
         regrouped = False
         for k, r in enumerate(self._all_rows):
             new = fresh.get(r.id)

@@ -178,6 +178,14 @@ def test_refused_write_is_reported_and_not_pushed(browser, small_table):
     errors = [d for d in browser.dialogs.history if d[0] == "error"]
     assert errors and str(path) in errors[-1][2] and f"no row {ids[1]}" in errors[-1][2]
     assert _on_disk(path, ids[0]).note == ""   # the first row's write was put back
+    # an undo the table refuses (its row went meanwhile) is said so and the command dropped
+    assert browser.set_tag([ids[2]], "side light") and browser.undo_stack.count() == 1
+    with WrinkleTable.open(path) as other:
+        other.delete(ids[2])
+    browser.undo_stack.undo()
+    errors = [d for d in browser.dialogs.history if d[0] == "error"]
+    assert errors[-1][1] == "Could not undo the table edit" and f"no row {ids[2]}" in errors[-1][2]
+    assert browser.undo_stack.count() == 0 and browser.model.position(ids[2]) is None
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "foreign"])
@@ -215,6 +223,18 @@ def test_last_table_is_remembered(browser, small_table, fitted_window):
     finally:
         other.dispose()
         other.deleteLater()
+    # the remembered table damaged since: said in the dock's status line, no dialog at start
+    browser.close_table()
+    small_table.write_bytes(b"\0" * 4096)
+    fitted_window.dialogs.history.clear()
+    third = WrinkleBrowser(fitted_window)
+    try:
+        assert not third.restore_last_table() and third.table is None
+        assert str(small_table) in third.status.text() and "damaged" in third.status.text()
+        assert fitted_window.dialogs.history == []
+    finally:
+        third.dispose()
+        third.deleteLater()
 
 
 def test_thumbnails_are_lazy_at_3000_rows(browser, big_table, qtbot):
