@@ -149,6 +149,7 @@ class WrinkleBrowser(QWidget):
         self.session = self.controller.session
         self.dialogs = window.dialogs
         self.table = None
+        self.message = ""
         self.recent = recent_tables()
         self.undo_stack = QUndoStack(self)
         self.model = PatchListModel(self)
@@ -190,7 +191,7 @@ class WrinkleBrowser(QWidget):
         lay.setContentsMargins(4, 4, 4, 4)
         bar = QToolBar()
         bar.setObjectName("wrinkle-toolbar")
-        self.actions: dict[str, QAction] = {}
+        self.toolbar_actions: dict[str, QAction] = {}
         for key, text, slot, tip in (
             ("open", "Open…", self.open_dialog, "Open a wrinkle table (.sqlite)"),
             ("new", "New…", self.new_dialog, "Create an empty wrinkle table"),
@@ -199,14 +200,14 @@ class WrinkleBrowser(QWidget):
             act = bar.addAction(text, slot)
             act.setObjectName(f"wrinkle-{key}")
             act.setToolTip(tip)
-            self.actions[key] = act
+            self.toolbar_actions[key] = act
         add_menu = QMenu(self)
         for key, text, slot in (("add_folder", "Add Photo Folder…", self.add_photos_dialog),
                                 ("add_manifest", "Add Photos from a CSV Manifest…", self.add_manifest_dialog),
                                 ("add_current", "Add the Current Photo…", self.add_current_dialog)):
             act = add_menu.addAction(text, slot)
             act.setObjectName(f"wrinkle-{key}")
-            self.actions[key] = act
+            self.toolbar_actions[key] = act
         self.add_button = QToolButton()
         self.add_button.setObjectName("wrinkle-add")
         self.add_button.setText("Add Photos")
@@ -224,7 +225,7 @@ class WrinkleBrowser(QWidget):
         undo.setToolTip("Undo the last table edit (table edits have their own history: the table is saved at every edit)")
         for act in (undo, redo):
             bar.addAction(act)
-        self.actions["undo"], self.actions["redo"] = undo, redo
+        self.toolbar_actions["undo"], self.toolbar_actions["redo"] = undo, redo
         bar.addSeparator()
         self.result_box = QCheckBox("Wrinkles in the result")
         self.result_box.setObjectName("wrinkle-in-result")
@@ -1025,5 +1026,10 @@ register_action(ActionSpec("new_wrinkle_table", "File", "New Wrinkle Table…",
                            lambda w: (b := _browser_of(w)) and b.new_dialog(), order=61))
 register_action(ActionSpec("add_wrinkle_photos", "File", "Add Photos to Wrinkle Table…",
                            lambda w: (b := _browser_of(w)) and b.add_photos_dialog(), order=62))
+# the table's own history (see gui/wrinkle_commands.py for why it is not Edit > Undo's)
+register_action(ActionSpec("undo_wrinkle_edit", "Edit", "Undo Wrinkle Table Edit",
+                           lambda w: (b := _browser_of(w)) and b.undo_stack.undo(), "Ctrl+Alt+Z", order=60))
+register_action(ActionSpec("redo_wrinkle_edit", "Edit", "Redo Wrinkle Table Edit",
+                           lambda w: (b := _browser_of(w)) and b.undo_stack.redo(), "Ctrl+Alt+Shift+Z", order=61))
 
 __all__ = ["FLAGS", "ThumbnailView", "WrinkleBrowser", "recent_tables"]

@@ -160,6 +160,14 @@ def test_edits_persist_and_undo(browser, small_table):
         np.testing.assert_array_equal(t.feature(a), before[1])
     # the photo's own undo stack is untouched by table edits (the project stays clean)
     assert browser.controller.undo_stack.isClean() and browser.controller.undo_stack.count() == 0
+    # Edit > Undo / Redo Wrinkle Table Edit (Ctrl+Alt+Z) work on the table's stack
+    acts = browser.window_.actions_by_name
+    assert {"open_wrinkle_table", "new_wrinkle_table", "add_wrinkle_photos"} <= set(acts)
+    assert acts["undo_wrinkle_edit"].shortcut().toString() == "Ctrl+Alt+Z"
+    acts["redo_wrinkle_edit"].trigger()
+    assert _on_disk(path, a) is None
+    acts["undo_wrinkle_edit"].trigger()
+    assert _on_disk(path, a) is not None
 
 
 def test_refused_write_is_reported_and_not_pushed(browser, small_table):
