@@ -5,8 +5,9 @@ so the renderer warps them to the output geometry like the rest of the skin.
 No Qt.  Per region, the *wrinkle layer* is the luminance contrast Y / (local mean of Y) - 1
 (:func:`contrast`: the same high-pass detail the features see, without the skin colour).  A
 region's new texture is the photo's texture with its contrast moved toward the layer of a
-table patch, ``T * (1 + c_new) / (1 + c_own)`` with ``c_new = (1 - a) c_own + a c_patch`` and ``a``
-the blend amount times the region's soft mask (zero in the eye openings and lips), and then
+table patch, ``T * (1 + c_new) / (1 + c_own)`` with ``c_new = sqrt(1 - a) c_own + sqrt(a) c_patch``
+(the wrinkle energy moves linearly with ``a``) and ``a`` the blend amount times the region's soft
+mask (zero in the eye openings and lips), and then
 Poisson-blended into the texture (:func:`faceedit.render.poisson.poisson_blend`), so skin tone and
 lighting stay the photo's and no seam shows.
 
@@ -42,6 +43,10 @@ NEUTRAL_BELOW = 0.2
 LAYER_SIGMA = 6.0
 #: the layer may darken or brighten a texel by at most these factors (hair, lashes in a box stay sane)
 RATIO = (0.6, 1.6)
+#: bounds of the donor layer's gain when it is scaled to the photo's skin (``scale_to_skin``)
+GAIN = (0.5, 2.0)
+#: how many of Eq. 6's nearest people give the median wrinkle-energy change the layer is scaled to
+PEERS = 5
 
 
 def contrast(lum: np.ndarray, sigma: float) -> np.ndarray:
@@ -105,12 +110,14 @@ def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: fl
     m = patch_to_texture(box, tile, (pw, ph))
     m[0, 2] -= x0
     m[1, 2] -= y0
-    c_patch = cv2.warpAffine(np.asarray(layer, np.float32), m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+    c_patch = cv2.warpAffine(np.asarray(layer, np.float32), m, (x1 - x0, y1 - y0), flags=cv2.INTER_CUBIC,
                              borderMode=cv2.BORDER_REFLECT)
     win = out[y0:y1, x0:x1].astype(np.float32)
     c_own = contrast(luminance(win), LAYER_SIGMA * float(m[0, 0]))
-    a = np.float32(amount) * wgt
-    c_new = c_own + a * (c_patch - c_own)
+    a = np.clip(np.float32(amount) * wgt, 0.0, 1.0)
+    # energy-preserving mix: for layers that are not correlated, the result's wrinkle energy goes
+    # linearly from the photo's (a = 0) to the patch's (a = 1); a plain linear mix would dip between
+    c_new = np.sqrt(1.0 - a) * c_own + np.sqrt(a) * c_patch
     ratio = np.clip((1.0 + c_new) / np.maximum(1.0 + c_own, 0.05), RATIO[0], RATIO[1])
     guide = win * ratio[:, :, None]
     if poisson:
@@ -132,30 +139,59 @@ class WrinkleUse:
     synthesize: dict = field(default_factory=dict)
     ms: float = 0.0
 
+    def describe(self) -> str:
+        """One line: which table rows were used, for what."""
+        parts = [f"photo {self.source}, target {self.target}"]
+        for what, d in (("neutralized", self.neutralize), ("synthesized", self.synthesize)):
+            if d:
+                rows = ", ".join(f"{r}={i}" for r, i in d["rows"].items())
+                parts.append(f"{what} x{d['amount']:.2f} from person {d['person']} (Eq. 6 distance "
+                             f"{d['distance']:.3f}; rows {rows})")
+        if len(parts) == 1:
+            parts.append("no wrinkle change")
+        return "; ".join(parts) + f" [{self.ms:.0f} ms]"
+
 
 class WrinkleHook:
     """``texture_hook(texture, context) -> texture`` over an open :class:`~faceedit.wrinkles.table.WrinkleTable`.
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
     :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales both amounts; ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
+    scales both amounts (``synthesis_strength``, when given, the synthesis one); ``scale_to_skin``:
+    scale the donor's layer so its wrinkle energy (masked) is the photo's times the median change
+    between the two expressions among Eq. 6's ``PEERS`` nearest people (the change is carried over,
+    not the donor's absolute wrinkle depth; gain within ``GAIN``); ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
     leave that person's rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of
     the latest call (the rows used)."""
 
     def __init__(self, table, *, source: str | None = None, target: str | None = None,
                  weights: dict[str, float] | None = None, strength: float = 1.0, neutralize: bool = True,
-                 synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True):
+                 synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
+                 scale_to_skin: bool = True, synthesis_strength: float | None = None):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
+        self.synthesis_strength = float(strength if synthesis_strength is None else synthesis_strength)
         self.do_neutralize, self.do_synthesize = neutralize, synthesize
         self.exclude_person = exclude_person
         self.poisson = poisson
+        self.scale_to_skin = scale_to_skin
         self.last = WrinkleUse()
         self._lock = threading.Lock()
         self._indices: dict = {}
         self._presets: dict | None = None
         self._layers: dict = {}
+
+    @classmethod
+    def open(cls, path, target: str | None = None, **options) -> WrinkleHook:
+        """A hook over the table file ``path`` (opened read-only in use; kept open by the hook).
+        ``target``: an expression name the table does not hold is left to the weights (None)."""
+        from faceedit.wrinkles.table import WrinkleTable
+
+        table = WrinkleTable.open(path)
+        if target is not None and target != NEUTRAL and target not in table.expressions():
+            target = None
+        return cls(table, target=target, **options)
 
     # -- table data, read once ----------------------------------------------------------------
     def _index(self, expression: str, persons: frozenset | None = None):
@@ -186,6 +222,42 @@ class WrinkleHook:
             self._presets = preset_vectors(names)
         return self._presets
 
+    def _mask(self, region: str, model) -> np.ndarray:
+        from faceedit.wrinkles.features import patch_mask
+
+        key = ("mask", region)
+        m = self._layers.get(key)
+        if m is None:
+            m = self._layers[key] = patch_mask(model, region)
+        return m
+
+    def _own_energy(self, patch: np.ndarray, region: str, model) -> float:
+        from faceedit.wrinkles.features import wrinkle_energy
+
+        return wrinkle_energy(patch, region, self._mask(region, model))
+
+    def _energy(self, row: int, neutral: bool, model) -> float:
+        """Masked wrinkle energy of a table row's patch (or neutral patch), cached."""
+        key = ("energy", row, neutral)
+        e = self._layers.get(key)
+        if e is None:
+            patch = self.table.neutral_patch(row) if neutral else self.table.patch(row)
+            e = self._layers[key] = self._own_energy(patch, self.table.row(row).region, model)
+        return e
+
+    def _person_rows(self, person: str, expression: str, matched: dict) -> dict[str, int]:
+        """{region: row id} of ``person``'s included rows of ``expression``: the matched ones, and for
+        regions Eq. 6 did not weigh, the person's first row there."""
+        out = {}
+        for r in REGIONS:
+            if r in matched:
+                out[r] = matched[r]
+                continue
+            cand = self.table.rows(region=r, expression=expression, person=person, included=True)
+            if cand:
+                out[r] = cand[0].id
+        return out
+
     def source_label(self, feats: dict) -> str:
         """The table expression whose included rows ``feats`` {region: (D,)} match best by Eq. 6."""
         from faceedit.wrinkles.match import match_person
@@ -204,7 +276,7 @@ class WrinkleHook:
 
     def _apply(self, texture, context: dict):
         from faceedit.wrinkles.features import cut_patch, patch_features
-        from faceedit.wrinkles.match import match_person
+        from faceedit.wrinkles.match import match_persons
 
         t0 = time.perf_counter()
         model, atlas = context["model"], context["atlas"]
@@ -218,11 +290,12 @@ class WrinkleHook:
         tgt_w = np.asarray(context.get("expression", np.zeros(len(names))), np.float64)
         target = self.target or expression_label(tgt_w, presets, expressions)[0]
         image = texture.image
-        feats0 = None
+        feats0 = cut0 = None
         if self.source:
             source = self.source
         else:  # the photo's expression: the table expression whose rows its wrinkles match best (Eq. 6)
-            feats0 = {r: patch_features(cut_patch(image, boxes[r], tile), r) for r in REGIONS}
+            cut0 = {r: cut_patch(image, boxes[r], tile) for r in REGIONS}
+            feats0 = {r: patch_features(cut0[r], r) for r in REGIONS}
             source = self.source_label(feats0)
         use = WrinkleUse(source=source, target=target)
 
@@ -231,8 +304,28 @@ class WrinkleHook:
             vec = presets.get(name) if presets else None
             return None if vec is None else intensity(w, vec)
 
-        def features(img):
-            return {r: patch_features(cut_patch(img, boxes[r], tile), r) for r in REGIONS}
+        def patches(img):
+            return {r: cut_patch(img, boxes[r], tile) for r in REGIONS}
+
+        def features(img, cut=None):
+            cut = cut or patches(img)
+            return {r: patch_features(cut[r], r) for r in REGIONS}
+
+        def transfer(img, rows: dict, own: dict, neutral_layer: bool, amount: float, peers: list[dict]):
+            """Blend each region's donor layer, scaled to this face's skin (see ``scale_to_skin``)."""
+            for r, row in rows.items():
+                layer = self._layer(row, neutral=neutral_layer)
+                if self.scale_to_skin:
+                    # the donor's layer of the other expression at the energy this face should have
+                    # there: its own energy times the median change (other / photo's expression)
+                    # of the nearest people (``peers``: their rows), robust to one donor's extremes
+                    ratios = [self._energy(p[r], neutral_layer, model) / max(self._energy(p[r], not neutral_layer, model), 1e-6)
+                              for p in peers if r in p]
+                    e_goal = self._own_energy(own[r], r, model) * float(np.median(ratios))
+                    e_layer = self._energy(row, neutral_layer, model)
+                    layer = layer * float(np.clip(np.sqrt(e_goal / max(e_layer, 1e-6)), GAIN[0], GAIN[1]))
+                img = blend_layer(img, boxes[r], tile, layer, amount, keep_out, self.poisson)
+            return img
 
         # neutralization: remove the share of the photo's expression that the target drops
         if self.do_neutralize and source != NEUTRAL and source in expressions:
@@ -243,28 +336,30 @@ class WrinkleHook:
                 share = float(np.clip(1.0 - a_tgt / a_src, 0.0, 1.0))
             amount = self.strength * share
             if amount > 0:
-                f0 = feats0 if feats0 is not None else features(image)
-                m = match_person(self._index(source), f0, self.weights, self.exclude_person)
-                if m.person:
-                    for r in REGIONS:
-                        image = blend_layer(image, boxes[r], tile, self._layer(m.rows[r], neutral=True), amount,
-                                            keep_out, self.poisson)
-                    use.neutralize = {"person": m.person, "rows": m.rows, "distance": m.distance, "amount": amount}
+                own = cut0 if cut0 is not None else patches(image)
+                f0 = feats0 if feats0 is not None else features(image, own)
+                found = match_persons(self._index(source), f0, self.weights, self.exclude_person, PEERS)
+                m = found[0] if found else None
+                if m is not None:
+                    rows = self._person_rows(m.person, source, m.rows)
+                    peers = [self._person_rows(f.person, source, f.rows) for f in found]
+                    image = transfer(image, rows, own, True, amount, peers)
+                    use.neutralize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": amount}
         # synthesis: the target's wrinkles from the person whose neutral face is nearest
         if self.do_synthesize and target != NEUTRAL and target != source and target in expressions:
             a_t = amount_of(target, tgt_w)
-            a = self.strength * (1.0 if a_t is None else a_t)
+            a = self.synthesis_strength * (1.0 if a_t is None else a_t)
             if a > 0:
                 having = frozenset(r.person for r in self.table.rows(expression=target, included=True))
-                m = match_person(self._index(NEUTRAL, having), features(image), self.weights, self.exclude_person)
-                if m.person:
-                    rows = {}
-                    for r in REGIONS:
-                        cand = self.table.rows(region=r, expression=target, person=m.person, included=True)
-                        if cand:
-                            rows[r] = cand[0].id
-                            image = blend_layer(image, boxes[r], tile, self._layer(cand[0].id, neutral=False), a,
-                                                keep_out, self.poisson)
+                own = patches(image)
+                found = match_persons(self._index(NEUTRAL, having), features(image, own), self.weights,
+                                      self.exclude_person, PEERS)
+                m = found[0] if found else None
+                if m is not None:
+                    rows = self._person_rows(m.person, target, {})
+                    # the peers' rows of the target expression (their neutral patch is on each row)
+                    peers = [self._person_rows(f.person, target, {}) for f in found]
+                    image = transfer(image, rows, own, False, a, peers)
                     use.synthesize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": a}
         use.ms = 1000.0 * (time.perf_counter() - t0)
         self.last = use
