@@ -3,8 +3,8 @@
 The row's wrinkle layer (``faceedit.wrinkles.apply.contrast`` of its luminance: the detail, not
 its skin colour) is blended into the face's UV texture at the row's region
 (``apply.blend_layer``, Poisson, eyes and lips kept out); the face is rendered at the photo's
-pose with and without it and the difference is added to the photo, so only that region's
-wrinkles change.  Shown beside the photo, cropped to the region.  Computed off the UI thread;
+pose over the region's window with and without it and the difference is added to the photo,
+so only that region's wrinkles change.  Shown beside the photo, cropped to the region.  Computed off the UI thread;
 the synthesis cache (``faceedit.expression.synthesize.build_cache``) of the (photo, fit) is
 reused between rows.
 """
@@ -64,15 +64,18 @@ def preview_patch(photo: np.ndarray, model, fit, row: int, region: str, patch: n
                   cache=None, cancel=None) -> PatchPreview:
     """The photo with ``patch``'s (h,w,3) uint8 wrinkle layer in ``region`` of the fitted face.
 
-    The face is rendered at the photo's pose twice from the synthesis cache's filled texture
-    (``expression.synthesize.build_cache`` / ``render_expression``, the fit's own expression),
-    without and with the row's layer blended in; their difference is added to the photo, so
-    only the region changes and the rest keeps the photo's own pixels.  ``cache``: a
-    SynthesisCache of this (photo, fit) to reuse."""
+    The synthesis cache (``expression.synthesize.build_cache``: the photo-scale atlas, its filled
+    texture, the fitted mesh) gives the texture; the row's layer is blended into it
+    (``wrinkles.apply.blend_layer``); the face is rendered at the photo's pose
+    (``render.renderer.render_textured``, front-facing triangles) over the region's window with
+    and without it, and the difference is added to the photo, so only the region changes and the
+    rest keeps the photo's own pixels.  ``cache``: a SynthesisCache of this (photo, fit) to reuse."""
     import time
 
     from faceedit.errors import Cancelled
-    from faceedit.expression.synthesize import build_cache, render_expression
+    from faceedit.expression.synthesize import build_cache
+    from faceedit.render.renderer import render_textured
+    from faceedit.render.texture import camera_points, facing_cosine
     from faceedit.wrinkles.apply import LAYER_SIGMA, blend_layer, contrast
     from faceedit.wrinkles.features import luminance
     from faceedit.wrinkles.regions import keep_out_polygons, region_boxes, skin_tile_of
@@ -83,20 +86,22 @@ def preview_patch(photo: np.ndarray, model, fit, row: int, region: str, patch: n
     if cancel is not None and cancel():
         raise Cancelled("wrinkle preview cancelled")
     box = region_boxes(model)[region]
-    layer = contrast(luminance(patch), LAYER_SIGMA)
+    atlas = cache.parts.atlas
     base = cache.texture
-    tile = skin_tile_of(cache.parts.atlas)
-    hooked = replace(base, image=blend_layer(base.image, box, tile, layer, 1.0, keep_out_polygons(model)))
-    e = np.asarray(fit.expression, np.float64)
-    r0, _ = render_expression(cache, model, fit, e, base)
-    r1, _ = render_expression(cache, model, fit, e, hooked)
+    layer = contrast(luminance(patch), LAYER_SIGMA)
+    changed = blend_layer(base.image, box, skin_tile_of(atlas), layer, 1.0, keep_out_polygons(model))
+    x0, y0, x1, y1 = crop = region_crop(model, cache, fit, box, photo.shape[:2])
+    xy, z = camera_points(cache.v_fit, fit.pose)
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    cull = facing_cosine(np.asarray(cache.v_fit, np.float32), atlas.triangles, view, normalize=False) <= 0
+    off = np.array([x0, y0], np.float64)
+    shape = (y1 - y0, x1 - x0)
+    r0 = render_textured(xy - off, z, atlas.triangles, atlas.corner_px, base.image, shape, cull=cull)
+    r1 = render_textured(xy - off, z, atlas.triangles, atlas.corner_px, changed, shape, cull=cull)
     delta = r1.image[:, :, :3].astype(np.float32) - r0.image[:, :, :3].astype(np.float32)
     delta[~(r0.coverage & r1.coverage)] = 0
-    cx0, cy0, cx1, cy1 = cache.crop
     image = np.array(photo, copy=True)
-    win = image[cy0:cy1, cx0:cx1].astype(np.float32) + delta
-    image[cy0:cy1, cx0:cx1] = np.clip(win + 0.5, 0, 255).astype(np.uint8)
-    x0, y0, x1, y1 = crop = region_crop(model, cache, fit, box, photo.shape[:2])
+    image[y0:y1, x0:x1] = np.clip(image[y0:y1, x0:x1].astype(np.float32) + delta + 0.5, 0, 255).astype(np.uint8)
     return PatchPreview(row, region, np.ascontiguousarray(photo[y0:y1, x0:x1]),
                         np.ascontiguousarray(image[y0:y1, x0:x1]), crop, image, cache, fit,
                         1000.0 * (time.perf_counter() - t0))

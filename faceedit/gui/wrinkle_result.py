@@ -3,7 +3,7 @@ is on and a table is open, the Result view synthesizes through a
 :class:`faceedit.wrinkles.apply.WrinkleHook` (its ``texture_hook``), so the photo shows its
 wrinkles neutralized and the target expression's synthesized as the user switches expression,
 and a line under the Result image says which table rows were used (``WrinkleHook.last``: the
-Eq. 6 person, rows and distance of each step).
+Eq. 6 person, rows and distance of each step, ``WrinkleUse.describe``).
 
 The hook reads the table through its own connection (opened here; a WrinkleTable may be used
 from the synthesis worker thread) and is made anew after every table edit, so an excluded row
@@ -15,24 +15,6 @@ from __future__ import annotations
 
 from PySide6.QtCore import QObject
 from PySide6.QtWidgets import QLabel
-
-from faceedit.gui.wrinkle_model import region_label
-
-
-def describe_use(use) -> str:
-    """One line per step of a ``WrinkleUse``: what was done and which rows (by region)."""
-    lines = []
-    for step, verb in (("neutralize", "Neutralized"), ("synthesize", "Synthesized")):
-        d = getattr(use, step) or {}
-        if not d:
-            continue
-        what = f"{use.source} wrinkles" if step == "neutralize" else f"{use.target} wrinkles"
-        rows = ", ".join(f"{region_label(r).lower()} {i}" for r, i in d.get("rows", {}).items())
-        lines.append(f"{verb} {what} ×{d.get('amount', 0):.2f} from person {d.get('person')} "
-                     f"(Eq. 6 distance {d.get('distance', float('nan')):.3f}; rows {rows})")
-    if not lines:
-        return (f"Wrinkles: none needed ({use.source} → {use.target}: no table rows used)")
-    return "Wrinkles: " + "\n".join(lines)
 
 
 class WrinkleResult(QObject):
@@ -97,7 +79,7 @@ class WrinkleResult(QObject):
         if self.hook is None or result is None or self.view.texture_hook is not self.hook:
             return
         self.used = self.hook.last
-        self.label.setText(describe_use(self.used))
+        self.label.setText("Wrinkles: " + self.used.describe())
         self.label.setVisible(True)
 
     def _close(self) -> None:

@@ -412,30 +412,40 @@ def test_wrinkles_in_the_result_view_and_the_rows_used(browser, small_table, qtb
         return view.result
 
     assert browser.open_table(small_table)
-    win.expression_dock.apply_preset("smiling", intensity=1.0)
-    plain = settled().image.copy()
-    assert view.texture_hook is None and not browser.wrinkle_result.label.isVisible()
-    browser.result_box.setChecked(True)
     wr = browser.wrinkle_result
-    qtbot.waitUntil(lambda: wr.used is not None, timeout=90000)
-    with_wrinkles = settled().image
-    use = wr.used
-    assert view.texture_hook is wr.hook and use.target == "smiling"
-    rows = use.synthesize["rows"]
-    assert use.synthesize["person"] in ("001", "002") and len(rows) == 5
+    # the hook reads the photo's expression from its wrinkles: smiling, or neutral, is the
+    # target that changes something on this photo (synthesis, or neutralization)
+    for preset in ("smiling", "neutral"):
+        win.expression_dock.apply_preset(preset, intensity=1.0)
+        plain = settled().image.copy()
+        assert view.texture_hook is None and not wr.label.isVisible()
+        browser.result_box.setChecked(True)
+        qtbot.waitUntil(lambda: wr.used is not None, timeout=90000)
+        with_wrinkles = settled().image
+        use = wr.used
+        step = "synthesize" if use.synthesize else "neutralize"
+        if getattr(use, step):
+            break
+        browser.result_box.setChecked(False)
+    assert getattr(use, step), use.describe()
+    assert view.texture_hook is wr.hook and use.target == preset
+    done = getattr(use, step)
+    rows = done["rows"]
+    expression = use.target if step == "synthesize" else use.source
+    assert done["person"] in ("001", "002") and len(rows) == 5
     with WrinkleTable.open(small_table) as t:
         for region, rid in rows.items():
             r = t.row(rid)
-            assert r.region == region and r.expression == "smiling" and r.person == use.synthesize["person"]
+            assert r.region == region and r.expression == expression and r.person == done["person"]
     text = wr.label.text()
-    assert wr.label.isVisible() and "Synthesized smiling wrinkles" in text and str(rows["nasolabial_left"]) in text
+    assert wr.label.isVisible() and f"target {preset}" in text and ("synthesized" if step == "synthesize" else "neutralized") in text
+    assert f"nasolabial_left={rows['nasolabial_left']}" in text and f"person {done['person']}" in text
     assert not np.array_equal(plain, with_wrinkles)
-    # that person's rows excluded: the other person's are used
-    person = use.synthesize["person"]
+    # those rows excluded: a new result, which uses none of them
     assert browser.set_included(list(rows.values()), False)
-    qtbot.waitUntil(lambda: wr.used is not None and wr.used.synthesize.get("person") not in (None, person),
-                    timeout=90000)
-    assert not set(wr.used.synthesize["rows"].values()) & set(rows.values())
+    qtbot.waitUntil(lambda: wr.used is not None and wr.used is not use, timeout=90000)
+    now = [set(d.get("rows", {}).values()) for d in (wr.used.neutralize, wr.used.synthesize)]
+    assert not (now[0] | now[1]) & set(rows.values()), wr.used.describe()
     browser.undo_stack.undo()
     browser.result_box.setChecked(False)
     assert view.texture_hook is None and not wr.label.isVisible()
