@@ -8,7 +8,8 @@ pixel (so the work is proportional to rows + fragments, with no per-triangle Pyt
 candidate pixels outside the triangles); the depth test is one ``np.maximum.at`` over the
 fragments (no sort).  Ties between equal depths go to the later
 triangle.  Measured against the painter's loop and VTK in ``benchmarks/bench_frontalize.py``
-(docs/BENCHMARKS.md).
+(docs/BENCHMARKS.md).  Where the compiled kernels are built (``faceedit.render.kernels``) the same
+rules run in C, triangle by triangle (~10x faster); the numpy code here is their reference.
 """
 
 from __future__ import annotations
@@ -45,6 +46,30 @@ def rasterize_fast(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, 
     ``zbuf`` (H,W) float64 interpolated depth (-inf where empty; the triangle row when
     ``depth`` is None).
     """
+    from faceedit.render.kernels import native
+
+    k = native()
+    if k is None:
+        return _rasterize_numpy(points, triangles, shape, depth, want_bary, box)
+    h, w = int(shape[0]), int(shape[1])
+    bx0, by0, bx1, by1 = (0, 0, w, h) if box is None else (max(0, int(box[0])), max(0, int(box[1])),
+                                                           min(w, int(box[2])), min(h, int(box[3])))
+    tri_img = np.full(h * w, -1, np.int32)
+    zbuf = np.full(h * w, -np.inf)
+    bary_img = np.zeros((h * w, 3), np.float32) if want_bary else None
+    tris = np.ascontiguousarray(triangles, dtype=np.int64).reshape(-1, 3)
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    dep = None if depth is None else np.ascontiguousarray(depth, np.float64).reshape(-1)
+    if dep is not None and dep.shape[0] != pts.shape[0]:
+        raise ValueError(f"depth has {dep.shape[0]} values for {pts.shape[0]} points")
+    k.raster(pts, tris, dep, h, w, bx0, by0, bx1, by1, tri_img, zbuf, bary_img)
+    return tri_img.reshape(h, w), None if bary_img is None else bary_img.reshape(h, w, 3), zbuf.reshape(h, w)
+
+
+def _rasterize_numpy(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, int],
+                     depth: np.ndarray | None = None, want_bary: bool = True,
+                     box: tuple[int, int, int, int] | None = None):
+    """:func:`rasterize_fast` in numpy (the reference of the compiled kernel, and its fall-back)."""
     h, w = int(shape[0]), int(shape[1])
     bx0, by0, bx1, by1 = (0, 0, w, h) if box is None else (max(0, int(box[0])), max(0, int(box[1])),
                                                            min(w, int(box[2])), min(h, int(box[3])))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from faceedit.render.kernels import native
 from faceedit.render.raster import _affine, rasterize_fast
 
 
@@ -52,19 +53,30 @@ def texel_at(points: np.ndarray, corner_px: np.ndarray, triangle: np.ndarray, x:
     rows of the projected triangles ``points`` (F,3,2) px whose corners sit at ``corner_px``
     (F,3,2) texture px: the per-triangle affine map image px -> texture px (the barycentric
     interpolation folded into 3 coefficients per axis, so only 6 values per pixel are gathered)."""
-    f = points.shape[0]
-    (a1, c1, d1), (a2, c2, d2), _, _ = _affine(points, np.zeros((f, 3)))
-    e1 = corner_px[:, 1] - corner_px[:, 0]
-    e2 = corner_px[:, 2] - corner_px[:, 0]
+    coef = texel_coefficients(points, corner_px)
     out = np.empty((triangle.shape[0], 2), np.float32)
     xf = x.astype(np.float64)
     yf = y.astype(np.float64)
     for k in range(2):
-        ax = e1[:, k] * a1 + e2[:, k] * a2
-        cy = e1[:, k] * c1 + e2[:, k] * c2
-        d = corner_px[:, 0, k] + e1[:, k] * d1 + e2[:, k] * d2
+        ax, cy, d = coef[:, 3 * k], coef[:, 3 * k + 1], coef[:, 3 * k + 2]
         out[:, k] = ax[triangle] * xf + cy[triangle] * yf + d[triangle]
     return out
+
+
+def texel_coefficients(points: np.ndarray, corner_px: np.ndarray) -> np.ndarray:
+    """(F,6) float64 per triangle: texture px = (ax*x + cy*y + d) for x then y, as
+    (ax_x, cy_x, d_x, ax_y, cy_y, d_y), of triangles ``points`` (F,3,2) image px whose corners sit
+    at ``corner_px`` (F,3,2) texture px (see :func:`texel_at`)."""
+    f = points.shape[0]
+    (a1, c1, d1), (a2, c2, d2), _, _ = _affine(points, np.zeros((f, 3)))
+    e1 = corner_px[:, 1] - corner_px[:, 0]
+    e2 = corner_px[:, 2] - corner_px[:, 0]
+    coef = np.empty((f, 6))
+    for k in range(2):
+        coef[:, 3 * k] = e1[:, k] * a1 + e2[:, k] * a2
+        coef[:, 3 * k + 1] = e1[:, k] * c1 + e2[:, k] * c2
+        coef[:, 3 * k + 2] = corner_px[:, 0, k] + e1[:, k] * d1 + e2[:, k] * d2
+    return coef
 
 
 def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
@@ -87,10 +99,15 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     cov = tri_k >= 0
     tri = np.full((h, w), -1, np.int32)
     texel = np.full((h, w, 2), -1.0, np.float32)
-    ys, xs = np.nonzero(cov)
-    tk = tri_k[ys, xs]
-    tri[ys, xs] = keep[tk]
-    texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+    k = native()
+    if k is not None:  # the same per-pixel triangle rows and texels, one compiled pass over the box
+        coef = texel_coefficients(xy[sub], np.asarray(corner_px, np.float64)[keep])
+        k.texel_map(tri_k, w, *box, np.ascontiguousarray(keep, np.int64), coef, tri, texel)
+    else:
+        ys, xs = np.nonzero(cov)
+        tk = tri_k[ys, xs]
+        tri[ys, xs] = keep[tk]
+        texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
     image = np.zeros((h, w, texture.shape[2]), np.uint8)
     x0, y0, x1, y1 = box
     if x1 > x0 and y1 > y0:
@@ -108,6 +125,14 @@ def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) 
     px (nearest texel), ``fill`` where not ``coverage`` -> (H,W[,C])."""
     h, w = coverage.shape
     out = np.full((h, w) + values.shape[2:], fill, values.dtype)
+    k = native()
+    if k is not None and texel.shape == (h, w, 2) and texel.dtype == np.float32:
+        vals = np.ascontiguousarray(values)
+        cov = np.ascontiguousarray(coverage, bool)
+        k.lookup_nearest(np.ascontiguousarray(texel), cov, vals.view(np.uint8).reshape(-1), vals.shape[0], vals.shape[1],
+                         out.dtype.itemsize * int(np.prod(values.shape[2:], dtype=np.int64)), out.view(np.uint8).reshape(-1),
+                         0, 0, w, h, w)
+        return out
     tx = np.clip(np.rint(texel[coverage, 0]).astype(np.int64), 0, values.shape[1] - 1)
     ty = np.clip(np.rint(texel[coverage, 1]).astype(np.int64), 0, values.shape[0] - 1)
     out[coverage] = values[ty, tx]

@@ -315,6 +315,14 @@ def texel_columns(layout) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...
     return hit
 
 
+def _texel_triangle(layout) -> np.ndarray:
+    """``layout.texel_triangle`` as contiguous int64 (cached on the layout)."""
+    hit = layout.__dict__.get("_texel_triangle64")
+    if hit is None:
+        hit = layout.__dict__["_texel_triangle64"] = np.ascontiguousarray(layout.texel_triangle, np.int64)
+    return hit
+
+
 def facing_cosine(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
     """(F,) float32: cosine between each triangle's normal (``v32`` (N,3) float32 vertices) and
     the unit ``view`` direction (3,) toward the camera (``normalize`` False: the unnormalised dot
@@ -345,6 +353,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
     stay black (``image``), see :func:`project_texture` for a filled texture.
     """
+    from faceedit.render.kernels import native
     from faceedit.render.raster import rasterize_fast
 
     photo = np.ascontiguousarray(photo)
@@ -355,35 +364,49 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     v32 = np.asarray(vertices, np.float32)
     view = r[2].astype(np.float32)
     cos_tri = facing_cosine(v32, tris, view)
-    cos_t = cos_tri[layout.texel_triangle]
-    facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
     f = 1.0
     if zbuffer_px_per_cm is not None and float(pose.scale) > zbuffer_px_per_cm:
         f = zbuffer_px_per_cm / float(pose.scale)
-    corner_cols, bary_cols = texel_columns(layout)
-    c0, c1, c2 = (c[facing] for c in corner_cols)
-    b0, b1, b2 = (b[facing] for b in bary_cols)
-    txy = np.empty((facing.size, 2), np.float32)
-    for k, comp in enumerate((xy[:, 0] * f, xy[:, 1] * f)):
-        comp = comp.astype(np.float32)
-        txy[:, k] = comp[c0] * b0 + comp[c1] * b1 + comp[c2] * b2
-    z32 = (z * f).astype(np.float32)
-    tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
     occ_front = occ[facing_cosine(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
     zshape = (max(1, int(np.ceil(photo.shape[0] * f))), max(1, int(np.ceil(photo.shape[1] * f))))
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
-    ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
-    vis = facing[ok]
+    tol = tol_cm * float(pose.scale) * f
+    corner_cols, bary_cols = texel_columns(layout)
+    k = native()
+    if k is not None:  # the same texels and positions, in one compiled pass
+        m = layout.texel_triangle.shape[0]
+        vis = np.empty(m, np.int64)
+        seen_xy = np.empty((m, 2), np.float32)
+        n = k.project_texels(*(np.ascontiguousarray(c, np.float32) for c in (xy[:, 0] * f, xy[:, 1] * f, z * f)),
+                             *corner_cols, *bary_cols, _texel_triangle(layout), np.ascontiguousarray(cos_tri, np.float32),
+                             zbuf, zbuf.shape[0], zbuf.shape[1], tol, vis, seen_xy)
+        vis, seen_xy = vis[:n], seen_xy[:n]
+        cos_vis = cos_tri[layout.texel_triangle[vis]]
+    else:
+        cos_t = cos_tri[layout.texel_triangle]
+        facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
+        c0, c1, c2 = (c[facing] for c in corner_cols)
+        b0, b1, b2 = (b[facing] for b in bary_cols)
+        txy = np.empty((facing.size, 2), np.float32)
+        for j, comp in enumerate((xy[:, 0] * f, xy[:, 1] * f)):
+            comp = comp.astype(np.float32)
+            txy[:, j] = comp[c0] * b0 + comp[c1] * b1 + comp[c2] * b2
+        z32 = (z * f).astype(np.float32)
+        tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
+        ok = _visible_points(txy, tz, zbuf, tol)
+        vis = facing[ok]
+        seen_xy = txy[ok]
+        cos_vis = cos_t[vis]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
     covered.reshape(-1)[layout.texel_index] = True
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, txy[ok] / f)
+    image.reshape(-1, 3)[seen] = _sample(photo, seen_xy / f)
     visible.reshape(-1)[seen] = True
-    confidence.reshape(-1)[seen] = grazing_confidence(cos_t[vis])
+    confidence.reshape(-1)[seen] = grazing_confidence(cos_vis)
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
 
 
