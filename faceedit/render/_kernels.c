@@ -335,7 +335,71 @@ static PyObject *lookup_nearest(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* sample_mirror(image f32 (h*w*c), weight f32 (h*w), mirror f32 (h*w*2), h, w, c,
+ *               colours f32 (h*w*c), mweight f32 (h*w)) -> None
+ * fill.sample_mirror: at each texel's mirror position (x < 0: none) the bilinear mean of the
+ * colours of the seen (weight > 0) neighbours and the bilinear weight, both normalised by the
+ * bilinear share of seen neighbours (den); colours 0 and weight 0 where den <= 0.5 for the
+ * weight (as the numpy code, whose cv2.remap (OpenCV 5, float maps, INTER_LINEAR, BORDER_CONSTANT
+ * 0) weights the four neighbours by the exact fractions, as here). */
+static PyObject *sample_mirror(PyObject *self, PyObject *args) {
+    PyObject *o_img, *o_wgt, *o_mir, *o_col, *o_mw;
+    Py_ssize_t h, w, c;
+    if (!PyArg_ParseTuple(args, "OOOnnnOO", &o_img, &o_wgt, &o_mir, &h, &w, &c, &o_col, &o_mw)) return NULL;
+    if (h <= 0 || w <= 0 || c <= 0 || c > 16) {
+        PyErr_SetString(PyExc_ValueError, "sample_mirror: bad sizes");
+        return NULL;
+    }
+    Py_buffer img, wgt, mir, col, mw;
+    if (get_buffer(o_img, &img, 0, 4, h * w * c, "image", 0) < 0) return NULL;
+    if (get_buffer(o_wgt, &wgt, 0, 4, h * w, "weight", 0) < 0) { release(&img); return NULL; }
+    if (get_buffer(o_mir, &mir, 0, 4, h * w * 2, "mirror", 0) < 0) { release(&img); release(&wgt); return NULL; }
+    if (get_buffer(o_col, &col, 1, 4, h * w * c, "colours", 0) < 0) {
+        release(&img); release(&wgt); release(&mir); return NULL;
+    }
+    if (get_buffer(o_mw, &mw, 1, 4, h * w, "mweight", 0) < 0) {
+        release(&img); release(&wgt); release(&mir); release(&col); return NULL;
+    }
+    const float *I = img.buf, *W = wgt.buf, *M = mir.buf;
+    float *CO = col.buf, *MW = mw.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < h * w; p++) {
+        float *cp = CO + p * c;
+        float mx = M[2 * p], my = M[2 * p + 1];
+        for (Py_ssize_t k = 0; k < c; k++) cp[k] = 0.0f;
+        MW[p] = 0.0f;
+        if (mx < 0.0f) continue;  /* no mirror */
+        float fx0 = floorf(mx), fy0 = floorf(my);
+        if (!(fx0 < (float)w && fy0 < (float)h)) continue;
+        Py_ssize_t x0 = (Py_ssize_t)fx0, y0 = (Py_ssize_t)fy0;
+        float ax1 = mx - fx0, ay1 = my - fy0;
+        float ax0 = 1.0f - ax1, ay0 = 1.0f - ay1;
+        float wt[4] = {ay0 * ax0, ay0 * ax1, ay1 * ax0, ay1 * ax1};
+        Py_ssize_t nx[4] = {x0, x0 + 1, x0, x0 + 1}, ny[4] = {y0, y0, y0 + 1, y0 + 1};
+        float acc[17] = {0};
+        float den = 0.0f, mwgt = 0.0f;
+        for (int j = 0; j < 4; j++) {
+            Py_ssize_t qx = nx[j], qy = ny[j];
+            if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;  /* border constant 0 */
+            Py_ssize_t q = qy * w + qx;
+            float wq = W[q];
+            mwgt += wq * wt[j];
+            if (wq > 0.0f) {
+                den += wt[j];
+                for (Py_ssize_t k = 0; k < c; k++) acc[k] += I[q * c + k] * wt[j];
+            }
+        }
+        float inv = 1.0f / (den > 1e-6f ? den : 1e-6f);
+        for (Py_ssize_t k = 0; k < c; k++) cp[k] = acc[k] * inv;
+        MW[p] = den > 0.5f ? mwgt * inv : 0.0f;
+    }
+    Py_END_ALLOW_THREADS
+    release(&img); release(&wgt); release(&mir); release(&col); release(&mw);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"sample_mirror", sample_mirror, METH_VARARGS, "Mirror-texel lookup of the symmetric fill (see faceedit.render.fill)."},
     {"raster", raster, METH_VARARGS, "Scanline rasterizer with a depth test (see faceedit.render.raster)."},
     {"project_texels", project_texels, METH_VARARGS, "The facing texels the photo sees (see faceedit.render.texture)."},
     {"texel_map", texel_map, METH_VARARGS, "Per-pixel model triangle and texture px (see faceedit.render.renderer)."},

@@ -54,6 +54,16 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
     bleed in) -> (colours (H,W,C) float32, mirror weight (H,W) float32; 0 where no mirror)."""
     import cv2
 
+    from faceedit.render.kernels import native
+
+    k = native()
+    if k is not None and image.ndim == 3:
+        h, w, c = image.shape
+        colours = np.empty((h, w, c), np.float32)
+        mw = np.empty((h, w), np.float32)
+        k.sample_mirror(np.ascontiguousarray(image, np.float32), np.ascontiguousarray(weight, np.float32),
+                        np.ascontiguousarray(mirror, np.float32), h, w, c, colours, mw)
+        return colours, mw
     mx = np.ascontiguousarray(mirror[:, :, 0])
     my = np.ascontiguousarray(mirror[:, :, 1])
     none = mx < 0
