@@ -335,6 +335,38 @@ static PyObject *lookup_nearest(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* One texel of sample_mirror: the colours (c) and weight at the mirror position of texel p. */
+static inline void mirror_texel(const float *I, const float *W, const float *M, Py_ssize_t h, Py_ssize_t w,
+                                Py_ssize_t c, Py_ssize_t p, float *cp, float *mwp) {
+    float mx = M[2 * p], my = M[2 * p + 1];
+    for (Py_ssize_t k = 0; k < c; k++) cp[k] = 0.0f;
+    *mwp = 0.0f;
+    if (mx < 0.0f) return;  /* no mirror */
+    float fx0 = floorf(mx), fy0 = floorf(my);
+    if (!(fx0 < (float)w && fy0 < (float)h)) return;
+    Py_ssize_t x0 = (Py_ssize_t)fx0, y0 = (Py_ssize_t)fy0;
+    float ax1 = mx - fx0, ay1 = my - fy0;
+    float ax0 = 1.0f - ax1, ay0 = 1.0f - ay1;
+    float wt[4] = {ay0 * ax0, ay0 * ax1, ay1 * ax0, ay1 * ax1};
+    Py_ssize_t nx[4] = {x0, x0 + 1, x0, x0 + 1}, ny[4] = {y0, y0, y0 + 1, y0 + 1};
+    float acc[16] = {0};
+    float den = 0.0f, mwgt = 0.0f;
+    for (int j = 0; j < 4; j++) {
+        Py_ssize_t qx = nx[j], qy = ny[j];
+        if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;  /* border constant 0 */
+        Py_ssize_t q = qy * w + qx;
+        float wq = W[q];
+        mwgt += wq * wt[j];
+        if (wq > 0.0f) {
+            den += wt[j];
+            for (Py_ssize_t k = 0; k < c; k++) acc[k] += I[q * c + k] * wt[j];
+        }
+    }
+    float inv = 1.0f / (den > 1e-6f ? den : 1e-6f);
+    for (Py_ssize_t k = 0; k < c; k++) cp[k] = acc[k] * inv;
+    *mwp = den > 0.5f ? mwgt * inv : 0.0f;
+}
+
 /* sample_mirror(image f32 (h*w*c), weight f32 (h*w), mirror f32 (h*w*2), h, w, c,
  *               colours f32 (h*w*c), mweight f32 (h*w)) -> None
  * fill.sample_mirror: at each texel's mirror position (x < 0: none) the bilinear mean of the
@@ -363,42 +395,347 @@ static PyObject *sample_mirror(PyObject *self, PyObject *args) {
     const float *I = img.buf, *W = wgt.buf, *M = mir.buf;
     float *CO = col.buf, *MW = mw.buf;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t p = 0; p < h * w; p++) {
-        float *cp = CO + p * c;
-        float mx = M[2 * p], my = M[2 * p + 1];
-        for (Py_ssize_t k = 0; k < c; k++) cp[k] = 0.0f;
-        MW[p] = 0.0f;
-        if (mx < 0.0f) continue;  /* no mirror */
-        float fx0 = floorf(mx), fy0 = floorf(my);
-        if (!(fx0 < (float)w && fy0 < (float)h)) continue;
-        Py_ssize_t x0 = (Py_ssize_t)fx0, y0 = (Py_ssize_t)fy0;
-        float ax1 = mx - fx0, ay1 = my - fy0;
-        float ax0 = 1.0f - ax1, ay0 = 1.0f - ay1;
-        float wt[4] = {ay0 * ax0, ay0 * ax1, ay1 * ax0, ay1 * ax1};
-        Py_ssize_t nx[4] = {x0, x0 + 1, x0, x0 + 1}, ny[4] = {y0, y0, y0 + 1, y0 + 1};
-        float acc[17] = {0};
-        float den = 0.0f, mwgt = 0.0f;
-        for (int j = 0; j < 4; j++) {
-            Py_ssize_t qx = nx[j], qy = ny[j];
-            if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;  /* border constant 0 */
-            Py_ssize_t q = qy * w + qx;
-            float wq = W[q];
-            mwgt += wq * wt[j];
-            if (wq > 0.0f) {
-                den += wt[j];
-                for (Py_ssize_t k = 0; k < c; k++) acc[k] += I[q * c + k] * wt[j];
-            }
-        }
-        float inv = 1.0f / (den > 1e-6f ? den : 1e-6f);
-        for (Py_ssize_t k = 0; k < c; k++) cp[k] = acc[k] * inv;
-        MW[p] = den > 0.5f ? mwgt * inv : 0.0f;
-    }
+    for (Py_ssize_t p = 0; p < h * w; p++) mirror_texel(I, W, M, h, w, c, p, CO + p * c, MW + p);
     Py_END_ALLOW_THREADS
     release(&img); release(&wgt); release(&mir); release(&col); release(&mw);
     Py_RETURN_NONE;
 }
 
+/* poisson_blocks(t f32 (H*W*C), s f32 (H*W*C), region bool (H*W), known bool (H*W), H, W, C,
+ *                y0, x0, bh, bw, f, kf f32 (sh*sw), rf f32 (sh*sw), dsum f32 (sh*sw*C)) -> None
+ * poisson.poisson_blend's coarse grid: over the box (y0, x0, bh, bw) cut into f x f blocks
+ * (zero beyond the box: sh = ceil(bh/f), sw = ceil(bw/f)), the block means of known, region and
+ * (t - s) * known. */
+static PyObject *poisson_blocks(PyObject *self, PyObject *args) {
+    PyObject *o_t, *o_s, *o_r, *o_k, *o_kf, *o_rf, *o_d;
+    Py_ssize_t H, W, C, y0, x0, bh, bw, f;
+    if (!PyArg_ParseTuple(args, "OOOOnnnnnnnnOOO", &o_t, &o_s, &o_r, &o_k, &H, &W, &C, &y0, &x0, &bh, &bw, &f,
+                          &o_kf, &o_rf, &o_d))
+        return NULL;
+    if (f < 1 || C < 1 || C > 16 || y0 < 0 || x0 < 0 || bh < 0 || bw < 0 || y0 + bh > H || x0 + bw > W) {
+        PyErr_SetString(PyExc_ValueError, "poisson_blocks: box outside the image");
+        return NULL;
+    }
+    Py_ssize_t sh = (bh + f - 1) / f, sw = (bw + f - 1) / f;
+    Py_buffer t, s, r, k, kf, rf, d;
+    t.obj = s.obj = r.obj = k.obj = kf.obj = rf.obj = d.obj = NULL;
+    int ok = get_buffer(o_t, &t, 0, 4, H * W * C, "target", 0) == 0 && get_buffer(o_s, &s, 0, 4, H * W * C, "source", 0) == 0 &&
+             get_buffer(o_r, &r, 0, 1, H * W, "region", 0) == 0 && get_buffer(o_k, &k, 0, 1, H * W, "known", 0) == 0 &&
+             get_buffer(o_kf, &kf, 1, 4, sh * sw, "kf", 0) == 0 && get_buffer(o_rf, &rf, 1, 4, sh * sw, "rf", 0) == 0 &&
+             get_buffer(o_d, &d, 1, 4, sh * sw * C, "dsum", 0) == 0;
+    if (!ok) {
+        release(&t); release(&s); release(&r); release(&k); release(&kf); release(&rf); release(&d);
+        return NULL;
+    }
+    const float *T = t.buf, *S = s.buf;
+    const unsigned char *R = r.buf, *K = k.buf;
+    float *KF = kf.buf, *RF = rf.buf, *D = d.buf;
+    Py_BEGIN_ALLOW_THREADS
+    double norm = 1.0 / (double)(f * f);
+    for (Py_ssize_t by = 0; by < sh; by++) {
+        for (Py_ssize_t bx = 0; bx < sw; bx++) {
+            double nk = 0, nr = 0, acc[16] = {0};
+            for (Py_ssize_t yy = by * f; yy < by * f + f && yy < bh; yy++) {
+                for (Py_ssize_t xx = bx * f; xx < bx * f + f && xx < bw; xx++) {
+                    Py_ssize_t p = (y0 + yy) * W + (x0 + xx);
+                    nr += R[p] != 0;
+                    if (K[p]) {
+                        nk += 1;
+                        for (Py_ssize_t c = 0; c < C; c++) acc[c] += (double)(T[p * C + c] - S[p * C + c]);
+                    }
+                }
+            }
+            Py_ssize_t q = by * sw + bx;
+            KF[q] = (float)(nk * norm);
+            RF[q] = (float)(nr * norm);
+            for (Py_ssize_t c = 0; c < C; c++) D[q * C + c] = (float)(acc[c] * norm);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&t); release(&s); release(&r); release(&k); release(&kf); release(&rf); release(&d);
+    Py_RETURN_NONE;
+}
+
+/* OpenCV's INTER_LINEAR source position for destination index i scaling by 1/f: index, weight. */
+static void linear_src(Py_ssize_t i, Py_ssize_t f, Py_ssize_t n, Py_ssize_t *s0, float *a) {
+    float fx = (float)(((double)i + 0.5) * (1.0 / (double)f) - 0.5);
+    Py_ssize_t sx = (Py_ssize_t)floorf(fx);
+    fx -= (float)sx;
+    if (sx < 0) { fx = 0; sx = 0; }
+    if (sx >= n - 1) { fx = 0; sx = n - 1; }
+    *s0 = sx;
+    *a = fx;
+}
+
+/* poisson_upsample(hs f32 (sh*sw*C), wg f32 (sh*sw), sh, sw, f, source f32 (H*W*C), region bool (H*W),
+ *                  H, W, C, y0, x0, bh, bw, out f32 (H*W*C)) -> None
+ * poisson.poisson_blend's last step: on the region pixels of the box, out = source + the coarse
+ * correction hs upsampled f times (bilinear as cv2.resize, normalised by the upsampled weight wg). */
+static PyObject *poisson_upsample(PyObject *self, PyObject *args) {
+    PyObject *o_h, *o_w, *o_s, *o_r, *o_o;
+    Py_ssize_t sh, sw, f, H, W, C, y0, x0, bh, bw;
+    if (!PyArg_ParseTuple(args, "OOnnnOOnnnnnnnO", &o_h, &o_w, &sh, &sw, &f, &o_s, &o_r, &H, &W, &C, &y0, &x0, &bh,
+                          &bw, &o_o))
+        return NULL;
+    if (f < 1 || C < 1 || C > 16 || sh < 1 || sw < 1 || y0 < 0 || x0 < 0 || y0 + bh > H || x0 + bw > W ||
+        bh > sh * f || bw > sw * f) {
+        PyErr_SetString(PyExc_ValueError, "poisson_upsample: bad sizes");
+        return NULL;
+    }
+    Py_buffer hb, wb, sb, rb, ob;
+    hb.obj = wb.obj = sb.obj = rb.obj = ob.obj = NULL;
+    int ok = get_buffer(o_h, &hb, 0, 4, sh * sw * C, "h", 0) == 0 && get_buffer(o_w, &wb, 0, 4, sh * sw, "weight", 0) == 0 &&
+             get_buffer(o_s, &sb, 0, 4, H * W * C, "source", 0) == 0 && get_buffer(o_r, &rb, 0, 1, H * W, "region", 0) == 0 &&
+             get_buffer(o_o, &ob, 1, 4, H * W * C, "out", 0) == 0;
+    if (!ok) {
+        release(&hb); release(&wb); release(&sb); release(&rb); release(&ob);
+        return NULL;
+    }
+    const float *HS = hb.buf, *WG = wb.buf, *S = sb.buf;
+    const unsigned char *R = rb.buf;
+    float *O = ob.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t ly = 0; ly < bh; ly++) {
+        Py_ssize_t sy;
+        float ay;
+        linear_src(ly, f, sh, &sy, &ay);
+        Py_ssize_t sy1 = sy + 1 < sh ? sy + 1 : sy;
+        for (Py_ssize_t lx = 0; lx < bw; lx++) {
+            Py_ssize_t p = (y0 + ly) * W + (x0 + lx);
+            if (!R[p]) continue;
+            Py_ssize_t sx;
+            float ax;
+            linear_src(lx, f, sw, &sx, &ax);
+            Py_ssize_t sx1 = sx + 1 < sw ? sx + 1 : sx;
+            Py_ssize_t q00 = sy * sw + sx, q01 = sy * sw + sx1, q10 = sy1 * sw + sx, q11 = sy1 * sw + sx1;
+            float w00 = WG[q00], w01 = WG[q01], w10 = WG[q10], w11 = WG[q11];
+            float den = (1.0f - ay) * ((1.0f - ax) * w00 + ax * w01) + ay * ((1.0f - ax) * w10 + ax * w11);
+            float inv = 1.0f / (den > 1e-6f ? den : 1e-6f);
+            for (Py_ssize_t c = 0; c < C; c++) {
+                float num = (1.0f - ay) * ((1.0f - ax) * HS[q00 * C + c] * w00 + ax * HS[q01 * C + c] * w01) +
+                            ay * ((1.0f - ax) * HS[q10 * C + c] * w10 + ax * HS[q11 * C + c] * w11);
+                O[p * C + c] = S[p * C + c] + num * inv;
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&hb); release(&wb); release(&sb); release(&rb); release(&ob);
+    Py_RETURN_NONE;
+}
+
+/* fill_prepare(image u8 (h*w*3), conf f32 (h*w), covered bool (h*w), mirror f32 (h*w*2), h, w, keep, margin,
+ *              img f32 (h*w*3), guide f32 (h*w*3), guide8 u8 (h*w*3), source u8 (h*w), region bool (h*w),
+ *              have bool (h*w)) -> (any region, any seen)
+ * The first half of fill.symmetric_fill in one pass: the photo colours as float, the mirror lookup
+ * (sample_mirror), the texel classes (source: PHOTO 0 seen, MIRROR 1, SMOOTH 2, 255 outside), the
+ * guidance (the mirror colour where the mirror was seen, else the photo's), its bytes, the
+ * Poisson region (mirror or smooth) and the texels whose guidance is defined (have). */
+static PyObject *fill_prepare(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    Py_ssize_t h, w;
+    double keep_d, margin_d;
+    if (!PyArg_ParseTuple(args, "OOOOnnddOOOOOO", &o[0], &o[1], &o[2], &o[3], &h, &w, &keep_d, &margin_d, &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    if (h <= 0 || w <= 0) {
+        PyErr_SetString(PyExc_ValueError, "fill_prepare: bad sizes");
+        return NULL;
+    }
+    Py_ssize_t n = h * w;
+    Py_ssize_t isz[10] = {1, 4, 1, 4, 4, 4, 1, 1, 1, 1}, cnt[10] = {3 * n, n, n, 2 * n, 3 * n, 3 * n, 3 * n, n, n, n};
+    int wr[10] = {0, 0, 0, 0, 1, 1, 1, 1, 1, 1};
+    const char *nm[10] = {"image", "confidence", "covered", "mirror", "img", "guide", "guide8", "source", "region", "have"};
+    Py_buffer b[10];
+    for (int i = 0; i < 10; i++) b[i].obj = NULL;
+    for (int i = 0; i < 10; i++) {
+        if (get_buffer(o[i], &b[i], wr[i], isz[i], cnt[i], nm[i], 0) < 0) {
+            for (int j = 0; j < 10; j++) release(&b[j]);
+            return NULL;
+        }
+    }
+    const unsigned char *IM = b[0].buf, *COV = b[2].buf;
+    const float *CF = b[1].buf, *M = b[3].buf;
+    float *IMG = b[4].buf, *G = b[5].buf;
+    unsigned char *G8 = b[6].buf, *SRC = b[7].buf, *REG = b[8].buf, *HAVE = b[9].buf;
+    float keep = (float)keep_d, margin = (float)margin_d;
+    int any_region = 0, any_seen = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < 3 * n; p++) IMG[p] = (float)IM[p];
+    for (Py_ssize_t p = 0; p < n; p++) {
+        float mc[3], mconf;
+        mirror_texel(IMG, CF, M, h, w, 3, p, mc, &mconf);
+        float cf = CF[p];
+        int cov = COV[p] != 0;
+        int use_mirror = cov && (cf < keep) && (mconf > cf + margin);
+        int seen = cov && (cf > 0.0f) && !use_mirror;
+        int smooth = cov && !seen && !use_mirror;
+        SRC[p] = seen ? 0 : (use_mirror ? 1 : (smooth ? 2 : 255));
+        REG[p] = (unsigned char)(use_mirror || smooth);
+        any_region |= use_mirror || smooth;
+        any_seen |= seen;
+        int has_mirror = mconf > 0.0f;
+        HAVE[p] = (unsigned char)(has_mirror || (cov && cf > 0.0f));
+        for (int k = 0; k < 3; k++) {
+            float g = has_mirror ? mc[k] : IMG[3 * p + k];
+            G[3 * p + k] = g;
+            float g5 = g + 0.5f;
+            G8[3 * p + k] = (unsigned char)(g5 < 0.0f ? 0.0f : (g5 > 255.0f ? 255.0f : g5));
+        }
+    }
+    Py_END_ALLOW_THREADS
+    for (int i = 0; i < 10; i++) release(&b[i]);
+    return Py_BuildValue("(OO)", any_region ? Py_True : Py_False, any_seen ? Py_True : Py_False);
+}
+
+/* block_mean_masked(image u8 (h*w*c), mask bool (h*w), h, w, c, f, num f32 (sh*sw*c), den f32 (sh*sw)) -> None
+ * texture._fill_from_visible's small grid (h, w multiples of f; sh = h/f, sw = w/f): block means of
+ * image * mask and of mask (as cv2.resize INTER_AREA by an integer factor). */
+static PyObject *block_mean_masked(PyObject *self, PyObject *args) {
+    PyObject *o_im, *o_m, *o_num, *o_den;
+    Py_ssize_t h, w, c, f;
+    if (!PyArg_ParseTuple(args, "OOnnnnOO", &o_im, &o_m, &h, &w, &c, &f, &o_num, &o_den)) return NULL;
+    if (f < 1 || h % f || w % f || c < 1 || c > 16 || h <= 0 || w <= 0) {
+        PyErr_SetString(PyExc_ValueError, "block_mean_masked: sizes must be multiples of the factor");
+        return NULL;
+    }
+    Py_ssize_t sh = h / f, sw = w / f;
+    Py_buffer im, m, num, den;
+    im.obj = m.obj = num.obj = den.obj = NULL;
+    int ok = get_buffer(o_im, &im, 0, 1, h * w * c, "image", 0) == 0 && get_buffer(o_m, &m, 0, 1, h * w, "mask", 0) == 0 &&
+             get_buffer(o_num, &num, 1, 4, sh * sw * c, "num", 0) == 0 && get_buffer(o_den, &den, 1, 4, sh * sw, "den", 0) == 0;
+    if (!ok) {
+        release(&im); release(&m); release(&num); release(&den);
+        return NULL;
+    }
+    const unsigned char *I = im.buf, *MK = m.buf;
+    float *NU = num.buf, *DE = den.buf;
+    Py_BEGIN_ALLOW_THREADS
+    double norm = 1.0 / (double)(f * f);
+    for (Py_ssize_t by = 0; by < sh; by++) {
+        for (Py_ssize_t bx = 0; bx < sw; bx++) {
+            double cnt = 0, acc[16] = {0};
+            for (Py_ssize_t yy = by * f; yy < by * f + f; yy++) {
+                for (Py_ssize_t xx = bx * f; xx < bx * f + f; xx++) {
+                    Py_ssize_t p = yy * w + xx;
+                    if (!MK[p]) continue;
+                    cnt += 1;
+                    for (Py_ssize_t k = 0; k < c; k++) acc[k] += I[p * c + k];
+                }
+            }
+            Py_ssize_t q = by * sw + bx;
+            DE[q] = (float)(cnt * norm);
+            for (Py_ssize_t k = 0; k < c; k++) NU[q * c + k] = (float)(acc[k] * norm);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&im); release(&m); release(&num); release(&den);
+    Py_RETURN_NONE;
+}
+
+/* upsample_fill(small f32 (sh*sw*c), sh, sw, c, f, mask bool (h*w), h, w, image u8 (h*w*c)) -> None
+ * texture._fill_from_visible's last step: where mask is False, image = the small grid upsampled f
+ * times (bilinear as cv2.resize INTER_LINEAR), clipped to 0..255 and truncated to bytes. */
+static PyObject *upsample_fill(PyObject *self, PyObject *args) {
+    PyObject *o_s, *o_m, *o_im;
+    Py_ssize_t sh, sw, c, f, h, w;
+    if (!PyArg_ParseTuple(args, "OnnnnOnnO", &o_s, &sh, &sw, &c, &f, &o_m, &h, &w, &o_im)) return NULL;
+    if (f < 1 || sh < 1 || sw < 1 || c < 1 || c > 16 || h > sh * f || w > sw * f || h <= 0 || w <= 0) {
+        PyErr_SetString(PyExc_ValueError, "upsample_fill: bad sizes");
+        return NULL;
+    }
+    Py_buffer sm, m, im;
+    sm.obj = m.obj = im.obj = NULL;
+    int ok = get_buffer(o_s, &sm, 0, 4, sh * sw * c, "small", 0) == 0 && get_buffer(o_m, &m, 0, 1, h * w, "mask", 0) == 0 &&
+             get_buffer(o_im, &im, 1, 1, h * w * c, "image", 0) == 0;
+    if (!ok) {
+        release(&sm); release(&m); release(&im);
+        return NULL;
+    }
+    const float *S = sm.buf;
+    const unsigned char *MK = m.buf;
+    unsigned char *I = im.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t y = 0; y < h; y++) {
+        Py_ssize_t sy;
+        float ay;
+        linear_src(y, f, sh, &sy, &ay);
+        Py_ssize_t sy1 = sy + 1 < sh ? sy + 1 : sy;
+        for (Py_ssize_t x = 0; x < w; x++) {
+            Py_ssize_t p = y * w + x;
+            if (MK[p]) continue;
+            Py_ssize_t sx;
+            float ax;
+            linear_src(x, f, sw, &sx, &ax);
+            Py_ssize_t sx1 = sx + 1 < sw ? sx + 1 : sx;
+            for (Py_ssize_t k = 0; k < c; k++) {
+                float v = (1.0f - ay) * ((1.0f - ax) * S[(sy * sw + sx) * c + k] + ax * S[(sy * sw + sx1) * c + k]) +
+                          ay * ((1.0f - ax) * S[(sy1 * sw + sx) * c + k] + ax * S[(sy1 * sw + sx1) * c + k]);
+                I[p * c + k] = (unsigned char)(v < 0.0f ? 0.0f : (v > 255.0f ? 255.0f : v));
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&sm); release(&m); release(&im);
+    Py_RETURN_NONE;
+}
+
+/* texel_coefficients(points f64 (V,2), tris i64 (F',3), corner_px f64 (F*6), keep i64 (F',), coef f64 (F'*6))
+ * renderer.texel_coefficients of the triangles tris (rows keep of corner_px): per triangle the affine
+ * map image px -> texture px, (ax, cy, d) for x then y. */
+static PyObject *texel_coefficients(PyObject *self, PyObject *args) {
+    PyObject *o_p, *o_t, *o_c, *o_k, *o_o;
+    if (!PyArg_ParseTuple(args, "OOOOO", &o_p, &o_t, &o_c, &o_k, &o_o)) return NULL;
+    Py_buffer pb, tb, cb, kb, ob;
+    pb.obj = tb.obj = cb.obj = kb.obj = ob.obj = NULL;
+    int ok = get_buffer(o_p, &pb, 0, 8, -1, "points", 0) == 0 && get_buffer(o_t, &tb, 0, 8, -1, "triangles", 0) == 0;
+    Py_ssize_t nv = ok ? pb.len / 16 : 0, nt = ok ? tb.len / 24 : 0;
+    ok = ok && get_buffer(o_c, &cb, 0, 8, -1, "corner_px", 0) == 0 && get_buffer(o_k, &kb, 0, 8, nt, "keep", 0) == 0 &&
+         get_buffer(o_o, &ob, 1, 8, 6 * nt, "coef", 0) == 0;
+    if (!ok) {
+        release(&pb); release(&tb); release(&cb); release(&kb); release(&ob);
+        return NULL;
+    }
+    Py_ssize_t nf = cb.len / 48;
+    const double *P = pb.buf, *CP = cb.buf;
+    const int64_t *T = tb.buf, *K = kb.buf;
+    double *O = ob.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < nt; i++) {
+        int64_t i0 = T[3 * i], i1 = T[3 * i + 1], i2 = T[3 * i + 2], r = K[i];
+        if (i0 < 0 || i1 < 0 || i2 < 0 || i0 >= nv || i1 >= nv || i2 >= nv || r < 0 || r >= nf) { bad = 1; break; }
+        double p0x = P[2 * i0], p0y = P[2 * i0 + 1];
+        double e1x = P[2 * i1] - p0x, e1y = P[2 * i1 + 1] - p0y, e2x = P[2 * i2] - p0x, e2y = P[2 * i2 + 1] - p0y;
+        double det = e1x * e2y - e1y * e2x;
+        double inv = 1.0 / (fabs(det) > 1e-12 ? det : 1.0);
+        double a1 = e2y * inv, c1 = -e2x * inv;
+        double d1 = -(a1 * p0x + c1 * p0y);
+        double a2 = -e1y * inv, c2 = e1x * inv;
+        double d2 = -(a2 * p0x + c2 * p0y);
+        const double *c = CP + 6 * r;
+        for (int k = 0; k < 2; k++) {
+            double u1 = c[2 + k] - c[k], u2 = c[4 + k] - c[k];
+            O[6 * i + 3 * k] = u1 * a1 + u2 * a2;
+            O[6 * i + 3 * k + 1] = u1 * c1 + u2 * c2;
+            O[6 * i + 3 * k + 2] = c[k] + u1 * d1 + u2 * d2;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&pb); release(&tb); release(&cb); release(&kb); release(&ob);
+    if (bad) {
+        PyErr_SetString(PyExc_IndexError, "texel_coefficients: index out of range");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"texel_coefficients", texel_coefficients, METH_VARARGS, "Per-triangle affine map image px -> texture px."},
+    {"fill_prepare", fill_prepare, METH_VARARGS, "Texel classes and guidance of the symmetric fill, one pass."},
+    {"block_mean_masked", block_mean_masked, METH_VARARGS, "Masked block means (texture._fill_from_visible)."},
+    {"upsample_fill", upsample_fill, METH_VARARGS, "Bilinear upsampling written where a mask is False."},
+    {"poisson_blocks", poisson_blocks, METH_VARARGS, "Coarse-grid block means of poisson_blend."},
+    {"poisson_upsample", poisson_upsample, METH_VARARGS, "Upsampled correction added on the region (poisson_blend)."},
     {"sample_mirror", sample_mirror, METH_VARARGS, "Mirror-texel lookup of the symmetric fill (see faceedit.render.fill)."},
     {"raster", raster, METH_VARARGS, "Scanline rasterizer with a depth test (see faceedit.render.raster)."},
     {"project_texels", project_texels, METH_VARARGS, "The facing texels the photo sees (see faceedit.render.texture)."},

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from faceedit.render.kernels import native
 from faceedit.render.poisson import poisson_blend
 
 PHOTO, MIRROR, SMOOTH = 0, 1, 2  # FilledTexture.source codes
@@ -53,8 +54,6 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
     ``mirror`` (H,W,2) px positions (bilinear, normalised by ``weight`` so unseen texels do not
     bleed in) -> (colours (H,W,C) float32, mirror weight (H,W) float32; 0 where no mirror)."""
     import cv2
-
-    from faceedit.render.kernels import native
 
     k = native()
     if k is not None and image.ndim == 3:
@@ -95,9 +94,27 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     """
     from faceedit.render.texture import _fill_from_visible
 
-    img = texture.image.astype(np.float32)
     conf = texture.confidence if texture.confidence is not None else texture.visible.astype(np.float32)
     covered = texture.covered
+    k = native()
+    if k is not None and texture.image.ndim == 3 and texture.image.shape[2] == 3:
+        # the same classes and guidance in one compiled pass
+        h, w = covered.shape
+        img = np.empty((h, w, 3), np.float32)
+        guide = np.empty((h, w, 3), np.float32)
+        guide8 = np.empty((h, w, 3), np.uint8)
+        source = np.empty((h, w), np.uint8)
+        region = np.empty((h, w), bool)
+        have = np.empty((h, w), bool)
+        conf = np.ascontiguousarray(conf, np.float32)
+        any_region, any_seen = k.fill_prepare(np.ascontiguousarray(texture.image, np.uint8), conf,
+                                              np.ascontiguousarray(covered, bool), np.ascontiguousarray(mirror, np.float32),
+                                              h, w, float(keep), float(margin), img, guide, guide8, source, region, have)
+        _fill_from_visible(guide8, have)
+        np.copyto(guide, guide8, where=~have[:, :, None])
+        return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
+                             blend and any_region and any_seen, factor)
+    img = texture.image.astype(np.float32)
     mcol, mconf = sample_mirror(img, conf, mirror)
     use_mirror = covered & (conf < keep) & (mconf > conf + margin)
     seen = covered & (conf > 0) & ~use_mirror
@@ -116,14 +133,21 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     _fill_from_visible(guide8, has_mirror | (covered & (conf > 0)))  # also pads beyond the charts
     np.copyto(guide, guide8, where=~(has_mirror | (covered & (conf > 0)))[:, :, None])
     region = use_mirror | smooth
-    if blend and region.any() and seen.any():
+    return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
+                         blend and region.any() and seen.any(), factor)
+
+
+def _blend_filled(img, guide, guide8, region, covered, source, conf, layout, blend: bool, factor) -> FilledTexture:
+    """The second half of :func:`symmetric_fill`: the guidance Poisson-blended into the photo's
+    colours on ``region`` (or pasted when not ``blend``), the guidance bytes outside the charts."""
+    if blend:
         f = factor if factor is not None else max(1, covered.shape[0] // POISSON_CELLS)
         out = poisson_blend(img, guide, region, covered, f)
     else:
         out = np.where(region[:, :, None], guide, img)
     image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     np.copyto(image, guide8, where=~covered[:, :, None])
-    return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=texture.layout)
+    return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=layout)
 
 
 def filled_skin_and_interior(photo: np.ndarray, vertices: np.ndarray, pose, atlas, interior: np.ndarray,

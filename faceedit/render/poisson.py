@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from faceedit.render.kernels import native
+
 _SCREEN = 1e-6  # a tiny screening term: a region part that touches no target keeps h = 0 there
 
 
@@ -62,6 +64,19 @@ def harmonic_correction(boundary: np.ndarray, known: np.ndarray, region: np.ndar
     return out
 
 
+def _coarse_correction(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The correction on the coarse grid from its block means of known ``kf`` (h,w), region ``rf``
+    (h,w) and (target - source) * known ``dsum`` (h,w,C): a cell is known when at least half of
+    its existing pixels are -> (h (h,w,C) float32, weight (h,w) float32: 1 on solved cells)."""
+    k_small = kf >= 0.5 * np.maximum(kf + rf, 1e-9)
+    k_small &= kf > 0
+    r_small = (rf > 0) & ~k_small
+    d_small = np.zeros_like(dsum)
+    d_small[k_small] = dsum[k_small] / kf[k_small][:, None]
+    h_small = harmonic_correction(d_small, k_small, r_small, k_small | r_small)
+    return h_small, (k_small | r_small).astype(np.float32)
+
+
 def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, domain: np.ndarray | None = None,
                   factor: int = 1) -> np.ndarray:
     """``target`` (H,W,C) with ``region`` (H,W) bool replaced by ``source`` (H,W,C) blended in
@@ -89,10 +104,25 @@ def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, do
     y0, y1 = max(0, ys.min() - pad), min(region.shape[0], ys.max() + pad + 1)
     x0, x1 = max(0, xs.min() - pad), min(region.shape[1], xs.max() + pad + 1)
     reg, dom, kn = region[y0:y1, x0:x1], domain[y0:y1, x0:x1], known[y0:y1, x0:x1]
-    d = (t[y0:y1, x0:x1] - s[y0:y1, x0:x1])
     if f == 1:
-        hcorr = harmonic_correction(d, kn, reg, dom)
+        hcorr = harmonic_correction(t[y0:y1, x0:x1] - s[y0:y1, x0:x1], kn, reg, dom)
+    elif native() is not None and t.flags.c_contiguous and s.flags.c_contiguous:
+        # the same coarse grid and upsampling, in two compiled passes over the box
+        k = native()
+        big_h, big_w, c = t.shape
+        bh, bw = reg.shape
+        sh, sw = -(-bh // f), -(-bw // f)
+        kf = np.empty((sh, sw), np.float32)
+        rf = np.empty((sh, sw), np.float32)
+        dsum = np.empty((sh, sw, c), np.float32)
+        region_c = np.ascontiguousarray(region)
+        k.poisson_blocks(t, s, region_c, np.ascontiguousarray(known), big_h, big_w, c, y0, x0, bh, bw, f, kf, rf, dsum)
+        h_small, wgt = _coarse_correction(kf, rf, dsum)
+        k.poisson_upsample(np.ascontiguousarray(h_small, np.float32), wgt, sh, sw, f, s, region_c, big_h, big_w, c,
+                           y0, x0, bh, bw, out)
+        return out
     else:
+        d = t[y0:y1, x0:x1] - s[y0:y1, x0:x1]
         bh, bw = reg.shape
         sh, sw = -(-bh // f), -(-bw // f)
         ph, pw = sh * f - bh, sw * f - bw
@@ -105,13 +135,7 @@ def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, do
         kf = blocks(kn.astype(np.float32))
         rf = blocks(reg.astype(np.float32))
         dsum = blocks(d * kn[:, :, None])
-        k_small = kf >= 0.5 * np.maximum(kf + rf, 1e-9)
-        k_small &= kf > 0
-        r_small = (rf > 0) & ~k_small
-        d_small = np.zeros_like(dsum)
-        d_small[k_small] = dsum[k_small] / kf[k_small][:, None]
-        h_small = harmonic_correction(d_small, k_small, r_small, k_small | r_small)
-        wgt = (k_small | r_small).astype(np.float32)
+        h_small, wgt = _coarse_correction(kf, rf, dsum)
         up = cv2.resize(h_small * wgt[:, :, None], (sw * f, sh * f), interpolation=cv2.INTER_LINEAR)
         upw = cv2.resize(wgt, (sw * f, sh * f), interpolation=cv2.INTER_LINEAR)
         if up.ndim == 2:

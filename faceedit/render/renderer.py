@@ -101,8 +101,11 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     texel = np.full((h, w, 2), -1.0, np.float32)
     k = native()
     if k is not None:  # the same per-pixel triangle rows and texels, one compiled pass over the box
-        coef = texel_coefficients(xy[sub], np.asarray(corner_px, np.float64)[keep])
-        k.texel_map(tri_k, w, *box, np.ascontiguousarray(keep, np.int64), coef, tri, texel)
+        coef = np.empty((sub.shape[0], 6))
+        keep64 = np.ascontiguousarray(keep, np.int64)
+        k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
+                             keep64, coef)
+        k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
     else:
         ys, xs = np.nonzero(cov)
         tk = tri_k[ys, xs]

@@ -428,21 +428,36 @@ def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) 
     import cv2
     from scipy import ndimage
 
+    from faceedit.render.kernels import native
+
     if visible.all() or not visible.any():
         if not visible.any():
             image[...] = 128
         return
     h, w = visible.shape
     sh, sw = max(1, h // factor), max(1, w // factor)
-    m = visible.astype(np.float32)
-    num = cv2.resize(image.astype(np.float32) * m[:, :, None], (sw, sh), interpolation=cv2.INTER_AREA)
-    den = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_AREA)
+    k = native()
+    fast = (k is not None and h % factor == 0 and w % factor == 0 and image.ndim == 3 and image.dtype == np.uint8
+            and image.flags.c_contiguous)
+    if fast:  # the same block means and upsampling, compiled
+        c = image.shape[2]
+        vis = np.ascontiguousarray(visible, bool)
+        num = np.empty((sh, sw, c), np.float32)
+        den = np.empty((sh, sw), np.float32)
+        k.block_mean_masked(image, vis, h, w, c, factor, num, den)
+    else:
+        m = visible.astype(np.float32)
+        num = cv2.resize(image.astype(np.float32) * m[:, :, None], (sw, sh), interpolation=cv2.INTER_AREA)
+        den = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_AREA)
     small_vis = den > 1e-3
     small = np.zeros((sh, sw, 3), np.float32)
     small[small_vis] = num[small_vis] / den[small_vis][:, None]
     if not small_vis.all():
         idx = ndimage.distance_transform_edt(~small_vis, return_distances=False, return_indices=True)
         small = small[idx[0], idx[1]]
+    if fast:
+        k.upsample_fill(np.ascontiguousarray(small, np.float32), sh, sw, image.shape[2], factor, vis, h, w, image)
+        return
     big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     np.copyto(image, np.clip(big, 0, 255).astype(np.uint8), where=~visible[:, :, None])
 
