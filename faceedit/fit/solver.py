@@ -339,15 +339,69 @@ def solve(energy: LandmarkEnergy, theta0: np.ndarray, options: FitOptions, max_i
     e0 = x0[n_u:]
     lo = np.concatenate([np.full(n_u, -np.inf), -e0 / pre.D_e])
     hi = np.concatenate([np.full(n_u, np.inf), (ub - e0) / pre.D_e])
-    res = minimize(f, np.zeros_like(x0), jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
-                   options={"maxiter": int(max_iter), "gtol": options.gtol, "ftol": options.ftol if ftol is None else ftol,
-                            "maxcor": 10})
-    theta = pre.theta(np.asarray(res.x, np.float64))
+    z = lbfgsb(f, np.zeros_like(x0), lo, hi, int(max_iter), options.gtol, options.ftol if ftol is None else ftol)
+    theta = pre.theta(np.asarray(z, np.float64))
     theta[n_u:] = np.clip(theta[n_u:], 0.0, ub)  # round-off of the affine map
     e, _ = energy.value_and_grad(theta)
     if not (np.all(np.isfinite(theta)) and np.isfinite(e)):
         raise FitError("the fit diverged (non-finite parameters); check the landmarks")
     return theta, float(e), pre
+
+
+def lbfgsb(fun: Callable, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int, gtol: float,
+           ftol: float, maxcor: int = 10, maxls: int = 20) -> np.ndarray:
+    """L-BFGS-B from ``x0`` (n,) within ``lo`` <= x <= ``hi`` (n,) (+-inf: unbounded) of
+    ``fun(x) -> (f, grad (n,))`` -> the last iterate x (n,).
+
+    The same iterates as ``scipy.optimize.minimize(fun, x0, jac=True, method="L-BFGS-B", ...)`` (its
+    loop over scipy's ``setulb`` step, without the wrapper: no per-call bookkeeping, bound codes
+    from arrays instead of a Python loop over the variables; ~2 ms of a ~17 ms fit).  Falls back to
+    ``minimize`` where scipy's private step has another signature (scipy < 1.15)."""
+    global _SETULB
+    n = x0.shape[0]
+    x = np.array(np.clip(x0, lo, hi), dtype=np.float64)
+    if _SETULB is not False:
+        try:
+            from scipy.optimize import _lbfgsb
+
+            _SETULB = _lbfgsb.setulb
+        except (ImportError, AttributeError):  # pragma: no cover - scipy layout
+            _SETULB = False
+    if _SETULB is not False:
+        low, up = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
+        fl, fu = np.isfinite(lo), np.isfinite(hi)
+        nbd = np.zeros(n, np.int32)
+        nbd[fl & fu], nbd[fl & ~fu], nbd[~fl & fu] = 2, 1, 3
+        f = np.array(0.0, dtype=np.float64)
+        g = np.zeros(n, np.float64)
+        wa = np.zeros(2 * maxcor * n + 5 * n + 11 * maxcor * maxcor + 8 * maxcor, np.float64)
+        iwa = np.zeros(3 * n, np.int32)
+        task, ln_task = np.zeros(2, np.int32), np.zeros(2, np.int32)
+        lsave, isave, dsave = np.zeros(4, np.int32), np.zeros(44, np.int32), np.zeros(29, np.float64)
+        factr = ftol / np.finfo(float).eps
+        iterations = 0
+        try:
+            while True:
+                _SETULB(maxcor, x, low, up, nbd, f, g, factr, gtol, wa, iwa, task, lsave, isave, dsave, maxls, ln_task)
+                if task[0] == 3:  # f and g at x
+                    fx, gx = fun(x.copy())
+                    f = float(fx)
+                    g = np.asarray(gx, np.float64)
+                elif task[0] == 1:  # a new iterate
+                    iterations += 1
+                    if iterations >= max_iter:
+                        task[0], task[1] = 5, 504
+                else:
+                    return x
+        except TypeError:  # another signature of the private step: use the public API
+            _SETULB = False
+            x = np.array(np.clip(x0, lo, hi), dtype=np.float64)
+    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
+                   options={"maxiter": int(max_iter), "gtol": gtol, "ftol": ftol, "maxcor": maxcor, "maxls": maxls})
+    return np.asarray(res.x, np.float64)
+
+
+_SETULB = None  # scipy's L-BFGS-B step once found; False: use scipy.optimize.minimize
 
 
 # -- state of the rounds loop --------------------------------------------------------------------
