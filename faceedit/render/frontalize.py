@@ -253,7 +253,8 @@ def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | N
 
 def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
                background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
-               fill: bool = True, blend: bool = True, texture=None, should_cancel=None) -> FrontalResult:
+               fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
+               parallel: bool = True) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -264,13 +265,14 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     and scale.  ``fill``/``blend``: symmetric fill and its Poisson blend (off: for comparison).
     ``texture``: the ``FrontalResult.texture`` of an earlier call with the same photo and fit
     (skips the texture and fill steps: a slider change or another option re-renders only).
-    ``should_cancel()``: polled between steps (raises Cancelled).
+    ``should_cancel()``: polled between steps (raises Cancelled).  ``parallel``: compute the output
+    geometry in a second thread while the texture is made (the same result; False: one thread).
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     """
     from faceedit.errors import Cancelled
     from faceedit.render.background import warp_background
     from faceedit.render.fill import PHOTO, symmetric_fill
-    from faceedit.render.renderer import lookup, render_textured
+    from faceedit.render.renderer import lookup, render_geometry, shade
     from faceedit.render.texture import facing_cosine, camera_points, texture_with_confidence
 
     timings: dict[str, float] = {}
@@ -296,40 +298,75 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     need_fit = not reuse or background == "photo" or (not neutral and expression is None)
     v_fit = model.vertices(fit.identity, fit.expression) if need_fit else None
     step("prepare")
+    shape = (size, size) if canonical else photo.shape[:2]
+
+    def geometry():
+        """Where each output pixel lands on the mesh (needs no texture)."""
+        if neutral:
+            v_out = model.vertices(fit.identity, np.zeros(model.n_expression))
+        elif expression is not None:
+            v_out = model.vertices(fit.identity, np.asarray(expression, np.float64))
+        else:
+            v_out = v_fit
+        pose = frontal_pose(model, v_out, fit, size, canonical)
+        xy, z = camera_points(v_out, pose)
+        toward = facing_cosine(np.asarray(v_out, np.float32), atlas.triangles, np.array([0, 0, 1], np.float32), normalize=False)
+        cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
+        geom = render_geometry(xy, z, atlas.triangles, atlas.corner_px, shape, cull=cull)
+        back = None
+        if background == "photo":
+            src, dst = background_anchors(model, parts, fit, v_fit, xy)
+            back = warp_background(photo, src, dst, shape)
+        return pose, geom, back
+
     if reuse:
         filled = texture
+        pose, geom, back = geometry()
     else:
-        tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
-        step("texture")
-        filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
-        step("fill")
-    if neutral:
-        v_out = model.vertices(fit.identity, np.zeros(model.n_expression))
-    elif expression is not None:
-        v_out = model.vertices(fit.identity, np.asarray(expression, np.float64))
-    else:
-        v_out = v_fit
-    pose = frontal_pose(model, v_out, fit, size, canonical)
-    shape = (size, size) if canonical else photo.shape[:2]
-    xy, z = camera_points(v_out, pose)
-    toward = facing_cosine(np.asarray(v_out, np.float32), atlas.triangles, np.array([0, 0, 1], np.float32), normalize=False)
-    cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
-    r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, shape, cull=cull)
+        # the output geometry is independent of the texture: on a second core while the texture
+        # and the fill are made (the compiled kernels and most numpy work release the GIL)
+        worker = _Background(geometry) if parallel else None
+        try:
+            tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
+            step("texture")
+            filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
+            step("fill")
+        finally:
+            if worker is not None:
+                worker.thread.join()
+        pose, geom, back = worker.result() if worker is not None else geometry()
+    r = shade(geom, filled.image)
     step("render")
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
     conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
     is_filled = r.coverage & (src_code != PHOTO)
-    if background == "photo":
-        src, dst = background_anchors(model, parts, fit, v_fit, xy)
-        back = warp_background(photo, src, dst, shape)
-        image = composite(r.image, r.coverage, back)
-    else:
-        image = composite(r.image, r.coverage, None)
+    image = composite(r.image, r.coverage, back)  # back: the warped photo, or None
     step("composite")
     tri = np.where(r.triangle >= 0, atlas.rows[np.maximum(r.triangle, 0)], -1).astype(np.int32)
     return FrontalResult(image=image, coverage=r.coverage, filled=is_filled, source=src_code, visible=r.coverage & (src_code == PHOTO),
                          confidence=conf, triangle=tri, depth=r.depth, pose=pose, texture=filled,
                          timings=timings, warnings=warnings)
+
+
+class _Background:
+    """``fn()`` run in a thread; ``result()`` after ``thread.join()`` returns it or raises its error."""
+
+    def __init__(self, fn):
+        self._out = self._err = None
+
+        def run():
+            try:
+                self._out = fn()
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+                self._err = exc
+
+        self.thread = threading.Thread(target=run, name="frontalize-geometry", daemon=True)
+        self.thread.start()
+
+    def result(self):
+        if self._err is not None:
+            raise self._err
+        return self._out
 
 
 def _unfilled(tex):

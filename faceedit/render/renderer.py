@@ -9,7 +9,7 @@ the projected mesh (``box``) is scanned.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from faceedit.render.raster import _affine, rasterize_fast
 
 @dataclass
 class Render:
-    """``image`` (H,W,3) uint8 colour (0 where empty); ``coverage`` (H,W) bool; ``triangle``
+    """``image`` (H,W,3) uint8 colour (0 where empty; None before :func:`shade`); ``coverage`` (H,W) bool; ``triangle``
     (H,W) int32 row of the drawn triangle list or -1; ``depth`` (H,W) float64 px, larger is
     nearer (-inf where empty); ``texel`` (H,W,2) float32 texture px each pixel shows (-1 where
     empty); ``box`` (x0, y0, x1, y1) the scanned pixels."""
@@ -84,9 +84,16 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     """Draw ``triangles`` (F,3) of the projected points ``xy`` (V,2) px with ``depth`` (V,)
     (larger is nearer), textured from ``texture`` (Ht,Wt,C) uint8 whose texel position of each
     triangle corner is ``corner_px`` (F,3,2), into an image of ``shape`` (H, W).
-    ``cull`` (F,) bool: triangles to leave out (e.g. facing away)."""
-    import cv2
+    ``cull`` (F,) bool: triangles to leave out (e.g. facing away).
+    (= :func:`shade` of :func:`render_geometry`: the geometry does not need the texture, so a
+    caller may compute it while the texture is being made.)"""
+    return shade(render_geometry(xy, depth, triangles, corner_px, shape, cull), texture)
 
+
+def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
+                    shape: tuple[int, int], cull: np.ndarray | None = None) -> Render:
+    """The untextured part of :func:`render_textured` (same arguments but the texture): coverage,
+    triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`."""
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
@@ -111,8 +118,18 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         tk = tri_k[ys, xs]
         tri[ys, xs] = keep[tk]
         texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+    return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+
+
+def shade(render: Render, texture: np.ndarray) -> Render:
+    """``render`` (from :func:`render_geometry`) with its ``image`` (H,W,C) uint8: ``texture``
+    (Ht,Wt,C) uint8 sampled bilinearly at each covered pixel's texel (0 elsewhere)."""
+    import cv2
+
+    cov, texel = render.coverage, render.texel
+    h, w = cov.shape
     image = np.zeros((h, w, texture.shape[2]), np.uint8)
-    x0, y0, x1, y1 = box
+    x0, y0, x1, y1 = render.box
     if x1 > x0 and y1 > y0:
         sub = texel[y0:y1, x0:x1]
         looked = cv2.remap(np.ascontiguousarray(texture), np.ascontiguousarray(sub[:, :, 0]),
@@ -120,7 +137,7 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         if looked.ndim == 2:
             looked = looked[:, :, None]
         np.copyto(image[y0:y1, x0:x1], looked, where=cov[y0:y1, x0:x1, None])
-    return Render(image=image, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+    return replace(render, image=image)
 
 
 def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) -> np.ndarray:
