@@ -72,14 +72,19 @@ class ProjectFileError(FaceEditError):
 
 
 class Event:
-    """A tiny observable: ``connect(fn)``, ``disconnect(fn)``, ``emit(*args)`` calls each ``fn(*args)``."""
+    """A tiny observable: ``connect(fn)``, ``disconnect(fn)``, ``emit(*args)`` calls each ``fn(*args)``
+    (in the order connected; ``connect(fn, first=True)`` puts ``fn`` before the others, e.g. a view
+    that starts background work, so the work starts before other slots redraw)."""
 
     def __init__(self) -> None:
         self._slots: list[Callable[..., Any]] = []
 
-    def connect(self, fn: Callable[..., Any]) -> None:
+    def connect(self, fn: Callable[..., Any], first: bool = False) -> None:
         if fn not in self._slots:
-            self._slots.append(fn)
+            if first:
+                self._slots.insert(0, fn)
+            else:
+                self._slots.append(fn)
 
     def disconnect(self, fn: Callable[..., Any]) -> None:
         try:

@@ -122,7 +122,9 @@ class ResultView(QWidget):
         self.neutral_box.toggled.connect(lambda _on: self.request())
         self.background_box.currentIndexChanged.connect(lambda _i: self.request())
         self.show_box.currentIndexChanged.connect(lambda _i: self._show())
-        self.session.changed.connect(self._on_session)
+        # first: a new fit starts the frontal task before the other views redraw (the 3D view's
+        # software-GL render holds the UI thread for tens of ms)
+        self.session.changed.connect(self._on_session, first=True)
         window.teardown_hooks.append(self._teardown)
         if self.session.fit is not None:
             self.request()
