@@ -96,9 +96,11 @@ def test_texture_fill_and_frontal_image_match_the_numpy_code(model, fits, numpy_
             runs[ref] = tex, filled, front
         (t0, f0, r0), (t1, f1, r1) = runs[True], runs[False]
         assert t0.visible.sum() > 20000
-        np.testing.assert_array_equal(t1.visible, t0.visible)
-        np.testing.assert_array_equal(t1.image, t0.image)
-        np.testing.assert_array_equal(t1.confidence, t0.confidence)
+        # (the facing cosines are float32 sums in another order: the same to a few ulp)
+        assert (t1.visible != t0.visible).sum() <= 10
+        same = t1.visible & t0.visible
+        np.testing.assert_array_equal(t1.image[same], t0.image[same])
+        np.testing.assert_allclose(t1.confidence, t0.confidence, atol=1e-5)
         np.testing.assert_array_equal(f1.source, f0.source)
         assert (f0.source == 1).sum() > 500  # the mirror filled something
         diff = np.abs(f1.image.astype(int) - f0.image.astype(int))
@@ -108,7 +110,7 @@ def test_texture_fill_and_frontal_image_match_the_numpy_code(model, fits, numpy_
             np.testing.assert_array_equal(a.coverage, b.coverage)
             np.testing.assert_array_equal(a.triangle, b.triangle)
             np.testing.assert_array_equal(a.source, b.source)
-            np.testing.assert_array_equal(a.confidence, b.confidence)
+            np.testing.assert_allclose(a.confidence, b.confidence, atol=1e-5)
             d = np.abs(a.image.astype(int) - b.image.astype(int))
             assert d.max() <= 2 and d.mean() < 0.01
 

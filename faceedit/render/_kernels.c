@@ -729,7 +729,54 @@ static PyObject *texel_coefficients(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* facing_cosine(v f32 (N*3), tris i64 (F*3), vx, vy, vz, normalize, out f32 (F,)) -> None
+ * texture.facing_cosine: per triangle the dot of its (float32) normal cross(b - a, c - a) with
+ * the view direction, divided by the normal's length when normalize (at least 1e-12). */
+static PyObject *facing_cosine(PyObject *self, PyObject *args) {
+    PyObject *o_v, *o_t, *o_o;
+    double vx, vy, vz;
+    int normalize;
+    if (!PyArg_ParseTuple(args, "OOdddpO", &o_v, &o_t, &vx, &vy, &vz, &normalize, &o_o)) return NULL;
+    Py_buffer vb, tb, ob;
+    vb.obj = tb.obj = ob.obj = NULL;
+    int ok = get_buffer(o_v, &vb, 0, 4, -1, "vertices", 0) == 0 && get_buffer(o_t, &tb, 0, 8, -1, "triangles", 0) == 0;
+    Py_ssize_t nv = ok ? vb.len / 12 : 0, nf = ok ? tb.len / 24 : 0;
+    ok = ok && get_buffer(o_o, &ob, 1, 4, nf, "out", 0) == 0;
+    if (!ok) {
+        release(&vb); release(&tb); release(&ob);
+        return NULL;
+    }
+    const float *V = vb.buf;
+    const int64_t *T = tb.buf;
+    float *O = ob.buf;
+    float wx = (float)vx, wy = (float)vy, wz = (float)vz;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t f = 0; f < nf; f++) {
+        int64_t i0 = T[3 * f], i1 = T[3 * f + 1], i2 = T[3 * f + 2];
+        if (i0 < 0 || i1 < 0 || i2 < 0 || i0 >= nv || i1 >= nv || i2 >= nv) { bad = 1; break; }
+        const float *a = V + 3 * i0, *b = V + 3 * i1, *c = V + 3 * i2;
+        float e1x = b[0] - a[0], e1y = b[1] - a[1], e1z = b[2] - a[2];
+        float e2x = c[0] - a[0], e2y = c[1] - a[1], e2z = c[2] - a[2];
+        float nx = e1y * e2z - e1z * e2y, ny = e1z * e2x - e1x * e2z, nz = e1x * e2y - e1y * e2x;
+        float d = nx * wx + ny * wy + nz * wz;
+        if (normalize) {
+            float len = sqrtf(nx * nx + ny * ny + nz * nz);
+            d = d / (len > 1e-12f ? len : 1e-12f);
+        }
+        O[f] = d;
+    }
+    Py_END_ALLOW_THREADS
+    release(&vb); release(&tb); release(&ob);
+    if (bad) {
+        PyErr_SetString(PyExc_IndexError, "facing_cosine: vertex index out of range");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"facing_cosine", facing_cosine, METH_VARARGS, "Cosine between triangle normals and a view direction."},
     {"texel_coefficients", texel_coefficients, METH_VARARGS, "Per-triangle affine map image px -> texture px."},
     {"fill_prepare", fill_prepare, METH_VARARGS, "Texel classes and guidance of the symmetric fill, one pass."},
     {"block_mean_masked", block_mean_masked, METH_VARARGS, "Masked block means (texture._fill_from_visible)."},

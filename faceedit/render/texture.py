@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from faceedit.render.kernels import native
+
 
 def camera_points(vertices: np.ndarray, pose) -> tuple[np.ndarray, np.ndarray]:
     """Model points (N,3) cm -> (image points (N,2) px, depth (N,) px, larger is nearer)."""
@@ -315,6 +317,17 @@ def texel_columns(layout) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...
     return hit
 
 
+def _covered_mask(layout) -> np.ndarray:
+    """(H,W) bool texels inside some triangle of ``layout`` (cached on it: it depends on the model only)."""
+    hit = layout.__dict__.get("_covered_mask")
+    if hit is None:
+        hit = np.zeros(layout.shape, bool)
+        hit.reshape(-1)[layout.texel_index] = True
+        hit.flags.writeable = False
+        layout.__dict__["_covered_mask"] = hit
+    return hit
+
+
 def _texel_triangle(layout) -> np.ndarray:
     """``layout.texel_triangle`` as contiguous int64 (cached on the layout)."""
     hit = layout.__dict__.get("_texel_triangle64")
@@ -323,10 +336,35 @@ def _texel_triangle(layout) -> np.ndarray:
     return hit
 
 
+_INT64_ROWS: dict[int, tuple] = {}
+
+
+def _int64_rows(triangles: np.ndarray) -> np.ndarray:
+    """``triangles`` as a contiguous int64 array, converted once per array object (the model's and
+    the atlas's triangle lists are long-lived; others are converted each call)."""
+    if triangles.dtype == np.int64 and triangles.flags.c_contiguous:
+        return triangles
+    hit = _INT64_ROWS.get(id(triangles))
+    if hit is not None and hit[0] is triangles:
+        return hit[1]
+    out = np.ascontiguousarray(triangles, np.int64)
+    if len(_INT64_ROWS) > 32:
+        _INT64_ROWS.clear()
+    _INT64_ROWS[id(triangles)] = (triangles, out)
+    return out
+
+
 def facing_cosine(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
     """(F,) float32: cosine between each triangle's normal (``v32`` (N,3) float32 vertices) and
     the unit ``view`` direction (3,) toward the camera (``normalize`` False: the unnormalised dot
     product, enough for its sign)."""
+    k = native()
+    if k is not None and triangles.ndim == 2 and triangles.shape[1] == 3:
+        out = np.empty(triangles.shape[0], np.float32)
+        vw = np.asarray(view, np.float64).reshape(3)
+        k.facing_cosine(np.ascontiguousarray(v32, np.float32), _int64_rows(triangles), float(vw[0]), float(vw[1]),
+                        float(vw[2]), bool(normalize), out)
+        return out
     a = v32[triangles[:, 0]]
     e1 = v32[triangles[:, 1]] - a
     e2 = v32[triangles[:, 2]] - a
@@ -353,7 +391,6 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     :func:`grazing_confidence` of its triangle's normal (0 where not visible).  Texels not seen
     stay black (``image``), see :func:`project_texture` for a filled texture.
     """
-    from faceedit.render.kernels import native
     from faceedit.render.raster import rasterize_fast
 
     photo = np.ascontiguousarray(photo)
@@ -402,7 +439,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
-    covered.reshape(-1)[layout.texel_index] = True
+    covered[...] = _covered_mask(layout)
     seen = layout.texel_index[vis]
     image.reshape(-1, 3)[seen] = _sample(photo, seen_xy / f)
     visible.reshape(-1)[seen] = True
@@ -427,8 +464,6 @@ def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) 
     (computed on a ``factor``-times smaller grid, then scaled up)."""
     import cv2
     from scipy import ndimage
-
-    from faceedit.render.kernels import native
 
     if visible.all() or not visible.any():
         if not visible.any():
