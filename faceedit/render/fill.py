@@ -157,6 +157,13 @@ def filled_skin_and_interior(photo: np.ndarray, vertices: np.ndarray, pose, atla
     (skin ``ProjectedTexture`` (the atlas's skin part, filled), per-vertex colours (N,3) uint8 of
     the ``interior`` triangles (F',3): eyeballs and teeth/gums from the filled atlas, the rest
     (mouth socket) from the photo)."""
+    from faceedit.fit._blas import single_threaded_blas
+
+    with single_threaded_blas():  # see faceedit.render.frontalize.frontalize
+        return _filled_skin_and_interior(photo, vertices, pose, atlas, interior, occluders)
+
+
+def _filled_skin_and_interior(photo, vertices, pose, atlas, interior, occluders):
     from faceedit.render.texture import ProjectedTexture, texture_with_confidence, vertex_colors
 
     tex = texture_with_confidence(photo, vertices, pose, atlas, occluders=occluders)

@@ -268,8 +268,22 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     ``should_cancel()``: polled between steps (raises Cancelled).  ``parallel``: compute the output
     geometry in a second thread while the texture is made (the same result; False: one thread).
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
+    (Its matrix products run on one BLAS thread: OpenBLAS's pool is slower for these sizes and much
+    slower when the other core is busy; ``faceedit.fit._blas``.)
     """
+    from faceedit.fit._blas import single_threaded_blas
+
+    with single_threaded_blas():
+        return _frontalize(photo, model, fit, neutral=neutral, size=size, background=background, canonical=canonical,
+                           expression=expression, fill=fill, blend=blend, texture=texture,
+                           should_cancel=should_cancel, parallel=parallel)
+
+
+def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expression, fill, blend, texture,
+                should_cancel, parallel) -> FrontalResult:
+    """:func:`frontalize`'s steps."""
     from faceedit.errors import Cancelled
+    from faceedit.fit._blas import single_threaded_blas
     from faceedit.render.background import warp_background
     from faceedit.render.fill import PHOTO, symmetric_fill
     from faceedit.render.renderer import lookup, render_geometry, shade
@@ -302,6 +316,10 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
 
     def geometry():
         """Where each output pixel lands on the mesh (needs no texture)."""
+        with single_threaded_blas():
+            return _geometry()
+
+    def _geometry():
         if neutral:
             v_out = model.vertices(fit.identity, np.zeros(model.n_expression))
         elif expression is not None:
