@@ -775,7 +775,90 @@ static PyObject *facing_cosine(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* laplacian_system(boundary f32 (h*w*c), known bool (h*w), region bool (h*w), domain bool (h*w), h, w, c,
+ *                  index i64 (h*w) out, indptr i64 (n+1) out, indices i32 (5n) out, data f64 (5n) out,
+ *                  rhs f64 (n*c) out) -> nnz
+ * poisson.harmonic_correction's sparse system, as the numpy code builds it: unknowns = region
+ * pixels in row-major order; row i: -1 for each 4-neighbour in the region and in the domain,
+ * diagonal screening + the number of neighbours in the domain; rhs: the boundary values of the
+ * known neighbours in the domain (summed right, left, down, up).  CSR with sorted columns (the
+ * matrix is symmetric: also its CSC). */
+static PyObject *laplacian_system(PyObject *self, PyObject *args) {
+    PyObject *o[9];
+    Py_ssize_t h, w, c;
+    double screen;
+    if (!PyArg_ParseTuple(args, "OOOOnnndOOOOO", &o[0], &o[1], &o[2], &o[3], &h, &w, &c, &screen, &o[4], &o[5], &o[6],
+                          &o[7], &o[8]))
+        return NULL;
+    if (h <= 0 || w <= 0 || c <= 0 || c > 16) {
+        PyErr_SetString(PyExc_ValueError, "laplacian_system: bad sizes");
+        return NULL;
+    }
+    Py_buffer b[9];
+    for (int i = 0; i < 9; i++) b[i].obj = NULL;
+    Py_ssize_t n = h * w;
+    int ok = get_buffer(o[0], &b[0], 0, 4, n * c, "boundary", 0) == 0 && get_buffer(o[1], &b[1], 0, 1, n, "known", 0) == 0 &&
+             get_buffer(o[2], &b[2], 0, 1, n, "region", 0) == 0 && get_buffer(o[3], &b[3], 0, 1, n, "domain", 0) == 0 &&
+             get_buffer(o[4], &b[4], 1, 8, n, "index", 0) == 0;
+    Py_ssize_t nu = 0;
+    if (ok) {
+        const unsigned char *R = b[2].buf;
+        for (Py_ssize_t p = 0; p < n; p++) nu += R[p] != 0;
+        ok = get_buffer(o[5], &b[5], 1, 8, nu + 1, "indptr", 0) == 0 && get_buffer(o[6], &b[6], 1, 4, 5 * nu, "indices", 0) == 0 &&
+             get_buffer(o[7], &b[7], 1, 8, 5 * nu, "data", 0) == 0 && get_buffer(o[8], &b[8], 1, 8, nu * c, "rhs", 0) == 0;
+    }
+    if (!ok) {
+        for (int i = 0; i < 9; i++) release(&b[i]);
+        return NULL;
+    }
+    const float *BD = b[0].buf;
+    const unsigned char *K = b[1].buf, *R = b[2].buf, *DM = b[3].buf;
+    int64_t *IX = b[4].buf, *IP = b[5].buf;
+    int32_t *IN = b[6].buf;
+    double *DA = b[7].buf, *RH = b[8].buf;
+    Py_ssize_t nnz = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t k = 0;
+    for (Py_ssize_t p = 0; p < n; p++) IX[p] = R[p] ? k++ : -1;
+    k = 0;
+    /* neighbour offsets in the numpy code's order (right, left, down, up) for diag and rhs */
+    const int dy[4] = {0, 0, 1, -1}, dx[4] = {1, -1, 0, 0};
+    for (Py_ssize_t y = 0; y < h; y++) {
+        for (Py_ssize_t x = 0; x < w; x++) {
+            Py_ssize_t p = y * w + x;
+            if (!R[p]) continue;
+            double diag = screen;
+            double *rh = RH + k * c;
+            for (Py_ssize_t ch = 0; ch < c; ch++) rh[ch] = 0.0;
+            int unk[4] = {0, 0, 0, 0};
+            for (int d = 0; d < 4; d++) {
+                Py_ssize_t qy = y + dy[d], qx = x + dx[d];
+                if (qy < 0 || qy >= h || qx < 0 || qx >= w) continue;
+                Py_ssize_t q = qy * w + qx;
+                if (!DM[q]) continue;
+                diag += 1.0;
+                if (R[q]) unk[d] = 1;
+                if (K[q])
+                    for (Py_ssize_t ch = 0; ch < c; ch++) rh[ch] += (double)BD[q * c + ch];
+            }
+            IP[k] = nnz;
+            /* sorted columns: up, left, self, right, down */
+            if (unk[3]) { IN[nnz] = (int32_t)IX[p - w]; DA[nnz++] = -1.0; }
+            if (unk[1]) { IN[nnz] = (int32_t)IX[p - 1]; DA[nnz++] = -1.0; }
+            IN[nnz] = (int32_t)k; DA[nnz++] = diag;
+            if (unk[0]) { IN[nnz] = (int32_t)IX[p + 1]; DA[nnz++] = -1.0; }
+            if (unk[2]) { IN[nnz] = (int32_t)IX[p + w]; DA[nnz++] = -1.0; }
+            k++;
+        }
+    }
+    IP[k] = nnz;
+    Py_END_ALLOW_THREADS
+    for (int i = 0; i < 9; i++) release(&b[i]);
+    return PyLong_FromSsize_t(nnz);
+}
+
 static PyMethodDef methods[] = {
+    {"laplacian_system", laplacian_system, METH_VARARGS, "The sparse system of poisson.harmonic_correction."},
     {"facing_cosine", facing_cosine, METH_VARARGS, "Cosine between triangle normals and a view direction."},
     {"texel_coefficients", texel_coefficients, METH_VARARGS, "Per-triangle affine map image px -> texture px."},
     {"fill_prepare", fill_prepare, METH_VARARGS, "Texel classes and guidance of the symmetric fill, one pass."},

@@ -35,6 +35,22 @@ def harmonic_correction(boundary: np.ndarray, known: np.ndarray, region: np.ndar
     n = ys.size
     if n == 0:
         return out
+    k = native()
+    if k is not None:  # the same matrix and right-hand side, built in one compiled pass
+        from scipy.sparse import csc_matrix
+
+        index = np.empty((h, w), np.int64)
+        indptr = np.empty(n + 1, np.int64)
+        indices = np.empty(5 * n, np.int32)
+        data = np.empty(5 * n)
+        rhs = np.empty((n, c))
+        nnz = k.laplacian_system(np.ascontiguousarray(boundary, np.float32), np.ascontiguousarray(known, bool),
+                                 np.ascontiguousarray(region, bool), np.ascontiguousarray(domain, bool), h, w, c, _SCREEN,
+                                 index, indptr, indices, data, rhs)
+        a = csc_matrix((data[:nnz], indices[:nnz], indptr), shape=(n, n))  # symmetric: CSR = CSC
+        sol = splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}).solve(rhs)
+        out[ys, xs] = sol.astype(np.float32)
+        return out
     index = np.full((h, w), -1, np.int64)
     index[ys, xs] = np.arange(n)
     diag = np.full(n, _SCREEN)
