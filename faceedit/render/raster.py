@@ -34,6 +34,15 @@ def _affine(p: np.ndarray, z: np.ndarray):
     return (a1, c1, d1), (a2, c2, d2), (az, cz, dzc), det
 
 
+def _outputs(shape, want_bary: bool, box):
+    """(h, w, the box clipped to the image, empty flat outputs: triangle -1, depth -inf, bary 0)."""
+    h, w = int(shape[0]), int(shape[1])
+    clipped = (0, 0, w, h) if box is None else (max(0, int(box[0])), max(0, int(box[1])),
+                                                min(w, int(box[2])), min(h, int(box[3])))
+    bary = np.zeros((h * w, 3), np.float32) if want_bary else None
+    return h, w, clipped, np.full(h * w, -1, np.int32), np.full(h * w, -np.inf), bary
+
+
 def rasterize_fast(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, int],
                    depth: np.ndarray | None = None, want_bary: bool = True,
                    box: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
@@ -51,12 +60,7 @@ def rasterize_fast(points: np.ndarray, triangles: np.ndarray, shape: tuple[int, 
     k = native()
     if k is None:
         return _rasterize_numpy(points, triangles, shape, depth, want_bary, box)
-    h, w = int(shape[0]), int(shape[1])
-    bx0, by0, bx1, by1 = (0, 0, w, h) if box is None else (max(0, int(box[0])), max(0, int(box[1])),
-                                                           min(w, int(box[2])), min(h, int(box[3])))
-    tri_img = np.full(h * w, -1, np.int32)
-    zbuf = np.full(h * w, -np.inf)
-    bary_img = np.zeros((h * w, 3), np.float32) if want_bary else None
+    h, w, (bx0, by0, bx1, by1), tri_img, zbuf, bary_img = _outputs(shape, want_bary, box)
     tris = np.ascontiguousarray(triangles, dtype=np.int64).reshape(-1, 3)
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     dep = None if depth is None else np.ascontiguousarray(depth, np.float64).reshape(-1)
@@ -70,12 +74,7 @@ def _rasterize_numpy(points: np.ndarray, triangles: np.ndarray, shape: tuple[int
                      depth: np.ndarray | None = None, want_bary: bool = True,
                      box: tuple[int, int, int, int] | None = None):
     """:func:`rasterize_fast` in numpy (the reference of the compiled kernel, and its fall-back)."""
-    h, w = int(shape[0]), int(shape[1])
-    bx0, by0, bx1, by1 = (0, 0, w, h) if box is None else (max(0, int(box[0])), max(0, int(box[1])),
-                                                           min(w, int(box[2])), min(h, int(box[3])))
-    tri_img = np.full(h * w, -1, np.int32)
-    zbuf = np.full(h * w, -np.inf)
-    bary_img = np.zeros((h * w, 3), np.float32) if want_bary else None
+    h, w, (bx0, by0, bx1, by1), tri_img, zbuf, bary_img = _outputs(shape, want_bary, box)
 
     def result():
         return tri_img.reshape(h, w), None if bary_img is None else bary_img.reshape(h, w, 3), zbuf.reshape(h, w)
