@@ -380,22 +380,25 @@ def lbfgsb(fun: Callable, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_it
         lsave, isave, dsave = np.zeros(4, np.int32), np.zeros(44, np.int32), np.zeros(29, np.float64)
         factr = ftol / np.finfo(float).eps
         iterations = 0
-        try:
-            while True:
+        while True:
+            try:
                 _SETULB(maxcor, x, low, up, nbd, f, g, factr, gtol, wa, iwa, task, lsave, isave, dsave, maxls, ln_task)
-                if task[0] == 3:  # f and g at x
-                    fx, gx = fun(x.copy())
-                    f = float(fx)
-                    g = np.asarray(gx, np.float64)
-                elif task[0] == 1:  # a new iterate
-                    iterations += 1
-                    if iterations >= max_iter:
-                        task[0], task[1] = 5, 504
-                else:
-                    return x
-        except TypeError:  # another signature of the private step: use the public API
-            _SETULB = False
-            x = np.array(np.clip(x0, lo, hi), dtype=np.float64)
+            except TypeError:  # another signature of the private step: use the public API
+                if iterations or task[0] != 0:
+                    raise
+                _SETULB = False
+                x = np.array(np.clip(x0, lo, hi), dtype=np.float64)
+                break
+            if task[0] == 3:  # f and g at x
+                fx, gx = fun(x.copy())
+                f = float(fx)
+                g = np.asarray(gx, np.float64)
+            elif task[0] == 1:  # a new iterate
+                iterations += 1
+                if iterations >= max_iter:
+                    task[0], task[1] = 5, 504
+            else:
+                return x
     res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi),
                    options={"maxiter": int(max_iter), "gtol": gtol, "ftol": ftol, "maxcor": maxcor, "maxls": maxls})
     return np.asarray(res.x, np.float64)
