@@ -50,20 +50,61 @@ def _find_setters() -> list:
 
 
 def _get_setters() -> list:
-    global _setters
+    global _setters, _shared
     with _lock:
         if _setters is None:
             _setters = _find_setters()
+            _shared = [_is_shared(fn) for fn in _setters]
         return _setters
+
+
+def _is_shared(fn) -> bool:
+    """Whether ``fn``'s setting is seen by other threads (measured: in the OpenBLAS that numpy 2.4
+    ships, a value set in one thread is what the next thread reads), so that concurrent blocks must
+    share one save/restore instead of each restoring what it saw."""
+    seen = []
+    before = fn(7)
+    t = threading.Thread(target=lambda: seen.append(fn(before)))
+    t.start()
+    t.join()
+    fn(before)
+    return bool(seen) and seen[0] == 7
+
+
+_shared: list[bool] = []
+_depth = 0          # blocks open in any thread (for the shared setters)
+_saved: list[int] = []
 
 
 @contextmanager
 def single_threaded_blas():
-    """Context manager: OpenBLAS calls made by *this* thread use one thread inside the block."""
+    """Context manager: OpenBLAS calls made by *this* thread use one thread inside the block.
+
+    Where the library's per-thread setting is in fact shared by all threads, blocks open in several
+    threads at once (a fit, a frontalization and its geometry thread) share one saved value, set on
+    the first entry and restored on the last exit; otherwise two overlapping blocks could restore
+    each other's 1 and leave the whole process single-threaded."""
+    global _depth, _saved
     setters = _get_setters()
-    previous = [fn(1) for fn in setters]
+    local = [fn for fn, sh in zip(setters, _shared) if not sh]
+    shared = [fn for fn, sh in zip(setters, _shared) if sh]
+    previous = [fn(1) for fn in local]
+    if shared:
+        with _lock:
+            if _depth == 0:
+                _saved = [fn(1) for fn in shared]
+            else:
+                for fn in shared:
+                    fn(1)
+            _depth += 1
     try:
         yield
     finally:
-        for fn, n in zip(setters, previous):
+        for fn, n in zip(local, previous):
             fn(max(int(n), 1))
+        if shared:
+            with _lock:
+                _depth -= 1
+                if _depth == 0:
+                    for fn, n in zip(shared, _saved):
+                        fn(max(int(n), 1))
