@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from faceedit.render.kernels import native
 from faceedit.render.poisson import poisson_blend
 
 PHOTO, MIRROR, SMOOTH = 0, 1, 2  # FilledTexture.source codes
@@ -54,6 +55,14 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
     bleed in) -> (colours (H,W,C) float32, mirror weight (H,W) float32; 0 where no mirror)."""
     import cv2
 
+    k = native()
+    if k is not None and image.ndim == 3:
+        h, w, c = image.shape
+        colours = np.empty((h, w, c), np.float32)
+        mw = np.empty((h, w), np.float32)
+        k.sample_mirror(np.ascontiguousarray(image, np.float32), np.ascontiguousarray(weight, np.float32),
+                        np.ascontiguousarray(mirror, np.float32), h, w, c, colours, mw)
+        return colours, mw
     mx = np.ascontiguousarray(mirror[:, :, 0])
     my = np.ascontiguousarray(mirror[:, :, 1])
     none = mx < 0
@@ -85,9 +94,27 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     """
     from faceedit.render.texture import _fill_from_visible
 
-    img = texture.image.astype(np.float32)
     conf = texture.confidence if texture.confidence is not None else texture.visible.astype(np.float32)
     covered = texture.covered
+    k = native()
+    if k is not None and texture.image.ndim == 3 and texture.image.shape[2] == 3:
+        # the same classes and guidance in one compiled pass
+        h, w = covered.shape
+        img = np.empty((h, w, 3), np.float32)
+        guide = np.empty((h, w, 3), np.float32)
+        guide8 = np.empty((h, w, 3), np.uint8)
+        source = np.empty((h, w), np.uint8)
+        region = np.empty((h, w), bool)
+        have = np.empty((h, w), bool)
+        conf = np.ascontiguousarray(conf, np.float32)
+        any_region, any_seen = k.fill_prepare(np.ascontiguousarray(texture.image, np.uint8), conf,
+                                              np.ascontiguousarray(covered, bool), np.ascontiguousarray(mirror, np.float32),
+                                              h, w, float(keep), float(margin), img, guide, guide8, source, region, have)
+        _fill_from_visible(guide8, have)
+        np.copyto(guide, guide8, where=~have[:, :, None])
+        return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
+                             blend and any_region and any_seen, factor)
+    img = texture.image.astype(np.float32)
     mcol, mconf = sample_mirror(img, conf, mirror)
     use_mirror = covered & (conf < keep) & (mconf > conf + margin)
     seen = covered & (conf > 0) & ~use_mirror
@@ -106,14 +133,21 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     _fill_from_visible(guide8, has_mirror | (covered & (conf > 0)))  # also pads beyond the charts
     np.copyto(guide, guide8, where=~(has_mirror | (covered & (conf > 0)))[:, :, None])
     region = use_mirror | smooth
-    if blend and region.any() and seen.any():
+    return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
+                         blend and region.any() and seen.any(), factor)
+
+
+def _blend_filled(img, guide, guide8, region, covered, source, conf, layout, blend: bool, factor) -> FilledTexture:
+    """The second half of :func:`symmetric_fill`: the guidance Poisson-blended into the photo's
+    colours on ``region`` (or pasted when not ``blend``), the guidance bytes outside the charts."""
+    if blend:
         f = factor if factor is not None else max(1, covered.shape[0] // POISSON_CELLS)
         out = poisson_blend(img, guide, region, covered, f)
     else:
         out = np.where(region[:, :, None], guide, img)
     image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     np.copyto(image, guide8, where=~covered[:, :, None])
-    return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=texture.layout)
+    return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=layout)
 
 
 #: the z-buffer scale of the interior's per-vertex visibility (px per cm of the face; only the mouth
@@ -130,6 +164,13 @@ def filled_skin_and_interior(photo: np.ndarray, vertices: np.ndarray, pose, atla
     (skin ``ProjectedTexture`` (the atlas's skin part, filled), per-vertex colours (N,3) uint8 of
     the ``interior`` triangles (F',3): eyeballs and teeth/gums from the filled atlas, the rest
     (mouth socket) from the photo)."""
+    from faceedit.fit._blas import single_threaded_blas
+
+    with single_threaded_blas():  # see faceedit.render.frontalize.frontalize
+        return _filled_skin_and_interior(photo, vertices, pose, atlas, interior, occluders)
+
+
+def _filled_skin_and_interior(photo, vertices, pose, atlas, interior, occluders):
     from faceedit.render.texture import ProjectedTexture, texture_with_confidence, vertex_colors
 
     tex = texture_with_confidence(photo, vertices, pose, atlas, occluders=occluders)

@@ -9,16 +9,17 @@ the projected mesh (``box``) is scanned.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from faceedit.render.kernels import native
 from faceedit.render.raster import _affine, rasterize_fast
 
 
 @dataclass
 class Render:
-    """``image`` (H,W,3) uint8 colour (0 where empty); ``coverage`` (H,W) bool; ``triangle``
+    """``image`` (H,W,3) uint8 colour (0 where empty; None before :func:`shade`); ``coverage`` (H,W) bool; ``triangle``
     (H,W) int32 row of the drawn triangle list or -1; ``depth`` (H,W) float64 px, larger is
     nearer (-inf where empty); ``texel`` (H,W,2) float32 texture px each pixel shows (-1 where
     empty); ``box`` (x0, y0, x1, y1) the scanned pixels."""
@@ -52,19 +53,30 @@ def texel_at(points: np.ndarray, corner_px: np.ndarray, triangle: np.ndarray, x:
     rows of the projected triangles ``points`` (F,3,2) px whose corners sit at ``corner_px``
     (F,3,2) texture px: the per-triangle affine map image px -> texture px (the barycentric
     interpolation folded into 3 coefficients per axis, so only 6 values per pixel are gathered)."""
-    f = points.shape[0]
-    (a1, c1, d1), (a2, c2, d2), _, _ = _affine(points, np.zeros((f, 3)))
-    e1 = corner_px[:, 1] - corner_px[:, 0]
-    e2 = corner_px[:, 2] - corner_px[:, 0]
+    coef = texel_coefficients(points, corner_px)
     out = np.empty((triangle.shape[0], 2), np.float32)
     xf = x.astype(np.float64)
     yf = y.astype(np.float64)
     for k in range(2):
-        ax = e1[:, k] * a1 + e2[:, k] * a2
-        cy = e1[:, k] * c1 + e2[:, k] * c2
-        d = corner_px[:, 0, k] + e1[:, k] * d1 + e2[:, k] * d2
+        ax, cy, d = coef[:, 3 * k], coef[:, 3 * k + 1], coef[:, 3 * k + 2]
         out[:, k] = ax[triangle] * xf + cy[triangle] * yf + d[triangle]
     return out
+
+
+def texel_coefficients(points: np.ndarray, corner_px: np.ndarray) -> np.ndarray:
+    """(F,6) float64 per triangle: texture px = (ax*x + cy*y + d) for x then y, as
+    (ax_x, cy_x, d_x, ax_y, cy_y, d_y), of triangles ``points`` (F,3,2) image px whose corners sit
+    at ``corner_px`` (F,3,2) texture px (see :func:`texel_at`)."""
+    f = points.shape[0]
+    (a1, c1, d1), (a2, c2, d2), _, _ = _affine(points, np.zeros((f, 3)))
+    e1 = corner_px[:, 1] - corner_px[:, 0]
+    e2 = corner_px[:, 2] - corner_px[:, 0]
+    coef = np.empty((f, 6))
+    for k in range(2):
+        coef[:, 3 * k] = e1[:, k] * a1 + e2[:, k] * a2
+        coef[:, 3 * k + 1] = e1[:, k] * c1 + e2[:, k] * c2
+        coef[:, 3 * k + 2] = corner_px[:, 0, k] + e1[:, k] * d1 + e2[:, k] * d2
+    return coef
 
 
 def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
@@ -72,9 +84,16 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     """Draw ``triangles`` (F,3) of the projected points ``xy`` (V,2) px with ``depth`` (V,)
     (larger is nearer), textured from ``texture`` (Ht,Wt,C) uint8 whose texel position of each
     triangle corner is ``corner_px`` (F,3,2), into an image of ``shape`` (H, W).
-    ``cull`` (F,) bool: triangles to leave out (e.g. facing away)."""
-    import cv2
+    ``cull`` (F,) bool: triangles to leave out (e.g. facing away).
+    (= :func:`shade` of :func:`render_geometry`: the geometry does not need the texture, so a
+    caller may compute it while the texture is being made.)"""
+    return shade(render_geometry(xy, depth, triangles, corner_px, shape, cull), texture)
 
+
+def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
+                    shape: tuple[int, int], cull: np.ndarray | None = None) -> Render:
+    """The untextured part of :func:`render_textured` (same arguments but the texture): coverage,
+    triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`."""
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
@@ -87,12 +106,30 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     cov = tri_k >= 0
     tri = np.full((h, w), -1, np.int32)
     texel = np.full((h, w, 2), -1.0, np.float32)
-    ys, xs = np.nonzero(cov)
-    tk = tri_k[ys, xs]
-    tri[ys, xs] = keep[tk]
-    texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+    k = native()
+    if k is not None:  # the same per-pixel triangle rows and texels, one compiled pass over the box
+        coef = np.empty((sub.shape[0], 6))
+        keep64 = np.ascontiguousarray(keep, np.int64)
+        k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
+                             keep64, coef)
+        k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
+    else:
+        ys, xs = np.nonzero(cov)
+        tk = tri_k[ys, xs]
+        tri[ys, xs] = keep[tk]
+        texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+    return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+
+
+def shade(render: Render, texture: np.ndarray) -> Render:
+    """``render`` (from :func:`render_geometry`) with its ``image`` (H,W,C) uint8: ``texture``
+    (Ht,Wt,C) uint8 sampled bilinearly at each covered pixel's texel (0 elsewhere)."""
+    import cv2
+
+    cov, texel = render.coverage, render.texel
+    h, w = cov.shape
     image = np.zeros((h, w, texture.shape[2]), np.uint8)
-    x0, y0, x1, y1 = box
+    x0, y0, x1, y1 = render.box
     if x1 > x0 and y1 > y0:
         sub = texel[y0:y1, x0:x1]
         looked = cv2.remap(np.ascontiguousarray(texture), np.ascontiguousarray(sub[:, :, 0]),
@@ -100,7 +137,7 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         if looked.ndim == 2:
             looked = looked[:, :, None]
         np.copyto(image[y0:y1, x0:x1], looked, where=cov[y0:y1, x0:x1, None])
-    return Render(image=image, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+    return replace(render, image=image)
 
 
 def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) -> np.ndarray:
@@ -108,6 +145,14 @@ def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) 
     px (nearest texel), ``fill`` where not ``coverage`` -> (H,W[,C])."""
     h, w = coverage.shape
     out = np.full((h, w) + values.shape[2:], fill, values.dtype)
+    k = native()
+    if k is not None and texel.shape == (h, w, 2) and texel.dtype == np.float32:
+        vals = np.ascontiguousarray(values)
+        cov = np.ascontiguousarray(coverage, bool)
+        k.lookup_nearest(np.ascontiguousarray(texel), cov, vals.view(np.uint8).reshape(-1), vals.shape[0], vals.shape[1],
+                         out.dtype.itemsize * int(np.prod(values.shape[2:], dtype=np.int64)), out.view(np.uint8).reshape(-1),
+                         0, 0, w, h, w)
+        return out
     tx = np.clip(np.rint(texel[coverage, 0]).astype(np.int64), 0, values.shape[1] - 1)
     ty = np.clip(np.rint(texel[coverage, 1]).astype(np.int64), 0, values.shape[0] - 1)
     out[coverage] = values[ty, tx]

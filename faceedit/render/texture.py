@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from faceedit.render.kernels import native
+
 
 def camera_points(vertices: np.ndarray, pose) -> tuple[np.ndarray, np.ndarray]:
     """Model points (N,3) cm -> (image points (N,2) px, depth (N,) px, larger is nearer)."""
@@ -327,10 +329,54 @@ def texel_columns(layout) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...
     return hit
 
 
+def _covered_mask(layout) -> np.ndarray:
+    """(H,W) bool texels inside some triangle of ``layout`` (cached on it: it depends on the model only)."""
+    hit = layout.__dict__.get("_covered_mask")
+    if hit is None:
+        hit = np.zeros(layout.shape, bool)
+        hit.reshape(-1)[layout.texel_index] = True
+        hit.flags.writeable = False
+        layout.__dict__["_covered_mask"] = hit
+    return hit
+
+
+def _texel_triangle(layout) -> np.ndarray:
+    """``layout.texel_triangle`` as contiguous int64 (cached on the layout)."""
+    hit = layout.__dict__.get("_texel_triangle64")
+    if hit is None:
+        hit = layout.__dict__["_texel_triangle64"] = np.ascontiguousarray(layout.texel_triangle, np.int64)
+    return hit
+
+
+_INT64_ROWS: dict[int, tuple] = {}
+
+
+def _int64_rows(triangles: np.ndarray) -> np.ndarray:
+    """``triangles`` as a contiguous int64 array, converted once per array object (the model's and
+    the atlas's triangle lists are long-lived; others are converted each call)."""
+    if triangles.dtype == np.int64 and triangles.flags.c_contiguous:
+        return triangles
+    hit = _INT64_ROWS.get(id(triangles))
+    if hit is not None and hit[0] is triangles:
+        return hit[1]
+    out = np.ascontiguousarray(triangles, np.int64)
+    if len(_INT64_ROWS) > 32:
+        _INT64_ROWS.clear()
+    _INT64_ROWS[id(triangles)] = (triangles, out)
+    return out
+
+
 def facing_cosine(v32: np.ndarray, triangles: np.ndarray, view: np.ndarray, normalize: bool = True) -> np.ndarray:
     """(F,) float32: cosine between each triangle's normal (``v32`` (N,3) float32 vertices) and
     the unit ``view`` direction (3,) toward the camera (``normalize`` False: the unnormalised dot
     product, enough for its sign)."""
+    k = native()
+    if k is not None and triangles.ndim == 2 and triangles.shape[1] == 3:
+        out = np.empty(triangles.shape[0], np.float32)
+        vw = np.asarray(view, np.float64).reshape(3)
+        k.facing_cosine(np.ascontiguousarray(v32, np.float32), _int64_rows(triangles), float(vw[0]), float(vw[1]),
+                        float(vw[2]), bool(normalize), out)
+        return out
     a = v32[triangles[:, 0]]
     e1 = v32[triangles[:, 1]] - a
     e2 = v32[triangles[:, 2]] - a
@@ -367,32 +413,46 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     v32 = np.asarray(vertices, np.float32)
     view = r[2].astype(np.float32)
     cos_tri = facing_cosine(v32, tris, view)
-    cos_t = cos_tri[layout.texel_triangle]
-    facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
     f, zshape = zbuffer_factor(photo.shape, pose, zbuffer_px_per_cm)
-    corner_cols, bary_cols = texel_columns(layout)
-    c0, c1, c2 = (c[facing] for c in corner_cols)
-    b0, b1, b2 = (b[facing] for b in bary_cols)
-    txy = np.empty((facing.size, 2), np.float32)
-    for k, comp in enumerate((xy[:, 0] * f, xy[:, 1] * f)):
-        comp = comp.astype(np.float32)
-        txy[:, k] = comp[c0] * b0 + comp[c1] * b1 + comp[c2] * b2
-    z32 = (z * f).astype(np.float32)
-    tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
     occ = tris if occluders is None else np.asarray(occluders, dtype=np.int64)
     occ_front = occ[facing_cosine(v32, occ, view, normalize=False) >= 0.0]  # a closed surface's back faces are never nearest
     zbuf = rasterize_fast(xy * f, occ_front, zshape, z * f, want_bary=False)[2]
-    ok = _visible_points(txy, tz, zbuf, tol_cm * float(pose.scale) * f)
-    vis = facing[ok]
+    tol = tol_cm * float(pose.scale) * f
+    corner_cols, bary_cols = texel_columns(layout)
+    k = native()
+    if k is not None:  # the same texels and positions, in one compiled pass
+        m = layout.texel_triangle.shape[0]
+        vis = np.empty(m, np.int64)
+        seen_xy = np.empty((m, 2), np.float32)
+        n = k.project_texels(*(np.ascontiguousarray(c, np.float32) for c in (xy[:, 0] * f, xy[:, 1] * f, z * f)),
+                             *corner_cols, *bary_cols, _texel_triangle(layout), np.ascontiguousarray(cos_tri, np.float32),
+                             zbuf, zbuf.shape[0], zbuf.shape[1], tol, vis, seen_xy)
+        vis, seen_xy = vis[:n], seen_xy[:n]
+        cos_vis = cos_tri[layout.texel_triangle[vis]]
+    else:
+        cos_t = cos_tri[layout.texel_triangle]
+        facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
+        c0, c1, c2 = (c[facing] for c in corner_cols)
+        b0, b1, b2 = (b[facing] for b in bary_cols)
+        txy = np.empty((facing.size, 2), np.float32)
+        for j, comp in enumerate((xy[:, 0] * f, xy[:, 1] * f)):
+            comp = comp.astype(np.float32)
+            txy[:, j] = comp[c0] * b0 + comp[c1] * b1 + comp[c2] * b2
+        z32 = (z * f).astype(np.float32)
+        tz = z32[c0] * b0 + z32[c1] * b1 + z32[c2] * b2
+        ok = _visible_points(txy, tz, zbuf, tol)
+        vis = facing[ok]
+        seen_xy = txy[ok]
+        cos_vis = cos_t[vis]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
-    covered.reshape(-1)[layout.texel_index] = True
+    covered[...] = _covered_mask(layout)
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, txy[ok] / f)
+    image.reshape(-1, 3)[seen] = _sample(photo, seen_xy / f)
     visible.reshape(-1)[seen] = True
-    confidence.reshape(-1)[seen] = grazing_confidence(cos_t[vis])
+    confidence.reshape(-1)[seen] = grazing_confidence(cos_vis)
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
 
 
@@ -420,15 +480,28 @@ def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) 
         return
     h, w = visible.shape
     sh, sw = max(1, h // factor), max(1, w // factor)
-    m = visible.astype(np.float32)
-    num = cv2.resize(image.astype(np.float32) * m[:, :, None], (sw, sh), interpolation=cv2.INTER_AREA)
-    den = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_AREA)
+    k = native()
+    fast = (k is not None and h % factor == 0 and w % factor == 0 and image.ndim == 3 and image.dtype == np.uint8
+            and image.flags.c_contiguous)
+    if fast:  # the same block means and upsampling, compiled
+        c = image.shape[2]
+        vis = np.ascontiguousarray(visible, bool)
+        num = np.empty((sh, sw, c), np.float32)
+        den = np.empty((sh, sw), np.float32)
+        k.block_mean_masked(image, vis, h, w, c, factor, num, den)
+    else:
+        m = visible.astype(np.float32)
+        num = cv2.resize(image.astype(np.float32) * m[:, :, None], (sw, sh), interpolation=cv2.INTER_AREA)
+        den = cv2.resize(m, (sw, sh), interpolation=cv2.INTER_AREA)
     small_vis = den > 1e-3
     small = np.zeros((sh, sw, 3), np.float32)
     small[small_vis] = num[small_vis] / den[small_vis][:, None]
     if not small_vis.all():
         idx = ndimage.distance_transform_edt(~small_vis, return_distances=False, return_indices=True)
         small = small[idx[0], idx[1]]
+    if fast:
+        k.upsample_fill(np.ascontiguousarray(small, np.float32), sh, sw, image.shape[2], factor, vis, h, w, image)
+        return
     big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     np.copyto(image, np.clip(big, 0, 255).astype(np.uint8), where=~visible[:, :, None])
 
