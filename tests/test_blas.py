@@ -25,20 +25,19 @@ def test_overlapping_blocks_in_two_threads_restore_the_setting():
             b_in.wait(5)
         a_out.set()
 
+    inside = []
+
     def b():  # enters second, leaves last
         a_in.wait(5)
         with _blas.single_threaded_blas():
             b_in.set()
             a_out.wait(5)
+            # a has left, b is still inside: with shared setters the setting must still be 1 here
+            # (read by setting the value it should have, inside b's block, so nothing is left changed)
+            if all(_blas._shared):
+                inside.append(fn(1))
 
-    inside = []
-
-    def probe():  # while both blocks are open, the setting is 1 (shared setters) for this thread too
-        b_in.wait(5)
-        if all(_blas._shared):
-            inside.append(fn(1))
-
-    threads = [threading.Thread(target=t) for t in (a, b, probe)]
+    threads = [threading.Thread(target=t) for t in (a, b)]
     for t in threads:
         t.start()
     for t in threads:

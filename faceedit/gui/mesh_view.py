@@ -26,6 +26,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+import shiboken6
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
@@ -109,7 +110,8 @@ class MeshView(QWidget):
         self._build_scheduled = True
 
         def step():
-            if self.built:
+            # the window may have closed (and Qt deleted this widget) before pyvista was imported
+            if not shiboken6.isValid(self) or self.built:
                 return
             if self._prep.is_alive():
                 QTimer.singleShot(10, step)

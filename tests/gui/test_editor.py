@@ -332,3 +332,24 @@ def test_undo_while_a_refit_runs_keeps_the_restored_fit(fitted_window, qtbot):
     win.actions_by_name["redo"].trigger()
     wait_settled(qtbot, win)
     np.testing.assert_allclose(s.fit.target_landmarks, s.landmarks)
+
+
+def test_a_3d_view_closed_before_it_was_built_builds_nothing(qtbot, model):
+    """The 3D view is built from a timer after the first paint; a window closed (and its widgets
+    deleted by Qt) before then must not have the timer build on a deleted widget."""
+    import shiboken6
+    from PySide6.QtWidgets import QWidget
+
+    from faceedit.gui.mesh_view import MeshView
+    from faceedit.render.atlas import interior_triangles, skin_triangles
+
+    parent = QWidget()
+    view = MeshView(model, skin_triangles(model), interior_triangles(model), parent)
+    parent.show()
+    qtbot.waitExposed(parent)
+    view._schedule_build()  # as the first paint does
+    parent.deleteLater()  # closed at once: Qt deletes the view with its parent
+    qtbot.waitUntil(lambda: not shiboken6.isValid(view), timeout=5000)
+    view._prep.join(60)
+    qtbot.wait(100)  # the build timer fires (pytest-qt fails the test on an exception in it)
+    assert not view.__dict__.get("built")
