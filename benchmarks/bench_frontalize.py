@@ -218,6 +218,7 @@ def cmd_editor(args) -> int:
     photo = SHARED / "data" / "fixtures" / "lfpw_image_0010.jpg"
     win.open_path(photo)
     ctrl, view = win.controller, win.result_view
+    win.docks["frontal"].raise_()  # a tab behind the Result dock computes only when in front
     ctrl.wait_settled(120)
     shown: list = []
     view.resultChanged.connect(lambda r: shown.append(time.perf_counter()))
