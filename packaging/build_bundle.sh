@@ -20,12 +20,14 @@ rm -rf "$WORK"
   --collect-data faceedit --collect-data face_recognition_models --collect-data skimage \
   --collect-all pyvista --collect-all pyvistaqt --collect-submodules vtkmodules \
   --hidden-import faceedit.cli.batch_cmd --collect-submodules faceedit \
+  --add-data "$ROOT/resources:faceedit/resources" \
   "$ROOT/packaging/faceedit_bundle.py"
 built=$(( $(date +%s) - start ))
 APP=$WORK/dist/faceedit/faceedit
 echo "built $APP in $built s, $(du -sh "$WORK/dist/faceedit" | cut -f1)"
 cd "$WORK"   # not the source tree
 FACEEDIT_MODEL="$MODEL" "$APP" fit "$SHARED/data/fixtures/takeo.jpg" --landmarks "$SHARED/data/fixtures/takeo.pts"
+"$APP" presets | grep -q smiling   # the shipped resources (expression presets) are in the bundle
 FACEEDIT_MODEL="$MODEL" QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" \
   "$APP" editor "$SHARED/data/fixtures/takeo.jpg" --landmarks "$SHARED/data/fixtures/takeo.pts" --screenshot "$WORK/smoke.png"
 test -s "$WORK/smoke.png"
