@@ -64,12 +64,14 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
     """Run the editor until its window closes -> exit status.  ``screenshot``: save a picture of
     the window to this PNG once the photo is fitted, then quit (status 1 if that failed)."""
     app = make_app()
-    window = create_window(model_path)
     failures: list = []
-    if screenshot is not None:  # before anything is opened: an error then is printed, not a modal box
-        window.dialogs.responder = lambda kind, title, text: (failures.append((kind, title, text)) or
-                                                              print(f"faceedit: {title}: {text}", file=sys.stderr)
-                                                              or True)
+    if screenshot is not None:  # before the window is built: a message then is printed, not a modal box
+        from faceedit.gui.dialogs import Dialogs
+
+        Dialogs.default_responder = lambda kind, title, text: (failures.append((kind, title, text)) or
+                                                               print(f"faceedit: {title}: {text}", file=sys.stderr)
+                                                               or True)
+    window = create_window(model_path)
     window.show()
     STARTUP.mark("window shown")
     if window.controller is not None:
@@ -113,12 +115,13 @@ def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: flo
     def poll():
         ctrl = window.controller
         done = ctrl is None or ctrl.settled or any(k == "error" for k, _, _ in failures)
+        broken = any(t == "Panel unavailable" for _, t, _ in failures)  # a smoke test must see it
         if done or time.monotonic() - start > timeout_s:
             if ctrl is not None and ctrl.settled:
                 app.processEvents()
                 window.save_window_image(path)
                 print(f"saved {path}")
-                status["code"] = 0
+                status["code"] = 1 if broken else 0
             window.close()
             app.quit()
             return

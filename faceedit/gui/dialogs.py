@@ -68,10 +68,15 @@ class Dialogs:
     """Message boxes of one window.  ``responder(kind, title, text) -> bool`` (or a choice string
     for :meth:`unsaved_changes`) replaces them when set."""
 
+    #: the responder new windows start with (``faceedit editor --screenshot`` sets it before the
+    #: window is built, so a message while building it — a panel that failed — is printed, not a
+    #: modal box nobody closes)
+    default_responder: Callable[[str, str, str], bool] | None = None
+
     def __init__(self, parent: QWidget | None = None) -> None:
         self.parent = parent
         self.history: list[tuple[str, str, str]] = []
-        self.responder: Callable[[str, str, str], bool] | None = None
+        self.responder: Callable[[str, str, str], bool] | None = Dialogs.default_responder
 
     def _show(self, kind: str, title: str, text: str) -> bool:
         self.history.append((kind, title, text))

@@ -36,3 +36,21 @@ def test_help_lists_the_editor_command():
                           timeout=60)
     assert proc.returncode == 0
     assert "--screenshot" in proc.stdout and "--landmarks" in proc.stdout
+
+
+def test_screenshot_mode_reports_a_broken_panel_instead_of_hanging(shared, tmp_path, model_path):
+    """A panel that fails while the window is built shows a warning; in --screenshot mode (the
+    bundle's smoke test) it is printed and the run fails, not a modal box nobody closes."""
+    photo = shared_file(shared, "data", "fixtures", "takeo.jpg")
+    out = tmp_path / "window.png"
+    env = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "cfg"), FACEEDIT_MODEL=str(model_path),
+               QT_QPA_PLATFORM="xcb")
+    code = ("import sys\n"
+            "from faceedit.gui.panels import PanelSpec, register_panel\n"
+            "def broken(window): raise RuntimeError('no resources here')\n"
+            "register_panel(PanelSpec('broken', 'Broken', broken))\n"
+            "from faceedit.cli import main\n"
+            f"sys.exit(main([{str(photo)!r}, '--screenshot', {str(out)!r}]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180, env=env)
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-3000:])
+    assert "Panel unavailable" in proc.stderr and "no resources here" in proc.stderr
