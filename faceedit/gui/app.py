@@ -100,8 +100,27 @@ def run_editor(path: str | Path | None = None, landmarks: str | Path | None = No
         else:
             window.controller.warm_up()  # ready for the first photo dropped on the window
     if screenshot is not None:
-        return _screenshot_and_quit(app, window, Path(screenshot), failures)
-    return app.exec()
+        status = _screenshot_and_quit(app, window, Path(screenshot), failures)
+    else:
+        status = app.exec()
+    _join_background_imports()
+    return status
+
+
+#: threads that import or prepare VTK (gui/mesh_view.py); the process must not end while they run
+_VTK_THREADS = ("faceedit-import-pyvista", "faceedit-3d-view")
+
+
+def _join_background_imports(timeout_s: float = 60.0) -> None:
+    """Wait for the 3D view's background import/preparation: an editor that quits at once (a bad
+    file in ``--screenshot`` mode) would otherwise end the interpreter while VTK is being imported
+    in a daemon thread, and the C++ runtime aborts the process ("terminate called without an
+    active exception")."""
+    import threading
+
+    for t in threading.enumerate():
+        if t.name in _VTK_THREADS and t.is_alive():
+            t.join(timeout_s)
 
 
 def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: float = 120.0) -> int:
