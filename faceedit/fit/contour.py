@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from faceedit.errors import FitError
+from faceedit.fit.kernels import native
 
 N_CONTOUR = 17
 CHIN = 8
@@ -205,6 +206,11 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     v = np.asarray(vertices, np.float64)
     t = np.asarray(triangles, np.int64)
+    k = native()
+    if k is not None and v.ndim == 2 and v.shape[1] == 3 and t.ndim == 2 and t.shape[1] == 3:
+        out = np.empty_like(v)
+        k.vertex_normals(np.ascontiguousarray(v), np.ascontiguousarray(t), out)
+        return out
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])  # (F,3), |fn| = 2 area
     idx = t.T.ravel()  # corner k of every face, k = 0, 1, 2
     n = np.stack([np.bincount(idx, weights=np.tile(fn[:, j], 3), minlength=v.shape[0]) for j in range(3)], axis=1)
@@ -224,10 +230,19 @@ def visible_mask(normals: np.ndarray, rotation: np.ndarray) -> np.ndarray:
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Indices (H,) of the 2D convex hull of ``points`` (n,2), counter-clockwise in image axes
-    (x right, y down as drawn on screen this runs clockwise). Raises FitError when degenerate."""
+    (x right, y down as drawn on screen this runs clockwise). Raises FitError when degenerate.
+    scipy's qhull is the reference; the compiled kernel (:mod:`faceedit.fit.kernels`, ~10x faster)
+    gives the same cycle of vertices, starting at the smallest x."""
     pts = np.asarray(points, np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3 or not np.all(np.isfinite(pts)):
         raise FitError("the convex hull needs at least 3 finite 2D points")
+    k = native()
+    if k is not None:  # the same vertices in the same cyclic order, from the smallest x
+        out = np.empty(pts.shape[0], np.int64)
+        h = k.convex_hull(np.ascontiguousarray(pts), out)
+        if h < 3:
+            raise FitError("the projected face has no area (all contour candidates are collinear)")
+        return out[:h]
     try:
         hull = ConvexHull(pts)
     except QhullError:

@@ -1,0 +1,217 @@
+/* Compiled inner loops of the fitter (faceedit.fit): the contour rounds' vertex normals and
+ * convex hull.
+ *
+ * Plain C over the buffer protocol (no numpy headers: it builds with only Python's headers and a
+ * C compiler, at `pip install`; see setup.py), like faceedit/render/_kernels.c.  Optional: every
+ * caller keeps its numpy code as the reference and the fall-back (faceedit/fit/kernels.py,
+ * FACEEDIT_NO_KERNELS=1 forces it); tests/test_fit_kernels.py compares the two.
+ *
+ * These calls are short (10-100 us, dozens per fit), so unlike the renderer's kernels they keep
+ * the GIL: releasing it costs little, but taking it back can wait a whole switch interval (5 ms)
+ * behind a busy Python thread, e.g. the editor's UI thread during a live refit.
+ * Built with -ffp-contract=off so no multiply-add is fused differently from numpy.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* A C-contiguous buffer of exactly `count` items of `itemsize` bytes (count < 0: any length). */
+static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t itemsize, Py_ssize_t count,
+                      const char *name) {
+    view->obj = NULL;
+    view->buf = NULL;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;
+    if (writable) flags |= PyBUF_WRITABLE;
+    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
+    if (view->itemsize != itemsize || (count >= 0 && view->len != count * itemsize) || view->len % itemsize) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd items of %zd bytes, got %zd bytes of %zd-byte items", name,
+                     count, itemsize, view->len, view->itemsize);
+        PyBuffer_Release(view);
+        view->obj = NULL;
+        return -1;
+    }
+    return 0;
+}
+
+static void release(Py_buffer *v) {
+    if (v->obj != NULL) PyBuffer_Release(v);
+    v->obj = NULL;
+}
+
+/* vertex_normals(vertices f64 (V*3), triangles i64 (F*3), out f64 (V*3)) -> None
+ * faceedit.fit.contour.vertex_normals: face normals cross(b - a, c - a) (np.cross's formula),
+ * summed per vertex in np.bincount's order (corner 0 of every face, then corner 1, then 2),
+ * divided by their length (sqrt((x*x + y*y) + z*z)); zero where the sum has zero length. */
+static PyObject *vertex_normals(PyObject *self, PyObject *args) {
+    PyObject *o_v, *o_t, *o_o;
+    if (!PyArg_ParseTuple(args, "OOO", &o_v, &o_t, &o_o)) return NULL;
+    Py_buffer vb, tb, ob;
+    vb.obj = tb.obj = ob.obj = NULL;
+    int ok = get_buffer(o_v, &vb, 0, 8, -1, "vertices") == 0 && get_buffer(o_t, &tb, 0, 8, -1, "triangles") == 0;
+    Py_ssize_t nv = ok ? vb.len / 24 : 0, nf = ok ? tb.len / 24 : 0;
+    ok = ok && vb.len == nv * 24 && tb.len == nf * 24 && get_buffer(o_o, &ob, 1, 8, 3 * nv, "out") == 0;
+    if (!ok) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "vertex_normals: arrays must be (n, 3)");
+        release(&vb); release(&tb); release(&ob);
+        return NULL;
+    }
+    const double *V = vb.buf;
+    const int64_t *T = tb.buf;
+    double *N = ob.buf;
+    double *fn = PyMem_Malloc((size_t)(nf > 0 ? nf : 1) * 3 * sizeof(double));
+    if (fn == NULL) {
+        release(&vb); release(&tb); release(&ob);
+        return PyErr_NoMemory();
+    }
+    int bad = 0;
+    for (Py_ssize_t f = 0; f < nf && !bad; f++) {
+        int64_t i0 = T[3 * f], i1 = T[3 * f + 1], i2 = T[3 * f + 2];
+        if (i0 < 0 || i1 < 0 || i2 < 0 || i0 >= nv || i1 >= nv || i2 >= nv) { bad = 1; break; }
+        const double *a = V + 3 * i0, *b = V + 3 * i1, *c = V + 3 * i2;
+        double ux = b[0] - a[0], uy = b[1] - a[1], uz = b[2] - a[2];
+        double wx = c[0] - a[0], wy = c[1] - a[1], wz = c[2] - a[2];
+        fn[3 * f] = uy * wz - uz * wy;
+        fn[3 * f + 1] = uz * wx - ux * wz;
+        fn[3 * f + 2] = ux * wy - uy * wx;
+    }
+    if (!bad) {
+        memset(N, 0, (size_t)nv * 3 * sizeof(double));
+        for (int k = 0; k < 3; k++)
+            for (Py_ssize_t f = 0; f < nf; f++) {
+                double *n = N + 3 * T[3 * f + k];
+                n[0] += fn[3 * f];
+                n[1] += fn[3 * f + 1];
+                n[2] += fn[3 * f + 2];
+            }
+        for (Py_ssize_t i = 0; i < nv; i++) {
+            double *n = N + 3 * i;
+            double len = sqrt((n[0] * n[0] + n[1] * n[1]) + n[2] * n[2]);
+            if (len > 0) {
+                n[0] /= len; n[1] /= len; n[2] /= len;
+            } else {
+                n[0] = n[1] = n[2] = 0.0;
+            }
+        }
+    }
+    PyMem_Free(fn);
+    release(&vb); release(&tb); release(&ob);
+    if (bad) {
+        PyErr_SetString(PyExc_IndexError, "vertex_normals: vertex index out of range");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+/* -- convex hull ----------------------------------------------------------------------------- */
+
+static const double *hull_points; /* for the qsort comparator (the GIL is held: one caller at a time) */
+
+static int by_x_then_y(const void *pa, const void *pb) {
+    const double *a = hull_points + 2 * *(const int64_t *)pa, *b = hull_points + 2 * *(const int64_t *)pb;
+    if (a[0] < b[0]) return -1;
+    if (a[0] > b[0]) return 1;
+    if (a[1] < b[1]) return -1;
+    if (a[1] > b[1]) return 1;
+    return *(const int64_t *)pa < *(const int64_t *)pb ? -1 : 1;
+}
+
+static double cross3(const double *o, const double *a, const double *b) {
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+
+/* convex_hull(points f64 (n*2), out i64 (n,)) -> H
+ * The vertices of the 2D convex hull of the points, counter-clockwise in (x, y) axes (as
+ * scipy.spatial.ConvexHull(points).vertices; collinear and repeated points are not vertices),
+ * starting at the smallest x (then y).  Andrew's monotone chain, after dropping the points strictly
+ * inside the octagon of the extreme points in x, y, x + y and x - y (Akl-Toussaint).  Returns the
+ * number H written to out (< 3: degenerate, all points on a line). */
+static PyObject *convex_hull(PyObject *self, PyObject *args) {
+    PyObject *o_p, *o_o;
+    if (!PyArg_ParseTuple(args, "OO", &o_p, &o_o)) return NULL;
+    Py_buffer pb, ob;
+    pb.obj = ob.obj = NULL;
+    if (get_buffer(o_p, &pb, 0, 8, -1, "points") < 0) return NULL;
+    Py_ssize_t n = pb.len / 16;
+    if (pb.len != n * 16 || get_buffer(o_o, &ob, 1, 8, n, "out") < 0) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "convex_hull: points must be (n, 2)");
+        release(&pb);
+        return NULL;
+    }
+    const double *P = pb.buf;
+    int64_t *out = ob.buf;
+    for (Py_ssize_t i = 0; i < 2 * n; i++)
+        if (!isfinite(P[i])) {
+            release(&pb); release(&ob);
+            PyErr_SetString(PyExc_ValueError, "convex_hull: points must be finite");
+            return NULL;
+        }
+    int64_t *idx = PyMem_Malloc((size_t)(3 * n + 2) * sizeof(int64_t)); /* n sorted + a chain of <= 2n */
+    if (idx == NULL) {
+        release(&pb); release(&ob);
+        return PyErr_NoMemory();
+    }
+    int64_t *chain = idx + n;
+    Py_ssize_t m = 0, h = 0;
+    if (n > 0) {
+        /* the octagon: extremes in the order a counter-clockwise walk meets them */
+        Py_ssize_t ext[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        for (Py_ssize_t i = 1; i < n; i++) {
+            double x = P[2 * i], y = P[2 * i + 1];
+            const double *e;
+            e = P + 2 * ext[0]; if (x < e[0] || (x == e[0] && y < e[1])) ext[0] = i;              /* min x */
+            e = P + 2 * ext[1]; if (x + y < e[0] + e[1]) ext[1] = i;                              /* min x+y */
+            e = P + 2 * ext[2]; if (y < e[1] || (y == e[1] && x > e[0])) ext[2] = i;              /* min y */
+            e = P + 2 * ext[3]; if (x - y > e[0] - e[1]) ext[3] = i;                              /* max x-y */
+            e = P + 2 * ext[4]; if (x > e[0] || (x == e[0] && y > e[1])) ext[4] = i;              /* max x */
+            e = P + 2 * ext[5]; if (x + y > e[0] + e[1]) ext[5] = i;                              /* max x+y */
+            e = P + 2 * ext[6]; if (y > e[1] || (y == e[1] && x < e[0])) ext[6] = i;              /* max y */
+            e = P + 2 * ext[7]; if (x - y < e[0] - e[1]) ext[7] = i;                              /* min x-y */
+        }
+        double scale = 0.0;
+        for (Py_ssize_t i = 0; i < 2 * n; i++) scale = fmax(scale, fabs(P[i]));
+        double tol = 1e-9 * (scale > 1.0 ? scale * scale : 1.0);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *p = P + 2 * i;
+            int inside = 1, edges = 0;
+            for (int k = 0; k < 8 && inside; k++) {
+                const double *a = P + 2 * ext[k], *b = P + 2 * ext[(k + 1) % 8];
+                if (a[0] == b[0] && a[1] == b[1]) continue;
+                edges++;
+                if (!(cross3(a, b, p) > tol)) inside = 0;
+            }
+            if (!(inside && edges >= 3)) idx[m++] = i;
+        }
+        hull_points = P;
+        qsort(idx, (size_t)m, sizeof(int64_t), by_x_then_y);
+        /* lower chain left to right, then upper chain right to left; collinear points dropped */
+        for (Py_ssize_t i = 0; i < m; i++) {
+            while (h >= 2 && cross3(P + 2 * chain[h - 2], P + 2 * chain[h - 1], P + 2 * idx[i]) <= 0) h--;
+            chain[h++] = idx[i];
+        }
+        Py_ssize_t lower = h + 1;
+        for (Py_ssize_t i = m - 2; i >= 0; i--) {
+            while (h >= lower && cross3(P + 2 * chain[h - 2], P + 2 * chain[h - 1], P + 2 * idx[i]) <= 0) h--;
+            chain[h++] = idx[i];
+        }
+        h -= 1; /* the first point closes the chain */
+        if (h < 0) h = 0;
+        memcpy(out, chain, (size_t)h * sizeof(int64_t));
+    }
+    PyMem_Free(idx);
+    release(&pb); release(&ob);
+    return PyLong_FromSsize_t(h);
+}
+
+static PyMethodDef methods[] = {
+    {"vertex_normals", vertex_normals, METH_VARARGS, "Area-weighted unit vertex normals (see faceedit.fit.contour)."},
+    {"convex_hull", convex_hull, METH_VARARGS, "2D convex hull vertices, counter-clockwise (see faceedit.fit.contour)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernels", "Compiled inner loops of faceedit.fit.", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }
