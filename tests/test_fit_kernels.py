@@ -146,6 +146,44 @@ def test_hull_kernel_is_qhull_on_hard_point_sets(seed, numpy_only):
         assert _same_cycle(pts[ref], pts[got]), (k, ref, got)
 
 
+def test_energy_kernel_is_the_numpy_energy(model, round_states):
+    """Value and gradient at the start of every round and at random points around it."""
+    from faceedit.fit.energy import LandmarkEnergy, Priors, face_size
+    from faceedit.fit.solver import _weights
+
+    _require_kernels()
+    rng = np.random.default_rng(1)
+    for fb, targets, state, options in round_states:
+        for weights in (_weights(options), None):
+            energy = LandmarkEnergy(fb.take(state.landmark_vertices), targets, state.pose, face_size(targets),
+                                    Priors(options.identity_prior, options.expression_prior), weights)
+            assert energy._kernel is not None
+            theta0 = energy.pack(state.identity, state.expression)
+            for theta in (theta0, theta0 + rng.normal(size=theta0.size) * 0.05):
+                e, g = energy.value_and_grad(theta)
+                e_ref, g_ref = energy.value_and_grad_numpy(theta)
+                assert e == pytest.approx(e_ref, rel=1e-12)
+                assert np.abs(g - g_ref).max() <= 1e-11 * np.abs(g_ref).max()
+
+
+def test_energy_kernel_refuses_malformed_input(model, round_states):
+    from faceedit.fit.energy import LandmarkEnergy, Priors, face_size
+
+    _require_kernels()
+    fb, targets, state, options = round_states[0]
+    energy = LandmarkEnergy(fb.take(state.landmark_vertices), targets, state.pose, face_size(targets), Priors(1e-3, 1e-2))
+    theta = energy.pack(state.identity, state.expression)
+    k, g = energy._kernel, np.empty(theta.size)
+    with pytest.raises(ValueError):
+        k.energy(energy._plan[:-1], energy.shape_matrix, theta, g)
+    with pytest.raises(ValueError):
+        k.energy(energy._plan, energy.shape_matrix[:-1], theta, g)
+    with pytest.raises(ValueError):
+        k.energy(energy._plan, energy.shape_matrix, theta[:-1], g)
+    with pytest.raises(ValueError):
+        k.energy(energy._plan, energy.shape_matrix, theta.astype(np.float32), g)
+
+
 def test_adaptive_fits_are_the_same_with_the_kernels(model, helen, numpy_only):
     from faceedit.fit import fit_face
 
@@ -155,6 +193,9 @@ def test_adaptive_fits_are_the_same_with_the_kernels(model, helen, numpy_only):
         ref = fit_face(model, L, "adaptive")
         numpy_only(False)
         got = fit_face(model, L, "adaptive")
+        # the energy's sums run in another order: L-BFGS-B may stop an iterate apart (over all 330
+        # HELEN test faces: median 2e-13 px, at most 0.064 px, the same correspondences)
         assert np.array_equal(got.landmark_vertices, ref.landmark_vertices)
-        assert np.abs(got.landmarks_2d - ref.landmarks_2d).max() < 1e-6
+        assert np.abs(got.landmarks_2d - ref.landmarks_2d).max() < 0.1
+        assert got.energy == pytest.approx(ref.energy, rel=1e-4)
         assert len(got.rounds) == len(ref.rounds)

@@ -1,5 +1,5 @@
 /* Compiled inner loops of the fitter (faceedit.fit): the contour rounds' vertex normals and
- * convex hull.
+ * convex hull, the energy with its gradient and the solver's change of variables.
  *
  * Plain C over the buffer protocol (no numpy headers: it builds with only Python's headers and a
  * C compiler, at `pip install`; see setup.py), like faceedit/render/_kernels.c.  Optional: every
@@ -205,9 +205,228 @@ static PyObject *convex_hull(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(h);
 }
 
+/* -- the energy of faceedit.fit.energy.LandmarkEnergy and the solver's change of variables -- */
+
+/* The plan of an energy (LandmarkEnergy._plan, f64): a header n, K, k_id, 0, then neutral (3n),
+ * weights (n), base = reference translation - targets (n, 2), P R0 (2, 3), and s0, size,
+ * 1/size^2, lambda_id, lambda_exp.  The shape matrix (3n, K) row-major is passed beside it. */
+#define PLAN_HEADER 4
+static Py_ssize_t plan_size(Py_ssize_t n) { return PLAN_HEADER + 3 * n + n + 2 * n + 6 + 5; }
+
+static void mat3(const double *a, const double *b, double *out) { /* (3,3) @ (3,3) */
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) out[3 * i + j] = (a[3 * i] * b[j] + a[3 * i + 1] * b[3 + j]) + a[3 * i + 2] * b[6 + j];
+}
+
+static void mat23(const double *a, const double *b, double *out) { /* (2,3) @ (3,3) */
+    for (int i = 0; i < 2; i++)
+        for (int j = 0; j < 3; j++) out[3 * i + j] = (a[3 * i] * b[j] + a[3 * i + 1] * b[3 + j]) + a[3 * i + 2] * b[6 + j];
+}
+
+static double dot6(const double *a, const double *b) {
+    double s = 0.0;
+    for (int i = 0; i < 6; i++) s += a[i] * b[i];
+    return s;
+}
+
+/* energy(plan f64, shape_matrix f64 (3n*K), theta f64 (6 + K,), grad f64 (6 + K,) out) -> E
+ * LandmarkEnergy.value_and_grad: the same formulas as the numpy code (rotation Rx Ry Rz about
+ * the reference, log scale, translation in face sizes; data term / size^2, ridge on identity, L1 on
+ * expression) with the sums in another order (agree to round-off, not bit for bit). */
+static PyObject *energy(PyObject *self, PyObject *args) {
+    PyObject *o_plan, *o_S, *o_theta, *o_grad;
+    if (!PyArg_ParseTuple(args, "OOOO", &o_plan, &o_S, &o_theta, &o_grad)) return NULL;
+    Py_buffer pb, mb, tb, gb;
+    pb.obj = mb.obj = tb.obj = gb.obj = NULL;
+    if (get_buffer(o_plan, &pb, 0, 8, -1, "plan") < 0) return NULL;
+    const double *plan = pb.buf;
+    Py_ssize_t len = pb.len / 8;
+    Py_ssize_t n = len >= PLAN_HEADER ? (Py_ssize_t)plan[0] : -1, K = len >= PLAN_HEADER ? (Py_ssize_t)plan[1] : -1;
+    Py_ssize_t k_id = len >= PLAN_HEADER ? (Py_ssize_t)plan[2] : -1;
+    if (n < 1 || K < 0 || k_id < 0 || k_id > K || plan_size(n) != len) {
+        release(&pb);
+        PyErr_SetString(PyExc_ValueError, "energy: malformed plan");
+        return NULL;
+    }
+    Py_ssize_t np_ = 6 + K;
+    if (get_buffer(o_S, &mb, 0, 8, 3 * n * K, "shape_matrix") < 0 || get_buffer(o_theta, &tb, 0, 8, np_, "theta") < 0 ||
+        get_buffer(o_grad, &gb, 1, 8, np_, "grad") < 0) {
+        release(&pb); release(&mb); release(&tb);
+        return NULL;
+    }
+    const double *th = tb.buf;
+    double *g = gb.buf;
+    const double *neutral = plan + PLAN_HEADER, *w = neutral + 3 * n, *base = w + n, *S = mb.buf;
+    const double *PR0 = base + 2 * n, *sc_ = PR0 + 6;
+    double s0 = sc_[0], size = sc_[1], inv = sc_[2], pid = sc_[3], pexp = sc_[4];
+    double *V = PyMem_Malloc((size_t)(3 * n + 2 * n + 3 * n) * sizeof(double));
+    if (V == NULL) {
+        release(&pb); release(&mb); release(&tb); release(&gb);
+        return PyErr_NoMemory();
+    }
+    double *cr2 = V + 3 * n, *u = cr2 + 2 * n;
+    double ca = cos(th[0]), sa = sin(th[0]), cb = cos(th[1]), sb = sin(th[1]), cc = cos(th[2]), sc = sin(th[2]);
+    const double Rx[9] = {1.0, 0.0, 0.0, 0.0, ca, sa, 0.0, -sa, ca};
+    const double dRx[9] = {0.0, 0.0, 0.0, 0.0, -sa, ca, 0.0, -ca, -sa};
+    const double Ry[9] = {cb, 0.0, -sb, 0.0, 1.0, 0.0, sb, 0.0, cb};
+    const double dRy[9] = {-sb, 0.0, -cb, 0.0, 0.0, 0.0, cb, 0.0, -sb};
+    const double Rz[9] = {cc, sc, 0.0, -sc, cc, 0.0, 0.0, 0.0, 1.0};
+    const double dRz[9] = {-sc, cc, 0.0, -cc, -sc, 0.0, 0.0, 0.0, 0.0};
+    double s = s0 * exp(th[3]);
+    double A[6], B[9], M[6], T1[6], T2[9], T3[6];
+    mat23(PR0, Rx, A);
+    mat3(Ry, Rz, B);
+    mat23(A, B, M);
+    for (int i = 0; i < 6; i++) M[i] *= s;
+    const double *shape = th + 6;
+    /* V = neutral + S @ shape: four partial sums per row */
+    for (Py_ssize_t i = 0; i < 3 * n; i++) {
+        const double *row = S + i * K;
+        double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0;
+        Py_ssize_t k = 0;
+        for (; k + 4 <= K; k += 4) {
+            a0 += row[k] * shape[k];
+            a1 += row[k + 1] * shape[k + 1];
+            a2 += row[k + 2] * shape[k + 2];
+            a3 += row[k + 3] * shape[k + 3];
+        }
+        for (; k < K; k++) a0 += row[k] * shape[k];
+        V[i] = neutral[i] + ((a0 + a1) + (a2 + a3));
+    }
+    double tx = size * th[4], ty = size * th[5];
+    double data = 0.0, gx = 0.0, gy = 0.0;
+    double dM[6] = {0, 0, 0, 0, 0, 0};
+    for (Py_ssize_t v = 0; v < n; v++) {
+        const double *p = V + 3 * v;
+        double rx = ((p[0] * M[0] + p[1] * M[1]) + p[2] * M[2]) + (base[2 * v] + tx);
+        double ry = ((p[0] * M[3] + p[1] * M[4]) + p[2] * M[5]) + (base[2 * v + 1] + ty);
+        double cx = rx * w[v], cy = ry * w[v];
+        data += cx * rx + cy * ry;
+        cx *= 2.0 * inv;
+        cy *= 2.0 * inv;
+        cr2[2 * v] = cx;
+        cr2[2 * v + 1] = cy;
+        gx += cx;
+        gy += cy;
+        for (int c = 0; c < 3; c++) {
+            dM[c] += cx * p[c];
+            dM[3 + c] += cy * p[c];
+            u[3 * v + c] = cx * M[c] + cy * M[3 + c];
+        }
+    }
+    double ridge = 0.0, l1 = 0.0;
+    for (Py_ssize_t k = 0; k < k_id; k++) ridge += shape[k] * shape[k];
+    for (Py_ssize_t k = k_id; k < K; k++) l1 += shape[k];
+    double e = inv * data + pid * ridge + pexp * l1;
+    /* grad of the shape weights: u @ S, row by row (vectorizable) */
+    double *gs = g + 6;
+    for (Py_ssize_t k = 0; k < K; k++) gs[k] = 0.0;
+    for (Py_ssize_t i = 0; i < 3 * n; i++) {
+        const double *row = S + i * K;
+        double ui = u[i];
+        for (Py_ssize_t k = 0; k < K; k++) gs[k] += ui * row[k];
+    }
+    for (Py_ssize_t k = 0; k < k_id; k++) gs[k] += (2.0 * pid) * shape[k];
+    for (Py_ssize_t k = k_id; k < K; k++) gs[k] += pexp;
+    double Kd[6];
+    for (int i = 0; i < 6; i++) Kd[i] = dM[i] * s;
+    mat23(PR0, dRx, T1);
+    mat23(T1, B, T3);
+    g[0] = dot6(Kd, T3);
+    mat23(A, dRy, T1);
+    mat23(T1, Rz, T3);
+    g[1] = dot6(Kd, T3);
+    mat3(Ry, dRz, T2);
+    mat23(A, T2, T3);
+    g[2] = dot6(Kd, T3);
+    g[3] = dot6(dM, M);
+    g[4] = gx * size;
+    g[5] = gy * size;
+    PyMem_Free(V);
+    release(&pb); release(&mb); release(&tb); release(&gb);
+    return PyFloat_FromDouble(e);
+}
+
+/* The plan of a solver.Preconditioner (f64): T_u (n_u, n_u), its transpose, G (n_u, n_e), its
+ * transpose, D_e (n_e,); all row-major.  theta = theta0 + T z (precond_theta) and
+ * dE/dz = T^T dE/dtheta (precond_gradient), both as sums of rows (axpy, vectorizable). */
+static int precond_args(PyObject *args, int with_theta0, Py_buffer *b, Py_ssize_t *n_u, Py_ssize_t *n_e) {
+    PyObject *o[4];
+    for (int i = 0; i < 4; i++) b[i].obj = NULL;
+    int ok = with_theta0 ? PyArg_ParseTuple(args, "nOOOO", n_u, &o[0], &o[1], &o[2], &o[3])
+                         : PyArg_ParseTuple(args, "nOOO", n_u, &o[0], &o[2], &o[3]);
+    if (!ok) return -1;
+    if (get_buffer(o[0], &b[0], 0, 8, -1, "plan") < 0) return -1;
+    Py_ssize_t len = b[0].len / 8, nu = *n_u;
+    /* len = 2 nu^2 + 2 nu ne + ne */
+    Py_ssize_t ne = nu > 0 ? (len - 2 * nu * nu) / (2 * nu + 1) : -1;
+    if (nu < 1 || ne < 0 || 2 * nu * nu + 2 * nu * ne + ne != len) {
+        release(&b[0]);
+        PyErr_SetString(PyExc_ValueError, "preconditioner: malformed plan");
+        return -1;
+    }
+    *n_e = ne;
+    Py_ssize_t n = nu + ne;
+    if ((with_theta0 && get_buffer(o[1], &b[1], 0, 8, n, "theta0") < 0) || get_buffer(o[2], &b[2], 0, 8, n, "in") < 0 ||
+        get_buffer(o[3], &b[3], 1, 8, n, "out") < 0) {
+        for (int i = 0; i < 4; i++) release(&b[i]);
+        return -1;
+    }
+    return 0;
+}
+
+/* precond_theta(n_u, plan, theta0 (n,), z (n,), out (n,)) -> None: out = theta0 + T z */
+static PyObject *precond_theta(PyObject *self, PyObject *args) {
+    Py_buffer b[4];
+    Py_ssize_t nu, ne;
+    if (precond_args(args, 1, b, &nu, &ne) < 0) return NULL;
+    const double *Tu = b[0].buf, *TuT = Tu + nu * nu, *G = TuT + nu * nu, *Gt = G + nu * ne, *De = Gt + ne * nu;
+    const double *t0 = b[1].buf, *z = b[2].buf;
+    double *out = b[3].buf;
+    for (Py_ssize_t i = 0; i < nu + ne; i++) out[i] = 0.0;
+    for (Py_ssize_t j = 0; j < nu; j++) { /* T_u z_u = sum_j z_j T_u[:, j] = sum_j z_j TuT[j, :] */
+        double zj = z[j];
+        const double *row = TuT + j * nu;
+        for (Py_ssize_t i = 0; i < nu; i++) out[i] += zj * row[i];
+    }
+    for (Py_ssize_t j = 0; j < ne; j++) {
+        double zj = z[nu + j];
+        const double *row = Gt + j * nu;
+        for (Py_ssize_t i = 0; i < nu; i++) out[i] += zj * row[i];
+    }
+    for (Py_ssize_t i = 0; i < nu; i++) out[i] += t0[i];
+    for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] = t0[nu + j] + De[j] * z[nu + j];
+    for (int i = 0; i < 4; i++) release(&b[i]);
+    Py_RETURN_NONE;
+}
+
+/* precond_gradient(n_u, plan, g (n,), out (n,)) -> None: out = T^T g */
+static PyObject *precond_gradient(PyObject *self, PyObject *args) {
+    Py_buffer b[4];
+    Py_ssize_t nu, ne;
+    if (precond_args(args, 0, b, &nu, &ne) < 0) return NULL;
+    const double *Tu = b[0].buf, *TuT = Tu + nu * nu, *G = TuT + nu * nu, *Gt = G + nu * ne, *De = Gt + ne * nu;
+    const double *g = b[2].buf;
+    double *out = b[3].buf;
+    (void)Gt;
+    for (Py_ssize_t i = 0; i < nu + ne; i++) out[i] = 0.0;
+    for (Py_ssize_t i = 0; i < nu; i++) { /* T_u^T g_u = sum_i g_i T_u[i, :]; G^T g_u = sum_i g_i G[i, :] */
+        double gi = g[i];
+        const double *row = Tu + i * nu, *grow = G + i * ne;
+        for (Py_ssize_t j = 0; j < nu; j++) out[j] += gi * row[j];
+        for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] += gi * grow[j];
+    }
+    for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] += De[j] * g[nu + j];
+    for (int i = 0; i < 4; i++) release(&b[i]);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"vertex_normals", vertex_normals, METH_VARARGS, "Area-weighted unit vertex normals (see faceedit.fit.contour)."},
     {"convex_hull", convex_hull, METH_VARARGS, "2D convex hull vertices, counter-clockwise (see faceedit.fit.contour)."},
+    {"energy", energy, METH_VARARGS, "The fitting energy and its gradient (see faceedit.fit.energy)."},
+    {"precond_theta", precond_theta, METH_VARARGS, "theta = theta0 + T z of solver.Preconditioner."},
+    {"precond_gradient", precond_gradient, METH_VARARGS, "dE/dz = T^T dE/dtheta of solver.Preconditioner."},
     {NULL, NULL, 0, NULL},
 };
 

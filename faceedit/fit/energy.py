@@ -31,6 +31,7 @@ import numpy as np
 
 from faceedit.errors import FitError
 from faceedit.fit.camera import P, Pose, angles_from_rotation, nearest_rotation, rot_x, rot_y, rot_z
+from faceedit.fit.kernels import native
 from faceedit.model.face_model import LinearBasis
 
 N_POSE = 6
@@ -146,6 +147,12 @@ class LandmarkEnergy:
         self._base = self.reference.translation - self.targets  # (n,2)
         self._weighted = not np.all(self.weights == 1.0)
         self._w2 = self.weights[:, None].copy()
+        # the compiled value_and_grad (faceedit.fit.kernels), or None: the numpy code below
+        self._kernel = native()
+        if self._kernel is not None:
+            self._plan = np.concatenate([
+                (n, self.k_id + self.k_exp, self.k_id, 0.0), self.neutral, self.weights, self._base.reshape(-1),
+                self._PR0.reshape(-1), (self._s0, self.size, self._inv_d2, priors.identity, priors.expression)])
 
     # -- parameter <-> pose ------------------------------------------------
     def pose(self, theta: np.ndarray) -> Pose:
@@ -187,7 +194,16 @@ class LandmarkEnergy:
         return self.vertices(theta) @ pose.camera_matrix.T + pose.translation - self.targets
 
     def value_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
-        """E(theta) and its exact gradient (n_params,)."""
+        """E(theta) and its exact gradient (n_params,) (compiled where built: the same formulas,
+        sums in another order, ~5x faster; :meth:`value_and_grad_numpy` is the reference)."""
+        if self._kernel is not None:
+            grad = np.empty(self.n_params)
+            e = self._kernel.energy(self._plan, self.shape_matrix, np.ascontiguousarray(theta, np.float64), grad)
+            return e, grad
+        return self.value_and_grad_numpy(theta)
+
+    def value_and_grad_numpy(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """E(theta) and its exact gradient (n_params,) in numpy."""
         a, b, c = float(theta[0]), float(theta[1]), float(theta[2])
         ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
         # Rx, dRx, Ry, dRy, Rz, dRz in one array
