@@ -1,5 +1,5 @@
 /* Compiled inner loops of the fitter (faceedit.fit): the contour rounds' vertex normals and
- * convex hull, the energy with its gradient and the solver's change of variables.
+ * convex hull, and the energy with its gradient.
  *
  * Plain C over the buffer protocol (no numpy headers: it builds with only Python's headers and a
  * C compiler, at `pip install`; see setup.py), like faceedit/render/_kernels.c.  Optional: every
@@ -347,86 +347,10 @@ static PyObject *energy(PyObject *self, PyObject *args) {
     return PyFloat_FromDouble(e);
 }
 
-/* The plan of a solver.Preconditioner (f64): T_u (n_u, n_u), its transpose, G (n_u, n_e), its
- * transpose, D_e (n_e,); all row-major.  theta = theta0 + T z (precond_theta) and
- * dE/dz = T^T dE/dtheta (precond_gradient), both as sums of rows (axpy, vectorizable). */
-static int precond_args(PyObject *args, int with_theta0, Py_buffer *b, Py_ssize_t *n_u, Py_ssize_t *n_e) {
-    PyObject *o[4];
-    for (int i = 0; i < 4; i++) b[i].obj = NULL;
-    int ok = with_theta0 ? PyArg_ParseTuple(args, "nOOOO", n_u, &o[0], &o[1], &o[2], &o[3])
-                         : PyArg_ParseTuple(args, "nOOO", n_u, &o[0], &o[2], &o[3]);
-    if (!ok) return -1;
-    if (get_buffer(o[0], &b[0], 0, 8, -1, "plan") < 0) return -1;
-    Py_ssize_t len = b[0].len / 8, nu = *n_u;
-    /* len = 2 nu^2 + 2 nu ne + ne */
-    Py_ssize_t ne = nu > 0 ? (len - 2 * nu * nu) / (2 * nu + 1) : -1;
-    if (nu < 1 || ne < 0 || 2 * nu * nu + 2 * nu * ne + ne != len) {
-        release(&b[0]);
-        PyErr_SetString(PyExc_ValueError, "preconditioner: malformed plan");
-        return -1;
-    }
-    *n_e = ne;
-    Py_ssize_t n = nu + ne;
-    if ((with_theta0 && get_buffer(o[1], &b[1], 0, 8, n, "theta0") < 0) || get_buffer(o[2], &b[2], 0, 8, n, "in") < 0 ||
-        get_buffer(o[3], &b[3], 1, 8, n, "out") < 0) {
-        for (int i = 0; i < 4; i++) release(&b[i]);
-        return -1;
-    }
-    return 0;
-}
-
-/* precond_theta(n_u, plan, theta0 (n,), z (n,), out (n,)) -> None: out = theta0 + T z */
-static PyObject *precond_theta(PyObject *self, PyObject *args) {
-    Py_buffer b[4];
-    Py_ssize_t nu, ne;
-    if (precond_args(args, 1, b, &nu, &ne) < 0) return NULL;
-    const double *Tu = b[0].buf, *TuT = Tu + nu * nu, *G = TuT + nu * nu, *Gt = G + nu * ne, *De = Gt + ne * nu;
-    const double *t0 = b[1].buf, *z = b[2].buf;
-    double *out = b[3].buf;
-    for (Py_ssize_t i = 0; i < nu + ne; i++) out[i] = 0.0;
-    for (Py_ssize_t j = 0; j < nu; j++) { /* T_u z_u = sum_j z_j T_u[:, j] = sum_j z_j TuT[j, :] */
-        double zj = z[j];
-        const double *row = TuT + j * nu;
-        for (Py_ssize_t i = 0; i < nu; i++) out[i] += zj * row[i];
-    }
-    for (Py_ssize_t j = 0; j < ne; j++) {
-        double zj = z[nu + j];
-        const double *row = Gt + j * nu;
-        for (Py_ssize_t i = 0; i < nu; i++) out[i] += zj * row[i];
-    }
-    for (Py_ssize_t i = 0; i < nu; i++) out[i] += t0[i];
-    for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] = t0[nu + j] + De[j] * z[nu + j];
-    for (int i = 0; i < 4; i++) release(&b[i]);
-    Py_RETURN_NONE;
-}
-
-/* precond_gradient(n_u, plan, g (n,), out (n,)) -> None: out = T^T g */
-static PyObject *precond_gradient(PyObject *self, PyObject *args) {
-    Py_buffer b[4];
-    Py_ssize_t nu, ne;
-    if (precond_args(args, 0, b, &nu, &ne) < 0) return NULL;
-    const double *Tu = b[0].buf, *TuT = Tu + nu * nu, *G = TuT + nu * nu, *Gt = G + nu * ne, *De = Gt + ne * nu;
-    const double *g = b[2].buf;
-    double *out = b[3].buf;
-    (void)Gt;
-    for (Py_ssize_t i = 0; i < nu + ne; i++) out[i] = 0.0;
-    for (Py_ssize_t i = 0; i < nu; i++) { /* T_u^T g_u = sum_i g_i T_u[i, :]; G^T g_u = sum_i g_i G[i, :] */
-        double gi = g[i];
-        const double *row = Tu + i * nu, *grow = G + i * ne;
-        for (Py_ssize_t j = 0; j < nu; j++) out[j] += gi * row[j];
-        for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] += gi * grow[j];
-    }
-    for (Py_ssize_t j = 0; j < ne; j++) out[nu + j] += De[j] * g[nu + j];
-    for (int i = 0; i < 4; i++) release(&b[i]);
-    Py_RETURN_NONE;
-}
-
 static PyMethodDef methods[] = {
     {"vertex_normals", vertex_normals, METH_VARARGS, "Area-weighted unit vertex normals (see faceedit.fit.contour)."},
     {"convex_hull", convex_hull, METH_VARARGS, "2D convex hull vertices, counter-clockwise (see faceedit.fit.contour)."},
     {"energy", energy, METH_VARARGS, "The fitting energy and its gradient (see faceedit.fit.energy)."},
-    {"precond_theta", precond_theta, METH_VARARGS, "theta = theta0 + T z of solver.Preconditioner."},
-    {"precond_gradient", precond_gradient, METH_VARARGS, "dE/dz = T^T dE/dtheta of solver.Preconditioner."},
     {NULL, NULL, 0, NULL},
 };
 
