@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Callable
 
 import numpy as np
+from scipy.linalg.lapack import dtrtri as _dtrtri
 from scipy.optimize import Bounds, minimize
 
 from faceedit.errors import Cancelled, FitError
@@ -274,7 +275,10 @@ class Preconditioner:
             Lc = np.linalg.cholesky(Huu)
         except np.linalg.LinAlgError:
             raise FitError("the landmarks do not determine the pose and shape (singular system)") from None
-        L_inv = np.linalg.inv(Lc)
+        L_inv, info = _dtrtri(Lc, lower=1)  # the triangular inverse (~4x faster than np.linalg.inv)
+        if info != 0:
+            raise FitError("the landmarks do not determine the pose and shape (singular system)")
+        L_inv = np.tril(L_inv)
         self.T_u = np.ascontiguousarray(L_inv.T)  # L^-T
         X = self.T_u @ (L_inv @ Hue)  # H_uu^-1 H_ue
         S = np.diag(Hee) - np.einsum("ij,ij->j", Hue, X)
