@@ -146,6 +146,50 @@ def test_hull_kernel_is_qhull_on_hard_point_sets(seed, numpy_only):
         assert _same_cycle(pts[ref], pts[got]), (k, ref, got)
 
 
+def test_contact_and_nearest_visible_kernels_are_the_numpy_code(round_states, numpy_only):
+    """Every step after the hull of every round: the same contact points and vertices, bit for bit."""
+    from faceedit.fit import contour as C
+    from faceedit.fit.energy import face_size
+    from faceedit.fit.solver import CONTOUR, INNER, candidate_geometry
+
+    _require_kernels()
+    for fb, targets, state, options in round_states:
+        projected, normals3 = candidate_geometry(fb, state)
+        hull = projected[C.convex_hull(projected)]
+        nrm = C.contour_normals(targets[CONTOUR], targets[INNER].mean(0))
+        visible = C.visible_mask(normals3, state.pose.rotation)
+        out = {}
+        for off in (True, False):
+            numpy_only(off)
+            for dist in (None, options.max_contact_distance * face_size(targets), 0.02 * face_size(targets)):
+                contacts = C.contact_points(targets[CONTOUR], nrm, hull, max_distance=dist)
+                out[off, dist] = (contacts, C.nearest_visible(contacts, projected, visible))
+        for (off, dist), (contacts, chosen) in out.items():
+            ref_contacts, ref_chosen = out[True, dist]
+            assert np.array_equal(contacts, ref_contacts) and np.array_equal(chosen, ref_chosen)
+
+
+def test_contact_kernel_on_hand_made_cases(numpy_only):
+    """Landmarks inside, outside and on a square hull; normals that miss it; a far hit."""
+    from faceedit.fit import contour as C
+
+    _require_kernels()
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    pts = np.array([[5.0, 5.0], [12.0, 5.0], [5.0, -3.0], [10.0, 5.0], [20.0, 20.0], [0.0, 0.0], [5.0, 5.0]])
+    nrm = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0], [1.0, 0.0], [-0.6, -0.8], [0.6, 0.8]])
+    for dist in (None, 4.0, -1.0):
+        numpy_only(True)
+        ref = C.contact_points(pts, nrm, square, max_distance=dist)
+        numpy_only(False)
+        got = C.contact_points(pts, nrm, square, max_distance=dist)
+        assert np.array_equal(got, ref), dist
+    vis = np.array([False, True, True, False])
+    numpy_only(False)
+    assert C.nearest_visible(pts, square, vis).tolist() == [1, 1, 1, 1, 2, 1, 1]
+    with pytest.raises(Exception, match="faces the camera"):
+        C.nearest_visible(pts, square, np.zeros(4, bool))
+
+
 def test_energy_kernel_is_the_numpy_energy(model, round_states):
     """Value and gradient at the start of every round and at random points around it."""
     from faceedit.fit.energy import LandmarkEnergy, Priors, face_size

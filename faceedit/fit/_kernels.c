@@ -1,5 +1,5 @@
 /* Compiled inner loops of the fitter (faceedit.fit): the contour rounds' vertex normals and
- * convex hull, and the energy with its gradient.
+ * convex hull, contact points and nearest visible candidates, and the energy with its gradient.
  *
  * Plain C over the buffer protocol (no numpy headers: it builds with only Python's headers and a
  * C compiler, at `pip install`; see setup.py), like faceedit/render/_kernels.c.  Optional: every
@@ -347,10 +347,144 @@ static PyObject *energy(PyObject *self, PyObject *args) {
     return PyFloat_FromDouble(e);
 }
 
+/* -- contact points and the nearest visible candidate (Algorithm 1, steps 4 and 6) --------- */
+
+/* nearest_on_polygon of faceedit.fit.contour for one point: the nearest point of the boundary. */
+static void nearest_on_polygon1(const double *p, const double *a, Py_ssize_t H, double *out) {
+    double best = INFINITY, bx = p[0], by = p[1];
+    for (Py_ssize_t h = 0; h < H; h++) {
+        const double *a0 = a + 2 * h, *a1 = a + 2 * ((h + 1) % H);
+        double ex = a1[0] - a0[0], ey = a1[1] - a0[1];
+        double ee = ex * ex + ey * ey;
+        if (!(ee >= 1e-300)) ee = 1e-300;
+        double mu = ((p[0] - a0[0]) * ex + (p[1] - a0[1]) * ey) / ee;
+        mu = mu < 0.0 ? 0.0 : (mu > 1.0 ? 1.0 : mu);
+        double qx = a0[0] + mu * ex, qy = a0[1] + mu * ey;
+        double dx = qx - p[0], dy = qy - p[1];
+        double d = dx * dx + dy * dy;
+        if (d < best || h == 0) {
+            best = d; bx = qx; by = qy;
+        }
+    }
+    out[0] = bx;
+    out[1] = by;
+}
+
+/* contact_points(points f64 (n*2), normals f64 (n*2), polygon f64 (H*2), max_distance (NaN: none),
+ *                out f64 (n*2)) -> None
+ * faceedit.fit.contour.contact_points: the same formulas in the same order per landmark and edge
+ * (the numpy code's reductions here are sums of two terms and argmins, so the results are the
+ * same bits). */
+static PyObject *contact_points(PyObject *self, PyObject *args) {
+    PyObject *o_p, *o_n, *o_a, *o_o;
+    double maxd;
+    if (!PyArg_ParseTuple(args, "OOOdO", &o_p, &o_n, &o_a, &maxd, &o_o)) return NULL;
+    Py_buffer pb, nb, ab, ob;
+    pb.obj = nb.obj = ab.obj = ob.obj = NULL;
+    int ok = get_buffer(o_p, &pb, 0, 8, -1, "points") == 0;
+    Py_ssize_t n = ok ? pb.len / 16 : 0;
+    ok = ok && pb.len == 16 * n && get_buffer(o_n, &nb, 0, 8, 2 * n, "normals") == 0 &&
+         get_buffer(o_a, &ab, 0, 8, -1, "polygon") == 0 && get_buffer(o_o, &ob, 1, 8, 2 * n, "out") == 0;
+    Py_ssize_t H = ok ? ab.len / 16 : 0;
+    if (ok && (ab.len != 16 * H || H < 1)) {
+        PyErr_SetString(PyExc_ValueError, "contact_points: the polygon must be (H, 2), H >= 1");
+        ok = 0;
+    }
+    if (!ok) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "contact_points: points must be (n, 2)");
+        release(&pb); release(&nb); release(&ab); release(&ob);
+        return NULL;
+    }
+    const double *P = pb.buf, *N = nb.buf, *A = ab.buf;
+    double *O = ob.buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double px = P[2 * i], py = P[2 * i + 1], nx = N[2 * i], ny = N[2 * i + 1];
+        /* point_in_polygon: every edge cross product >= 0, or every one <= 0 */
+        int all_ge = 1, all_le = 1;
+        for (Py_ssize_t h = 0; h < H; h++) {
+            const double *a0 = A + 2 * h, *a1 = A + 2 * ((h + 1) % H);
+            double ex = a1[0] - a0[0], ey = a1[1] - a0[1];
+            double cr = ex * (py - a0[1]) - ey * (px - a0[0]);
+            if (!(cr >= 0)) all_ge = 0;
+            if (!(cr <= 0)) all_le = 0;
+        }
+        int inside = all_ge || all_le;
+        double best_key = INFINITY, best_tau = 0.0;
+        Py_ssize_t best = -1;
+        for (Py_ssize_t h = 0; h < H; h++) {
+            const double *a0 = A + 2 * h, *a1 = A + 2 * ((h + 1) % H);
+            double ex = a1[0] - a0[0], ey = a1[1] - a0[1];
+            double wx = a0[0] - px, wy = a0[1] - py;
+            double den = nx * (-ey) - ny * (-ex);
+            int okd = fabs(den) > 1e-12;
+            double safe = okd ? den : 1.0;
+            double tau = (wx * (-ey) - wy * (-ex)) / safe;
+            double mu = (nx * wy - ny * wx) / safe;
+            int hit = okd && mu >= -1e-9 && mu <= 1.0 + 1e-9;
+            double key = inside ? (tau > 0 ? tau : INFINITY) : fabs(tau);
+            if (!hit) key = INFINITY;
+            if (best < 0 || key < best_key) { /* np.argmin: the first smallest */
+                best = h; best_key = key; best_tau = tau;
+            }
+        }
+        int found = isfinite(best_key);
+        if (!isnan(maxd) && found && !(fabs(best_tau) <= maxd)) found = 0;
+        if (found) {
+            O[2 * i] = px + best_tau * nx;
+            O[2 * i + 1] = py + best_tau * ny;
+        } else {
+            nearest_on_polygon1(P + 2 * i, A, H, O + 2 * i);
+        }
+    }
+    release(&pb); release(&nb); release(&ab); release(&ob);
+    Py_RETURN_NONE;
+}
+
+/* nearest_visible(contacts f64 (k*2), projected f64 (m*2), visible u8 (m,), out i64 (k,)) -> n_visible
+ * faceedit.fit.contour.nearest_visible: for each contact the index of the visible projected point
+ * at the smallest squared distance (dx*dx + dy*dy), the first of equals. */
+static PyObject *nearest_visible(PyObject *self, PyObject *args) {
+    PyObject *o_c, *o_q, *o_v, *o_o;
+    if (!PyArg_ParseTuple(args, "OOOO", &o_c, &o_q, &o_v, &o_o)) return NULL;
+    Py_buffer cb, qb, vb, ob;
+    cb.obj = qb.obj = vb.obj = ob.obj = NULL;
+    int ok = get_buffer(o_c, &cb, 0, 8, -1, "contacts") == 0 && get_buffer(o_q, &qb, 0, 8, -1, "projected") == 0;
+    Py_ssize_t k = ok ? cb.len / 16 : 0, m = ok ? qb.len / 16 : 0;
+    ok = ok && cb.len == 16 * k && qb.len == 16 * m && get_buffer(o_v, &vb, 0, 1, m, "visible") == 0 &&
+         get_buffer(o_o, &ob, 1, 8, k, "out") == 0;
+    if (!ok) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "nearest_visible: points must be (n, 2)");
+        release(&cb); release(&qb); release(&vb); release(&ob);
+        return NULL;
+    }
+    const double *Cp = cb.buf, *Q = qb.buf;
+    const unsigned char *Vis = vb.buf;
+    int64_t *O = ob.buf;
+    Py_ssize_t nvis = 0;
+    for (Py_ssize_t j = 0; j < m; j++) nvis += Vis[j] != 0;
+    for (Py_ssize_t i = 0; i < k && nvis; i++) {
+        double cx = Cp[2 * i], cy = Cp[2 * i + 1], best = INFINITY;
+        int64_t bj = -1;
+        for (Py_ssize_t j = 0; j < m; j++) {
+            if (!Vis[j]) continue;
+            double dx = cx - Q[2 * j], dy = cy - Q[2 * j + 1];
+            double d = dx * dx + dy * dy;
+            if (bj < 0 || d < best) {
+                best = d; bj = j;
+            }
+        }
+        O[i] = bj;
+    }
+    release(&cb); release(&qb); release(&vb); release(&ob);
+    return PyLong_FromSsize_t(nvis);
+}
+
 static PyMethodDef methods[] = {
     {"vertex_normals", vertex_normals, METH_VARARGS, "Area-weighted unit vertex normals (see faceedit.fit.contour)."},
     {"convex_hull", convex_hull, METH_VARARGS, "2D convex hull vertices, counter-clockwise (see faceedit.fit.contour)."},
     {"energy", energy, METH_VARARGS, "The fitting energy and its gradient (see faceedit.fit.energy)."},
+    {"contact_points", contact_points, METH_VARARGS, "Where the landmarks' normal lines meet the hull (see faceedit.fit.contour)."},
+    {"nearest_visible", nearest_visible, METH_VARARGS, "The visible candidate nearest each contact point (see faceedit.fit.contour)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -323,6 +323,12 @@ def contact_points(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray,
     p = np.asarray(points, np.float64)
     n = np.asarray(normals, np.float64)
     a = np.asarray(polygon, np.float64)
+    k = native()
+    if k is not None and p.ndim == 2 and p.shape[1] == 2 and n.shape == p.shape and a.ndim == 2 and a.shape[1] == 2 and len(a):
+        out = np.empty_like(p)  # the same bits as the numpy code below
+        k.contact_points(np.ascontiguousarray(p), np.ascontiguousarray(n), np.ascontiguousarray(a),
+                         np.nan if max_distance is None else float(max_distance), out)
+        return out
     e = np.roll(a, -1, axis=0) - a  # (H,2) edges a_h -> a_h+1
     # solve p + tau n = a + mu e  for every (landmark, edge)
     w = a[None] - p[:, None]  # (n,H,2)
@@ -351,6 +357,13 @@ def contact_points(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray,
 def nearest_visible(contacts: np.ndarray, projected: np.ndarray, visible: np.ndarray) -> np.ndarray:
     """For each contact point (k,2) the index (k,) into ``projected`` (n,2) of the nearest point
     whose ``visible`` (n,) flag is set. Raises FitError when no point is visible."""
+    k = native()
+    if k is not None:
+        c = np.ascontiguousarray(contacts, np.float64).reshape(-1, 2)
+        out = np.empty(c.shape[0], np.int64)
+        if k.nearest_visible(c, np.ascontiguousarray(projected, np.float64), np.ascontiguousarray(visible, bool), out) == 0:
+            raise FitError("no contour candidate faces the camera in this pose")
+        return out
     vis = np.flatnonzero(np.asarray(visible, bool))
     if vis.size == 0:
         raise FitError("no contour candidate faces the camera in this pose")
