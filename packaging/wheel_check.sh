@@ -22,6 +22,7 @@ echo "built $(basename "$WHEEL") ($(du -k "$WHEEL" | cut -f1) kB)"
 unzip -l "$WHEEL" | grep -q "faceedit/resources/facs.json" || { echo "error: facs.json is not in the wheel"; exit 1; }
 unzip -l "$WHEEL" | grep -q "faceedit/batch/runner.py" || { echo "error: faceedit.batch is not in the wheel"; exit 1; }
 unzip -l "$WHEEL" | grep -q "faceedit/render/_kernels" || { echo "error: the compiled renderer kernels are not in the wheel"; exit 1; }
+unzip -l "$WHEEL" | grep -q "faceedit/fit/_kernels" || { echo "error: the compiled fit kernels are not in the wheel"; exit 1; }
 $PYTHON -m venv "$TMP/venv"
 "$TMP/venv/bin/python" -m pip install -q "$WHEEL"
 cd "$TMP"   # nowhere near the source tree
@@ -29,6 +30,7 @@ FACEEDIT_MODEL="$MODEL" "$TMP/venv/bin/faceedit" fit "$SHARED/data/fixtures/take
   --landmarks "$SHARED/data/fixtures/takeo.pts" --json "$TMP/takeo.json"
 "$TMP/venv/bin/python" -c "import faceedit, sys; from faceedit.model.facs import load_facs; \
 assert '$ROOT' not in faceedit.__file__, faceedit.__file__; load_facs(); print('installed at', faceedit.__file__); \
-from faceedit.render import kernels; assert kernels.AVAILABLE, 'faceedit.render._kernels did not import'"
+from faceedit.render import kernels; assert kernels.AVAILABLE, 'faceedit.render._kernels did not import'; \
+from faceedit.fit import kernels as fk; assert fk.AVAILABLE, 'faceedit.fit._kernels did not import'"
 "$TMP/venv/bin/python" -c "import json; d = json.load(open('$TMP/takeo.json')); assert abs(d['pose']['yaw']) < 30, d['pose']"
 echo "wheel check passed in $(( $(date +%s) - start )) s"

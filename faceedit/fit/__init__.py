@@ -17,7 +17,7 @@ _EXPORTS = {
     "METHODS": "result", "ContourRound": "result", "FitResult": "result",
     "FitOptions": "solver", "fit_face": "solver", "prepare": "solver",
 }
-_SUBMODULES = ("_blas", "camera", "contour", "energy", "export", "result", "solver", "synthetic")
+_SUBMODULES = ("_blas", "camera", "contour", "energy", "export", "kernels", "result", "solver", "synthetic")
 
 __all__ = sorted(_EXPORTS)
 
