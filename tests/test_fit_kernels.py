@@ -15,6 +15,12 @@ from datapaths import shared_path
 N_FACES = 12
 
 
+@pytest.fixture(autouse=True)
+def kernels_on(monkeypatch):
+    """Every test starts with the kernels on (also under FACEEDIT_NO_KERNELS=1 in the environment)."""
+    monkeypatch.setenv("FACEEDIT_NO_KERNELS", "0")
+
+
 @pytest.fixture
 def numpy_only(monkeypatch):
     """Run a block on the numpy reference code: call it with True, then False to restore."""
