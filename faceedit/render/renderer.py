@@ -22,7 +22,8 @@ class Render:
     """``image`` (H,W,3) uint8 colour (0 where empty; None before :func:`shade`); ``coverage`` (H,W) bool; ``triangle``
     (H,W) int32 row of the drawn triangle list or -1; ``depth`` (H,W) float64 px, larger is
     nearer (-inf where empty); ``texel`` (H,W,2) float32 texture px each pixel shows (-1 where
-    empty); ``box`` (x0, y0, x1, y1) the scanned pixels."""
+    empty); ``box`` (x0, y0, x1, y1) the scanned pixels; ``source`` (H,W,2) float32 or None: the
+    position each pixel shows in a second corner set (``render_geometry(source_px=)``, -1 where empty)."""
 
     image: np.ndarray
     coverage: np.ndarray
@@ -30,6 +31,7 @@ class Render:
     depth: np.ndarray
     texel: np.ndarray
     box: tuple[int, int, int, int]
+    source: np.ndarray | None = None  # (H,W,2) float32 the same map for ``render_geometry(source_px=)``, else None
 
     @property
     def alpha(self) -> np.ndarray:
@@ -91,9 +93,12 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
 
 
 def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
-                    shape: tuple[int, int], cull: np.ndarray | None = None) -> Render:
+                    shape: tuple[int, int], cull: np.ndarray | None = None, source_px: np.ndarray | None = None) -> Render:
     """The untextured part of :func:`render_textured` (same arguments but the texture): coverage,
-    triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`."""
+    triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`.
+    ``source_px`` (F,3,2) optional second corner positions (e.g. where each corner was in another
+    image): ``Render.source`` (H,W,2) is the position each pixel shows there (the same affine map per
+    triangle as ``texel``)."""
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
@@ -113,12 +118,21 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
                              keep64, coef)
         k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
+        if source_px is not None:
+            source = np.full((h, w, 2), -1.0, np.float32)
+            k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(source_px, np.float64),
+                                 keep64, coef)
+            k.texel_map(tri_k, w, *box, keep64, coef, np.empty((h, w), np.int32), source)
     else:
         ys, xs = np.nonzero(cov)
         tk = tri_k[ys, xs]
         tri[ys, xs] = keep[tk]
         texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
-    return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+        if source_px is not None:
+            source = np.full((h, w, 2), -1.0, np.float32)
+            source[ys, xs] = texel_at(xy[sub], np.asarray(source_px, np.float64)[keep], tk, xs, ys)
+    return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box,
+                  source=source if source_px is not None else None)
 
 
 def shade(render: Render, texture: np.ndarray) -> Render:
