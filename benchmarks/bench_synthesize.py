@@ -189,6 +189,114 @@ def cmd_speed(args) -> int:
     return 0
 
 
+EYE_WEIGHTS = ("eyeBlink", "eyeSquint", "eyeWide", "cheekSquint", "brow")
+
+
+def _zone(shape, points, grow_px):
+    """(H,W) float32 alpha: the convex hull of ``points`` grown by ``grow_px`` and feathered."""
+    import cv2
+
+    m = np.zeros(shape[:2], np.uint8)
+    cv2.fillConvexPoly(m, cv2.convexHull(np.rint(points).astype(np.int32)), 1)
+    r = max(1, int(round(grow_px)))
+    m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    return cv2.GaussianBlur(m.astype(np.float32), (0, 0), max(1.0, grow_px / 3))
+
+
+def _paste(photo, other, alpha):
+    return np.clip(photo * (1 - alpha[..., None]) + other * alpha[..., None] + 0.5, 0, 255).astype(np.uint8)
+
+
+def cmd_ablate(args) -> int:
+    """Which parts of the neutralized photo cost identity (the tuning half only): the dlib recognition
+    distance to the real neutral photo of variants of the neutralized smiling photo."""
+    import cv2
+
+    import faceedit.expression.synthesize as syn
+    from faceedit.fit import fit_face, prepare
+    from faceedit.io.images import save_image
+    from faceedit.model import load_model
+
+    if args.half != "even":
+        print("ablate runs on the tuning half only (--half even)", file=sys.stderr)
+        return 2
+    model = load_model()
+    prepare(model)
+    names = list(model.expression_names)
+    eye = np.array([any(n.startswith(p) for p in EYE_WEIGHTS) for n in names])
+    out_dir = ROOT / "build" / "ablate"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for pid in _people("even", args.limit):
+        n_rgb = _load(LONDON / f"{pid}_neutral.jpg", args.side)
+        s_rgb = _load(LONDON / f"{pid}_smiling.jpg", args.side)
+        n_meas, s_meas = _measure(n_rgb, args.variants), _measure(s_rgb, args.variants)
+        if n_meas is None or s_meas is None:
+            continue
+        (n_lm, n_desc), (s_lm, s_desc) = n_meas, s_meas
+        s_fit = fit_face(model, s_lm)
+        e_fit = np.asarray(s_fit.expression, np.float64)
+        imgs = {"smiling": s_rgb}
+        base = syn.synthesize(s_rgb, model, s_fit, np.zeros_like(e_fit))
+        cache = base.cache
+        imgs["neutralized"] = base.image
+        imgs["rerender_own"] = syn.synthesize(s_rgb, model, s_fit, np.clip(e_fit + 0.02, 0, 1), cache=cache).image
+        imgs["zero_mouth_only"] = syn.synthesize(s_rgb, model, s_fit, np.where(eye, e_fit, 0.0), cache=cache).image
+        imgs["zero_eyes_only"] = syn.synthesize(s_rgb, model, s_fit, np.where(eye, 0.0, e_fit), cache=cache).image
+        face = float(np.linalg.norm(s_lm[36] - s_lm[45]))
+        cov = base.coverage.astype(np.float32)
+        changed = base.changed.astype(np.float32)
+        mouth = _zone(s_rgb.shape, s_lm[48:60], 0.12 * face) * changed
+        eyes = np.maximum(_zone(s_rgb.shape, s_lm[[17, 18, 19, 20, 21, 36, 37, 38, 39, 40, 41]], 0.1 * face),
+                          _zone(s_rgb.shape, s_lm[[22, 23, 24, 25, 26, 42, 43, 44, 45, 46, 47]], 0.1 * face)) * changed
+        inner = cv2.GaussianBlur(cv2.erode(base.coverage.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(np.float32), (0, 0), 2.0)
+        n = base.image
+        imgs["only_mouth_zone"] = _paste(s_rgb, n, mouth)
+        imgs["all_but_mouth_zone"] = _paste(s_rgb, n, np.clip(changed - mouth, 0, 1))
+        imgs["only_eye_zones"] = _paste(s_rgb, n, eyes)
+        imgs["only_face_render"] = _paste(s_rgb, n, inner * changed)
+        imgs["only_surroundings"] = _paste(s_rgb, n, np.clip(changed - inner, 0, 1))
+        # the blend: a hard paste of the changed region instead of the Poisson blend
+        saved = syn.blend_into_photo
+        syn.blend_into_photo = lambda photo, synth, region, face_px, quality: np.where(region[:, :, None], synth, photo)
+        try:
+            imgs["no_poisson"] = syn.synthesize(s_rgb, model, s_fit, np.zeros_like(e_fit), cache=cache).image
+        finally:
+            syn.blend_into_photo = saved
+        for flag in args.flags.split(",") if args.flags else []:
+            old = getattr(syn, flag)
+            setattr(syn, flag, not old)
+            try:
+                imgs[f"toggle_{flag}"] = syn.synthesize(s_rgb, model, s_fit, np.zeros_like(e_fit)).image
+            finally:
+                setattr(syn, flag, old)
+        row = {"person": pid}
+        for k, img in imgs.items():
+            m = _measure(img, args.variants)
+            row[k] = float("nan") if m is None else float(np.linalg.norm(m[1] - n_desc))
+            row[k + "_vs_smiling"] = float("nan") if m is None else float(np.linalg.norm(m[1] - s_desc))
+        rows.append(row)
+        print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+        if len(rows) <= args.pictures:  # side by side: smiling | neutralized | real neutral | |diff| x4, face crop
+            x0, y0 = np.maximum(s_lm.min(0) - 0.6 * face, 0).astype(int)
+            x1, y1 = (s_lm.max(0) + 0.6 * face).astype(int)
+            crop = lambda im: im[y0:y1, x0:x1]
+            diff = np.clip(np.abs(base.image.astype(np.int16) - s_rgb).astype(np.float32) * 4, 0, 255).astype(np.uint8)
+            panel = [crop(s_rgb), crop(base.image), crop(n_rgb), crop(diff)]
+            for flag in (args.flags.split(",") if args.flags else []):
+                panel.append(crop(imgs[f"toggle_{flag}"]))
+            save_image(out_dir / f"{pid}_side.png", np.hstack(panel))
+    summary = {"people": len(rows)}
+    for k in rows[0]:
+        if k != "person":
+            v = np.array([r[k] for r in rows], float)
+            summary[k] = round(float(np.nanmean(v)), 4)
+    print(json.dumps(summary, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -201,6 +309,15 @@ def main(argv=None) -> int:
     p.add_argument("--save", help="folder for the synthesized photos (for looking at them)")
     p.add_argument("--json", help="write the rows and summary here")
     p.set_defaults(func=cmd_london)
+    p = sub.add_parser("ablate", help="which parts of the neutralized photo cost identity (even half only)")
+    p.add_argument("--half", choices=("even", "odd"), default="even")
+    p.add_argument("--limit", type=int)
+    p.add_argument("--side", type=int, default=1024)
+    p.add_argument("--variants", type=int, default=1)
+    p.add_argument("--flags", default="", help="comma-separated boolean module settings of synthesize to toggle")
+    p.add_argument("--pictures", type=int, default=4, help="side-by-side PNGs in build/ablate for the first N people")
+    p.add_argument("--json")
+    p.set_defaults(func=cmd_ablate)
     p = sub.add_parser("speed")
     p.add_argument("--people", type=int, default=3)
     p.add_argument("--moves", type=int, default=12)

@@ -260,3 +260,65 @@ def test_bad_input_is_refused_with_clear_errors(model, takeo):
         synthesize(rgb, model, fit, e, quality="draft")
     with pytest.raises(ExpressionError, match="32 to 4096"):
         synthesize(rgb, model, fit, e, frontal=True, size=8)
+
+
+def test_render_geometry_source_map_follows_the_second_corner_set(model, lfpw):
+    """render_geometry(source_px=) maps each pixel to where its surface point sits in the second corner
+    set: given the same corners as the texture's it equals ``texel``; given the fit's own projection it
+    is the pixel itself (the kernels and the numpy fall-back alike)."""
+    import faceedit.render.renderer as renderer
+    from faceedit.expression.synthesize import photo_parts
+    from faceedit.render.texture import camera_points
+
+    rgb, fit = lfpw
+    atlas = photo_parts(model, float(fit.pose.scale)).atlas
+    xy, z = camera_points(model.vertices(fit.identity, fit.expression), fit.pose)
+    h, w = rgb.shape[:2]
+    r = renderer.render_geometry(xy, z, atlas.triangles, atlas.corner_px, (h, w), source_px=atlas.corner_px)
+    assert r.coverage.sum() > 5000
+    np.testing.assert_allclose(r.source[r.coverage], r.texel[r.coverage], atol=1e-3)
+    assert renderer.render_geometry(xy, z, atlas.triangles, atlas.corner_px, (h, w)).source is None
+    ys, xs = np.nonzero(r.coverage)
+    for kernels in (True, False):
+        saved = renderer.native
+        if not kernels:
+            renderer.native = lambda: None
+        try:
+            s = renderer.render_geometry(xy, z, atlas.triangles, atlas.corner_px, (h, w), source_px=xy[atlas.triangles]).source
+        finally:
+            renderer.native = saved
+        np.testing.assert_allclose(s[ys, xs], np.stack([xs, ys], 1), atol=2e-2)
+
+
+def test_direct_sampling_keeps_the_photo_sharp(model, lfpw):
+    """A re-render of the photo's own face (every weight nudged: the whole face is drawn again) stays
+    closer to the photo and as sharp with the direct photo sampling than through the atlas copy
+    (photo -> texel -> pixel blurs it); the neutralized face is drawn from the photo too."""
+    import cv2
+
+    import faceedit.expression.synthesize as syn
+
+    rgb, fit = lfpw
+    e = np.clip(np.asarray(fit.expression) + 0.02, 0, 1)
+    out = {}
+    for flag in (True, False):
+        saved = syn.DIRECT_SAMPLING
+        syn.DIRECT_SAMPLING = flag
+        try:
+            out[flag] = syn.synthesize(rgb, model, fit, e)
+        finally:
+            syn.DIRECT_SAMPLING = saved
+    face = out[True].coverage & out[False].coverage
+    assert face.sum() > 5000
+
+    def err(res):
+        return float(np.abs(res.image.astype(np.float32) - rgb)[face].mean())
+
+    def sharp(img):
+        g = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32)
+        return float(np.abs(cv2.Laplacian(g, cv2.CV_32F))[face].mean())
+
+    assert err(out[True]) < 0.9 * err(out[False])
+    assert sharp(out[True].image) > 1.08 * sharp(out[False].image)
+    assert sharp(out[True].image) > 0.85 * sharp(rgb)
+    assert out[True].cache.direct.sum() > 0.3 * out[True].cache.parts.draw.sum()

@@ -44,6 +44,7 @@ UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, fro
 PREVIEW_SCALE = 0.5    # the preview renders at this scale
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
+DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
 
 # plausible mouth colours (RGB, at a skin brightness of SKIN_REFERENCE) where the photo shows none
 TEETH_RGB = (226.0, 214.0, 190.0)
@@ -99,6 +100,8 @@ class SynthesisCache:
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres, skin the photo saw edge-on)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
+    direct: np.ndarray | None = None     # (F,) bool atlas triangles drawn from the photo where they were (:func:`direct_triangles`)
+    delta: tuple | None = None           # (hooked texture, (Ht,Wt,3) int16 its change from ``texture``) for direct pixels
     build_ms: float = 0.0
 
     def matches(self, model, key: tuple) -> bool:
@@ -351,10 +354,10 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
 
 
 def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None,
-                  own_pose: bool = False):
+                  own_pose: bool = False, projected: bool = False):
     """The filled atlas texture the synthesis draws: :func:`photo_texture` -> ``symmetric_fill`` ->
     :func:`colour_mouth` (-> :func:`own_pose_colours` with ``own_pose``: for a render in the photo's
-    pose) -> (FilledTexture, teeth_from_photo)."""
+    pose) -> (FilledTexture, teeth_from_photo), and the ProjectedTexture last with ``projected``."""
     from faceedit.render.fill import symmetric_fill
 
     if band is None:
@@ -364,7 +367,7 @@ def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     used = colour_mouth(filled, tex, model, fit)
     if own_pose:
         own_pose_colours(filled, tex, photo, vertices, fit, parts, band)
-    return filled, used
+    return (filled, used, tex) if projected else (filled, used)
 
 
 def own_pose_colours(filled, tex, photo: np.ndarray, vertices: np.ndarray, fit, parts, band: np.ndarray) -> None:
@@ -416,7 +419,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
     band = band_triangles(parts, v_fit, fit)
-    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True)
+    filled, teeth, tex = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True, projected=True)
     xy, z = camera_points(v_fit, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
@@ -433,6 +436,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
                            band=band, band_move=band_move, hidden=iris_triangles(model, atlas) | unseen_skin(atlas, v_fit, fit))
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
+    cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
     lids = lid_rows(model, atlas)
     lid_img = lid_texture(filled, atlas, lids, band, around=lid_rows(model, atlas, min_cm=0.02))
     cache.lid = (lids, lid_img) if lid_img is not None else None
@@ -500,14 +504,74 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     pose over ``box`` -> Render in box coordinates."""
     from faceedit.render.renderer import render_textured
 
+    from faceedit.render.renderer import render_geometry, shade
+
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
     cull = _cull(cache, vertices, fit, xy)
-    r = render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
-                        (y1 - y0, x1 - x0), cull=cull)
+    direct = cache.direct if DIRECT_SAMPLING else None
+    source = None if direct is None else cache.xy_fit[atlas.triangles]
+    r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
+                              (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
+    if direct is not None:
+        sample_photo(cache, r, direct, texture)
     if cache.lid is not None:
         _cover_lids(cache, r, xy)
     return r
+
+
+def direct_triangles(parts, vertices: np.ndarray, fit, tex, band: np.ndarray, hidden: np.ndarray,
+                     teeth_from_photo: bool, min_seen: float = 0.5) -> np.ndarray:
+    """(F,) bool atlas triangles a render in the photo's pose draws straight from the photo, at the
+    place the photo showed each of their surface points (``Render.source``): skin facing the camera
+    in the fit (as :func:`own_pose_colours` gives its texels) but the lid/lip ``band`` and the
+    ``hidden`` rows; eyeball and (when the photo's own teeth are used) mouth triangles of which the
+    photo saw at least ``min_seen`` of the texels (``tex`` the ProjectedTexture).  The atlas copy of
+    the photo is resampled twice (photo -> texel -> pixel at ~1 texel/px), which blurs the face."""
+    from faceedit.render.texture import facing_cosine
+
+    atlas = parts.atlas
+    f = atlas.triangles.shape[0]
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    facing = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view, normalize=False) > 0
+    out = np.zeros(f, bool)
+    sk = atlas.part_slice("skin")
+    out[sk] = facing[sk]
+    seen = np.bincount(atlas.texel_triangle, tex.visible.reshape(-1)[atlas.texel_index], minlength=f)
+    total = np.bincount(atlas.texel_triangle, minlength=f)
+    ok = seen >= min_seen * np.maximum(total, 1)
+    parts_seen = [atlas.part_slice("eyes")] + ([atlas.part_slice("mouth")] if teeth_from_photo else [])
+    for sl in parts_seen:
+        out[sl] = facing[sl] & ok[sl] & (total[sl] > 0)
+    return out & ~band & ~hidden
+
+
+def sample_photo(cache, r, direct: np.ndarray, texture) -> None:
+    """The pixels of Render ``r`` drawn by ``direct`` triangles (F,) take the photo's colour at their
+    ``r.source`` (bilinear, the photo of ``cache``), plus what a texture hook changed there (the
+    difference of ``texture`` from the cache's, at the pixel's texel).  In place on ``r.image``."""
+    import cv2
+
+    px = r.coverage & direct[np.maximum(r.triangle, 0)]
+    x0, y0, x1, y1 = r.box
+    if not px.any() or x1 <= x0 or y1 <= y0:
+        return
+    src = r.source[y0:y1, x0:x1]
+    photo = cv2.remap(cache.photo, np.ascontiguousarray(src[:, :, 0]), np.ascontiguousarray(src[:, :, 1]),
+                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sel = px[y0:y1, x0:x1]
+    base = getattr(cache, "texture", None)
+    if base is not None and texture is not base and texture.image is not base.image:
+        d = cache.delta
+        if d is None or d[0] is not texture:
+            diff = texture.image.astype(np.int16) - base.image.astype(np.int16)
+            d = cache.delta = (texture, diff if diff.any() else None)
+        if d[1] is not None:
+            t = r.texel[y0:y1, x0:x1]
+            add = cv2.remap(d[1], np.ascontiguousarray(t[:, :, 0]), np.ascontiguousarray(t[:, :, 1]), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+            photo = np.clip(photo.astype(np.int16) + add, 0, 255).astype(np.uint8)
+    np.copyto(r.image[y0:y1, x0:x1], photo, where=sel[:, :, None])
 
 
 def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
@@ -669,6 +733,15 @@ class _BoxView:
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
         self.anchors, self.lid = cache.anchors, cache.lid
+        self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
+
+    @property
+    def delta(self):
+        return self._cache.delta
+
+    @delta.setter
+    def delta(self, value):
+        self._cache.delta = value
 
 
 def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.ndarray, moved_t: np.ndarray, box,
