@@ -94,6 +94,10 @@ def cmd_london(args) -> int:
     from faceedit.fit import fit_face, prepare
     from faceedit.model import load_model
 
+    import faceedit.expression.synthesize as syn
+
+    if args.no_baseline:  # A/B: the synthesis without the neutral baseline (every fitted weight replaced)
+        syn.NEUTRAL_BASELINE = {}
     model = load_model()
     prepare(model)
     names = model.expression_names
@@ -132,7 +136,7 @@ def cmd_london(args) -> int:
                 save_image(Path(args.save) / f"{pid}_{name}.jpg", res.image)
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
-    summary = {"half": args.half, "people": len(rows), "side": args.side, "variants": args.variants,
+    summary = {"half": args.half, "people": len(rows), "side": args.side, "variants": args.variants, "baseline": not args.no_baseline,
                "seconds": round(time.perf_counter() - t_start, 1)}
     keys = [k for k in rows[0] if k != "person"] if rows else []
     for k in keys:
@@ -297,6 +301,80 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def _half_fits(model, half: str, limit, side: int, variants: int):
+    """Per person of the half: (smiling rgb, smiling (landmarks, descriptor), neutral (landmarks,
+    descriptor), smiling fit, neutral fit), the people whose two photos both show a face."""
+    from faceedit.fit import fit_face
+
+    out = {}
+    for pid in _people(half, limit):
+        s_rgb = _load(LONDON / f"{pid}_smiling.jpg", side)
+        n_rgb = _load(LONDON / f"{pid}_neutral.jpg", side)
+        sm, nm = _measure(s_rgb, variants), _measure(n_rgb, variants)
+        if sm is None or nm is None:
+            continue
+        out[pid] = (s_rgb, sm, nm, fit_face(model, sm[0]), fit_face(model, nm[0]))
+    return out
+
+
+def cmd_baseline(args) -> int:
+    """The neutral baseline (resources/neutral-baseline.json): per expression shape, the level the fitter
+    gives real neutral faces (a percentile over the tuning half's neutral London photos).  Tuned on the
+    even half only: each person's smiling photo neutralized with the levels of the other people
+    (leave-one-out), recognition distance and mouth error against their real neutral, per percentile."""
+    import faceedit.expression.synthesize as syn
+    from faceedit.fit import prepare
+    from faceedit.model import load_model
+
+    if args.half != "even":
+        print("the baseline is tuned on the tuning half only (--half even)", file=sys.stderr)
+        return 2
+    model = load_model()
+    prepare(model)
+    names = list(model.expression_names)
+    data = _half_fits(model, "even", args.limit, args.side, args.variants)
+    qs = [float(q) for q in args.percentiles.split(",") if q]
+    rows = []
+    for pid, (s_rgb, (s_lm, s_d), (n_lm, n_d), s_fit, _n_fit) in (data.items() if qs else ()):
+        others = np.array([np.asarray(d[4].expression) for p, d in data.items() if p != pid])
+        row = {"person": pid, "smiling_id": float(np.linalg.norm(s_d - n_d)), "smiling_mouth": mouth_error(s_lm, n_lm)}
+        cache = None
+        for q in [None, *qs]:
+            level = np.zeros(model.n_expression) if q is None else np.percentile(others, q, axis=0)
+            saved = syn.NEUTRAL_BASELINE
+            syn.NEUTRAL_BASELINE = dict(zip(names, level))
+            try:
+                res = syn.synthesize(s_rgb, model, s_fit, np.zeros(model.n_expression), cache=cache)
+            finally:
+                syn.NEUTRAL_BASELINE = saved
+            cache = res.cache
+            m = _measure(res.image, args.variants)
+            k = "zero" if q is None else f"p{q:g}"
+            row[k + "_id"] = float("nan") if m is None else float(np.linalg.norm(m[1] - n_d))
+            row[k + "_mouth"] = float("nan") if m is None else mouth_error(m[0], n_lm)
+        rows.append(row)
+        print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+    summary = {"people": len(rows)}
+    for k in rows[0] if rows else ():
+        if k != "person":
+            summary[k] = round(float(np.nanmean([r[k] for r in rows])), 4)
+    print(json.dumps(summary, indent=1))
+    if args.write is not None:
+        from faceedit.io.atomic import atomic_write
+
+        allw = np.array([np.asarray(d[4].expression) for d in data.values()])
+        level = np.percentile(allw, args.write, axis=0)
+        doc = {"about": ("per FACS shape, the weight level the fitter gives real neutral faces (percentile "
+                         f"{args.write:g} over the fits of {len(data)} neutral London-set photos, the even-numbered "
+                         "people): a fitted weight up to this level is taken as the person's own face, which "
+                         "synthesis keeps; made by benchmarks/bench_synthesize.py baseline --write"),
+               "percentile": args.write, "photos": len(data),
+               "weights": {n: round(float(v), 4) for n, v in zip(names, level) if v >= 0.005}}
+        with atomic_write(ROOT / "resources" / "neutral-baseline.json", "w") as f:
+            f.write(json.dumps(doc, indent=1) + "\n")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -308,6 +386,7 @@ def main(argv=None) -> int:
     p.add_argument("--intensities", default="1.0", help="comma-separated intensities of the smiling preset")
     p.add_argument("--save", help="folder for the synthesized photos (for looking at them)")
     p.add_argument("--json", help="write the rows and summary here")
+    p.add_argument("--no-baseline", action="store_true", help="A/B: synthesize without the neutral baseline")
     p.set_defaults(func=cmd_london)
     p = sub.add_parser("ablate", help="which parts of the neutralized photo cost identity (even half only)")
     p.add_argument("--half", choices=("even", "odd"), default="even")
@@ -318,6 +397,14 @@ def main(argv=None) -> int:
     p.add_argument("--pictures", type=int, default=4, help="side-by-side PNGs in build/ablate for the first N people")
     p.add_argument("--json")
     p.set_defaults(func=cmd_ablate)
+    p = sub.add_parser("baseline", help="tune and write the neutral baseline (even half only)")
+    p.add_argument("--half", choices=("even", "odd"), default="even")
+    p.add_argument("--limit", type=int)
+    p.add_argument("--side", type=int, default=1024)
+    p.add_argument("--variants", type=int, default=1)
+    p.add_argument("--percentiles", default="90,95,100", help="levels tried (leave-one-out); empty: none, only --write")
+    p.add_argument("--write", type=float, help="write resources/neutral-baseline.json at this percentile")
+    p.set_defaults(func=cmd_baseline)
     p = sub.add_parser("speed")
     p.add_argument("--people", type=int, default=3)
     p.add_argument("--moves", type=int, default=12)

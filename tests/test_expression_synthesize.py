@@ -322,3 +322,77 @@ def test_direct_sampling_keeps_the_photo_sharp(model, lfpw):
     assert sharp(out[True].image) > 1.08 * sharp(out[False].image)
     assert sharp(out[True].image) > 0.85 * sharp(rgb)
     assert out[True].cache.direct.sum() > 0.3 * out[True].cache.parts.draw.sum()
+
+
+def test_neutral_baseline_keeps_the_persons_own_face(model):
+    """The shipped neutral baseline names the shapes the fitter also gives neutral faces; neutralizing a
+    real smiling photo (London 016, whose fits put cheekPuff and noseSneer on her neutral face too) keeps the fitted
+    weights up to it, removes the smile above it, and looks more like his real neutral photo to dlib's
+    recognition than taking every weight to zero."""
+    import faceedit.expression.synthesize as syn
+    from faceedit.evaluation.embedding import face_descriptor
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks.detect import detect_landmarks
+
+    names = list(model.expression_names)
+    base = syn.neutral_baseline(names)
+    assert base.shape == (model.n_expression,) and base.min() >= 0 and base.max() <= 1
+    assert base[names.index("noseSneer_L")] > 0.2 and base[names.index("mouthSmile_L")] < 0.2
+    photos = {}
+    for kind in ("smiling", "neutral"):
+        rgb = load_image(shared_path("data", "london-set", f"016_{kind}.jpg")).rgb[::2, ::2].copy()
+        d = detect_landmarks(rgb, variants=1, detector="hog")
+        photos[kind] = (rgb, d, fit_face(model, d.landmarks))
+    rgb, det, fit = photos["smiling"]
+    zero = np.zeros(model.n_expression)
+    kept = syn.kept_expression(model, fit, zero)
+    np.testing.assert_allclose(kept, np.minimum(fit.expression, base))
+    np.testing.assert_array_equal(syn.kept_expression(model, fit, np.asarray(fit.expression)), fit.expression)
+    assert kept[names.index("mouthSmile_L")] < 0.5 * fit.expression[names.index("mouthSmile_L")]
+    real = face_descriptor(photos["neutral"][0], photos["neutral"][1].box)
+
+    def distance(img):
+        return float(np.linalg.norm(face_descriptor(img, detect_landmarks(img, variants=1, detector="hog").box) - real))
+
+    with_base = syn.synthesize(rgb, model, fit, zero)
+    saved = syn.NEUTRAL_BASELINE
+    syn.NEUTRAL_BASELINE = {}
+    try:
+        without = syn.synthesize(rgb, model, fit, zero)
+    finally:
+        syn.NEUTRAL_BASELINE = saved
+    assert distance(with_base.image) < distance(without.image) - 0.02
+
+
+def test_closing_mouth_shades_the_teeth_in_the_gap(model, einstein):
+    """Neutralizing einstein's open mouth: the mouth interior still seen through the nearly closed lips
+    is drawn darker than lit teeth (GAP_LIGHT), and only there (the pixels that differ are darker and
+    lie near the mouth)."""
+    import faceedit.expression.synthesize as syn
+
+    rgb, fit = einstein
+    zero = np.zeros(model.n_expression)
+    lv = np.asarray(fit.landmark_vertices)
+    from faceedit.render.texture import camera_points
+
+    xy_old = camera_points(model.vertices(fit.identity, fit.expression), fit.pose)[0]
+    xy_new = camera_points(model.vertices(fit.identity, syn.kept_expression(model, fit, zero)), fit.pose)[0]
+    assert syn.mouth_gap_shade(xy_old, lv) == 1.0 and syn.mouth_gap_shade(xy_new, lv) < 0.6
+    shaded = syn.synthesize(rgb, model, fit, zero)
+    saved = syn.GAP_LIGHT
+    syn.GAP_LIGHT = None
+    try:
+        lit = syn.synthesize(rgb, model, fit, zero, cache=shaded.cache)
+    finally:
+        syn.GAP_LIGHT = saved
+    diff = np.any(shaded.image != lit.image, axis=2)
+    assert diff.sum() > 20
+    lum = lambda im: im.astype(float) @ [0.299, 0.587, 0.114]  # noqa: E731
+    assert lum(shaded.image)[diff].mean() < 0.8 * lum(lit.image)[diff].mean()
+    lm = np.asarray(fit.target_landmarks)
+    near = _polygon(rgb.shape[:2], lm[[48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59]])
+    import cv2
+
+    near = cv2.dilate(near.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    assert (diff & near).sum() > 0.9 * diff.sum()

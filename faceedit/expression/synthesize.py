@@ -45,6 +45,10 @@ PREVIEW_SCALE = 0.5    # the preview renders at this scale
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
+NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
+KEEP_PX = (0.4, 1.2)   # direct pixels whose surface point moved less than [0] px show the photo's own pixel, fading to the move by [1]
+GAP_LIGHT = (0.04, 0.16)  # mouth interior seen through a lip gap of this share of the mouth width (and less) is dark
+GAP_MIN_SHADE = 0.2       # ... down to this share of its brightness (little light enters a nearly closed mouth)
 
 # plausible mouth colours (RGB, at a skin brightness of SKIN_REFERENCE) where the photo shows none
 TEETH_RGB = (226.0, 214.0, 190.0)
@@ -143,6 +147,41 @@ def check_synthesis_inputs(photo, model, fit, expression, size: int, frontal: bo
     return np.clip(e, 0.0, 1.0), warnings
 
 
+_BASELINE: dict = {}
+
+
+def neutral_baseline(names) -> np.ndarray:
+    """(K,) float64 over ``names``: the level each expression shape reaches in the fits of real
+    neutral faces (``NEUTRAL_BASELINE``, else the shipped ``resources/neutral-baseline.json``, made by
+    ``benchmarks/bench_synthesize.py baseline`` from the tuning half of the London set; zeros when it
+    is missing).  The fitter explains part of a person's own face with expression shapes (e.g. a nose
+    or jaw shape as noseSneer, jawForward, cheekPuff: the identity basis lacks it); taking those away
+    changes who the person looks like."""
+    table = NEUTRAL_BASELINE
+    if table is None:
+        table = _BASELINE.get("file")
+        if table is None:
+            import json
+
+            from faceedit.paths import resources_dir
+
+            try:
+                table = json.loads((resources_dir() / "neutral-baseline.json").read_text())["weights"]
+            except (OSError, ValueError, KeyError, TypeError):
+                table = {}
+            _BASELINE["file"] = table
+    return np.array([float(table.get(n, 0.0)) for n in names], np.float64)
+
+
+def kept_expression(model, fit, expression: np.ndarray) -> np.ndarray:
+    """The weights the synthesis gives the mesh for the target ``expression`` (K,): each weight at
+    least the fit's own up to the neutral baseline (:func:`neutral_baseline`), ``max(expression,
+    min(fit.expression, baseline))``: what the fit put on the person's own face stays (neutralization
+    then removes the expression, not the face; the photo's own weights are unchanged)."""
+    base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
+    return np.maximum(np.asarray(expression, np.float64), base)
+
+
 def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
     """The mesh (N,3) cm with ``expression``: the identity's vertices ``v_id`` plus the expression
     deltas (the linear model: one matrix-vector product over the basis, no copy of it), else the
@@ -176,8 +215,8 @@ def open_mouth_area(landmarks: np.ndarray) -> float:
 
 def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     """(F,) bool: the drawn skin triangles of the atlas (eyelid and lip margins) that the fit puts
-    inside the photo's eye openings (iBUG 36-41, 42-47) or its open mouth (60-67), where the photo
-    shows the eyeball or the teeth, not skin."""
+    inside the photo's eye openings (iBUG 36-41, 42-47: the centroid) or its open mouth (60-67: the
+    centroid or a corner), where the photo shows the eyeball or the teeth, not skin."""
     from faceedit.render.texture import camera_points
 
     atlas = parts.atlas
@@ -195,6 +234,12 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
     out = np.zeros(atlas.triangles.shape[0], bool)
     out[ok] = mask[q[ok, 1], q[ok, 0]]
+    if len(polygons) == 3:  # the open mouth: also lip triangles with a corner inside it (their texels show teeth)
+        mouth = _polygon_mask(shape, [polygons[2] - lo])
+        for k in range(3):
+            q = np.rint(xy[atlas.triangles[:, k]] - lo).astype(np.int64)
+            ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
+            out[ok] |= mouth[q[ok, 1], q[ok, 0]]
     sk = atlas.part_slice("skin")
     keep = np.zeros_like(out)
     keep[sk] = parts.draw[sk]
@@ -514,10 +559,37 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
                               (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
     if direct is not None:
-        sample_photo(cache, r, direct, texture)
+        sample_photo(cache, r, direct, texture, origin=(x0, y0))
+    if GAP_LIGHT is not None:
+        shade_mouth_gap(cache, r, xy, np.asarray(fit.landmark_vertices, np.int64))
     if cache.lid is not None:
         _cover_lids(cache, r, xy)
     return r
+
+
+def mouth_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
+    """The brightness factor of the mouth interior for lips at ``xy`` (N,2) px (``landmark_vertices``
+    (68,) the iBUG points' vertex ids): the inner-lip gap (61-67, 62-66, 63-65) over the mouth width
+    (48-54) below ``GAP_LIGHT[0]`` -> ``GAP_MIN_SHADE``, above ``GAP_LIGHT[1]`` -> 1, linear between."""
+    p = xy[landmark_vertices]
+    gap = float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in ((61, 67), (62, 66), (63, 65))]))
+    width = max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
+    lo, hi = GAP_LIGHT
+    return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (gap / width - lo) / (hi - lo), GAP_MIN_SHADE, 1.0))
+
+
+def shade_mouth_gap(cache, r, xy: np.ndarray, landmark_vertices: np.ndarray) -> None:
+    """Darken the mouth interior pixels of Render ``r`` by :func:`mouth_gap_shade` of the new lips
+    over that of the photo's (teeth showing through the thin gap of a closing mouth are in shadow,
+    not lit white; a mouth that opens no less than in the photo keeps its colours).  In place."""
+    k = mouth_gap_shade(xy, landmark_vertices) / mouth_gap_shade(cache.xy_fit, landmark_vertices)
+    if k >= 1.0:
+        return
+    sl = cache.parts.atlas.part_slice("mouth")
+    t = r.triangle
+    px = (t >= sl.start) & (t < sl.stop)
+    if px.any():
+        r.image[px] = (r.image[px].astype(np.float32) * k + 0.5).astype(np.uint8)
 
 
 def direct_triangles(parts, vertices: np.ndarray, fit, tex, band: np.ndarray, hidden: np.ndarray,
@@ -546,10 +618,13 @@ def direct_triangles(parts, vertices: np.ndarray, fit, tex, band: np.ndarray, hi
     return out & ~band & ~hidden
 
 
-def sample_photo(cache, r, direct: np.ndarray, texture) -> None:
+def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
     """The pixels of Render ``r`` drawn by ``direct`` triangles (F,) take the photo's colour at their
-    ``r.source`` (bilinear, the photo of ``cache``), plus what a texture hook changed there (the
-    difference of ``texture`` from the cache's, at the pixel's texel).  In place on ``r.image``."""
+    ``r.source`` (bilinear, the photo of ``cache``; ``origin`` the render's pixel (0, 0) in that photo),
+    plus what a texture hook changed there (the difference of ``texture`` from the cache's, at the
+    pixel's texel).  A surface point that moved less than ``KEEP_PX[0]`` shows the photo's own pixel
+    (no resampling blur where nothing visibly moved), the move fading in up to ``KEEP_PX[1]``.  In
+    place on ``r.image``."""
     import cv2
 
     px = r.coverage & direct[np.maximum(r.triangle, 0)]
@@ -557,6 +632,14 @@ def sample_photo(cache, r, direct: np.ndarray, texture) -> None:
     if not px.any() or x1 <= x0 or y1 <= y0:
         return
     src = r.source[y0:y1, x0:x1]
+    if KEEP_PX is not None:
+        gx = np.arange(x0, x1, dtype=np.float32) + np.float32(origin[0])
+        gy = np.arange(y0, y1, dtype=np.float32)[:, None] + np.float32(origin[1])
+        dx, dy = src[:, :, 0] - gx, src[:, :, 1] - gy
+        a, b = KEEP_PX
+        t = np.clip((np.sqrt(dx * dx + dy * dy) - np.float32(a)) * np.float32(1.0 / (b - a)), 0, 1)
+        t = t * t * (3 - 2 * t)
+        src = np.dstack([gx + dx * t, gy + dy * t])
     photo = cv2.remap(cache.photo, np.ascontiguousarray(src[:, :, 0]), np.ascontiguousarray(src[:, :, 1]),
                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     sel = px[y0:y1, x0:x1]
@@ -853,7 +936,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     from faceedit.render.frontalize import composite
     from faceedit.render.texture import camera_points
 
-    v = _vertices(model, cache.v_id, fit.identity, e)
+    v = _vertices(model, cache.v_id, fit.identity, kept_expression(model, fit, e))
     xy, z = camera_points(v, fit.pose)
     moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
     h, w = photo.shape[:2]
@@ -909,7 +992,7 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
         cache.frontal[parts.atlas.shape] = hit
     texture = _hooked_texture(cache, hit[1], texture_hook, model, fit, e, parts.atlas)
     timings["texture"] = (time.perf_counter() - t0) * 1000.0
-    fr = frontalize(photo, model, fit, size=size, background="photo", expression=e, texture=texture,
+    fr = frontalize(photo, model, fit, size=size, background="photo", expression=kept_expression(model, fit, e), texture=texture,
                     should_cancel=cancel)
     for k, v in fr.timings.items():
         timings["frontal_" + k] = v
