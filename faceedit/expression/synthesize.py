@@ -2,7 +2,9 @@
 with another expression.
 
 No Qt.  In the photo's own pose the face is re-rendered with the new geometry (the fit's identity
-kept exactly, the expression weights replaced) and the photo's own filled texture; the region
+kept exactly, the expression weights replaced but for the fitted weights that the fitter also gives
+neutral faces, :func:`kept_expression`) and the photo's own pixels where it saw each surface point
+(:func:`sample_photo`; the filled atlas texture elsewhere); the region
 around the face (chin, neck, hair) follows through an image-plane mesh anchored on the face
 outline and fixed on the border of a box around what moved; pixels outside the changed region (where the
 geometry moved, grown by a margin) stay the photo's, pixel for pixel, and the changed region is
