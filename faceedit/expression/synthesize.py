@@ -634,16 +634,22 @@ def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
     if not px.any() or x1 <= x0 or y1 <= y0:
         return
     src = r.source[y0:y1, x0:x1]
-    if KEEP_PX is not None:
+    mx, my = np.ascontiguousarray(src[:, :, 0]), np.ascontiguousarray(src[:, :, 1])
+    if KEEP_PX is not None:  # the move fades in linearly from KEEP_PX[0] to KEEP_PX[1] px
         gx = np.arange(x0, x1, dtype=np.float32) + np.float32(origin[0])
         gy = np.arange(y0, y1, dtype=np.float32)[:, None] + np.float32(origin[1])
-        dx, dy = src[:, :, 0] - gx, src[:, :, 1] - gy
+        mx -= gx
+        my -= gy
         a, b = KEEP_PX
-        t = np.clip((np.sqrt(dx * dx + dy * dy) - np.float32(a)) * np.float32(1.0 / (b - a)), 0, 1)
-        t = t * t * (3 - 2 * t)
-        src = np.dstack([gx + dx * t, gy + dy * t])
-    photo = cv2.remap(cache.photo, np.ascontiguousarray(src[:, :, 0]), np.ascontiguousarray(src[:, :, 1]),
-                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        t = cv2.magnitude(mx, my)
+        t -= np.float32(a)
+        t *= np.float32(1.0 / (b - a))
+        np.clip(t, 0, 1, out=t)
+        mx *= t
+        my *= t
+        mx += gx
+        my += gy
+    photo = cv2.remap(cache.photo, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     sel = px[y0:y1, x0:x1]
     base = getattr(cache, "texture", None)
     if base is not None and texture is not base and texture.image is not base.image:
