@@ -217,15 +217,12 @@ def cmd_ablate(args) -> int:
     import cv2
 
     import faceedit.expression.synthesize as syn
-    from faceedit.fit import fit_face, prepare
+    from faceedit.fit import fit_face
     from faceedit.io.images import save_image
-    from faceedit.model import load_model
 
-    if args.half != "even":
-        print("ablate runs on the tuning half only (--half even)", file=sys.stderr)
+    model = _tuning_model(args, "ablate")
+    if model is None:
         return 2
-    model = load_model()
-    prepare(model)
     names = list(model.expression_names)
     eye = np.array([any(n.startswith(p) for p in EYE_WEIGHTS) for n in names])
     out_dir = ROOT / "build" / "ablate"
@@ -301,6 +298,26 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def _tuning_model(args, command: str):
+    """The prepared model for a tuning command, or None (said on stderr) when asked for the report half."""
+    from faceedit.fit import prepare
+    from faceedit.model import load_model
+
+    if args.half != "even":
+        print(f"{command} runs on the tuning half only (--half even)", file=sys.stderr)
+        return None
+    model = load_model()
+    prepare(model)
+    return model
+
+
+def _tuning_args(p) -> None:
+    p.add_argument("--half", choices=("even", "odd"), default="even", help="the tuning half only")
+    p.add_argument("--limit", type=int, help="first N people of the half")
+    p.add_argument("--side", type=int, default=1024, help="photos downscaled to this longest side (px)")
+    p.add_argument("--variants", type=int, default=1, help="landmark predictions averaged")
+
+
 def _half_fits(model, half: str, limit, side: int, variants: int):
     """Per person of the half: (smiling rgb, smiling (landmarks, descriptor), neutral (landmarks,
     descriptor), smiling fit, neutral fit), the people whose two photos both show a face."""
@@ -323,14 +340,10 @@ def cmd_baseline(args) -> int:
     even half only: each person's smiling photo neutralized with the levels of the other people
     (leave-one-out), recognition distance and mouth error against their real neutral, per percentile."""
     import faceedit.expression.synthesize as syn
-    from faceedit.fit import prepare
-    from faceedit.model import load_model
 
-    if args.half != "even":
-        print("the baseline is tuned on the tuning half only (--half even)", file=sys.stderr)
+    model = _tuning_model(args, "baseline")
+    if model is None:
         return 2
-    model = load_model()
-    prepare(model)
     names = list(model.expression_names)
     data = _half_fits(model, "even", args.limit, args.side, args.variants)
     qs = [float(q) for q in args.percentiles.split(",") if q]
@@ -389,19 +402,13 @@ def main(argv=None) -> int:
     p.add_argument("--no-baseline", action="store_true", help="A/B: synthesize without the neutral baseline")
     p.set_defaults(func=cmd_london)
     p = sub.add_parser("ablate", help="which parts of the neutralized photo cost identity (even half only)")
-    p.add_argument("--half", choices=("even", "odd"), default="even")
-    p.add_argument("--limit", type=int)
-    p.add_argument("--side", type=int, default=1024)
-    p.add_argument("--variants", type=int, default=1)
+    _tuning_args(p)
     p.add_argument("--flags", default="", help="comma-separated boolean module settings of synthesize to toggle")
     p.add_argument("--pictures", type=int, default=4, help="side-by-side PNGs in build/ablate for the first N people")
     p.add_argument("--json")
     p.set_defaults(func=cmd_ablate)
     p = sub.add_parser("baseline", help="tune and write the neutral baseline (even half only)")
-    p.add_argument("--half", choices=("even", "odd"), default="even")
-    p.add_argument("--limit", type=int)
-    p.add_argument("--side", type=int, default=1024)
-    p.add_argument("--variants", type=int, default=1)
+    _tuning_args(p)
     p.add_argument("--percentiles", default="90,95,100", help="levels tried (leave-one-out); empty: none, only --write")
     p.add_argument("--write", type=float, help="write resources/neutral-baseline.json at this percentile")
     p.set_defaults(func=cmd_baseline)
