@@ -347,13 +347,14 @@ def cmd_baseline(args) -> int:
     names = list(model.expression_names)
     data = _half_fits(model, "even", args.limit, args.side, args.variants)
     qs = [float(q) for q in args.percentiles.split(",") if q]
+    left_out = np.array([n in set(args.leave_out.split(",")) for n in names])  # shapes kept at level 0
     rows = []
     for pid, (s_rgb, (s_lm, s_d), (n_lm, n_d), s_fit, _n_fit) in (data.items() if qs else ()):
         others = np.array([np.asarray(d[4].expression) for p, d in data.items() if p != pid])
         row = {"person": pid, "smiling_id": float(np.linalg.norm(s_d - n_d)), "smiling_mouth": mouth_error(s_lm, n_lm)}
         cache = None
         for q in [None, *qs]:
-            level = np.zeros(model.n_expression) if q is None else np.percentile(others, q, axis=0)
+            level = np.zeros(model.n_expression) if q is None else np.where(left_out, 0.0, np.percentile(others, q, axis=0))
             saved = syn.NEUTRAL_BASELINE
             syn.NEUTRAL_BASELINE = dict(zip(names, level))
             try:
@@ -365,6 +366,7 @@ def cmd_baseline(args) -> int:
             k = "zero" if q is None else f"p{q:g}"
             row[k + "_id"] = float("nan") if m is None else float(np.linalg.norm(m[1] - n_d))
             row[k + "_mouth"] = float("nan") if m is None else mouth_error(m[0], n_lm)
+            row[k + "_open_px2"] = float("nan") if m is None else syn.open_mouth_area(m[0])
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     summary = {"people": len(rows)}
@@ -376,7 +378,7 @@ def cmd_baseline(args) -> int:
         from faceedit.io.atomic import atomic_write
 
         allw = np.array([np.asarray(d[4].expression) for d in data.values()])
-        level = np.percentile(allw, args.write, axis=0)
+        level = np.where(left_out, 0.0, np.percentile(allw, args.write, axis=0))
         doc = {"about": ("per FACS shape, the weight level the fitter gives real neutral faces (percentile "
                          f"{args.write:g} over the fits of {len(data)} neutral London-set photos, the even-numbered "
                          "people): a fitted weight up to this level is taken as the person's own face, which "
@@ -410,6 +412,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("baseline", help="tune and write the neutral baseline (even half only)")
     _tuning_args(p)
     p.add_argument("--percentiles", default="90,95,100", help="levels tried (leave-one-out); empty: none, only --write")
+    p.add_argument("--leave-out", default="", help="comma-separated shapes whose level is 0 (e.g. the lip-parting ones)")
     p.add_argument("--write", type=float, help="write resources/neutral-baseline.json at this percentile")
     p.set_defaults(func=cmd_baseline)
     p = sub.add_parser("speed")
