@@ -2,7 +2,9 @@
 with another expression.
 
 No Qt.  In the photo's own pose the face is re-rendered with the new geometry (the fit's identity
-kept exactly, the expression weights replaced) and the photo's own filled texture; the region
+kept exactly, the expression weights replaced but for the fitted weights that the fitter also gives
+neutral faces, :func:`kept_expression`) and the photo's own pixels where it saw each surface point
+(:func:`sample_photo`; the filled atlas texture elsewhere); the region
 around the face (chin, neck, hair) follows through an image-plane mesh anchored on the face
 outline and fixed on the border of a box around what moved; pixels outside the changed region (where the
 geometry moved, grown by a margin) stay the photo's, pixel for pixel, and the changed region is
@@ -44,6 +46,11 @@ UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, fro
 PREVIEW_SCALE = 0.5    # the preview renders at this scale
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
+DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
+NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
+KEEP_PX = (0.4, 1.2)   # direct pixels whose surface point moved less than [0] px show the photo's own pixel, fading to the move by [1]
+GAP_LIGHT = (0.04, 0.16)  # mouth interior seen through a lip gap of this share of the mouth width (and less) is dark
+GAP_MIN_SHADE = 0.2       # ... down to this share of its brightness (little light enters a nearly closed mouth)
 
 # plausible mouth colours (RGB, at a skin brightness of SKIN_REFERENCE) where the photo shows none
 TEETH_RGB = (226.0, 214.0, 190.0)
@@ -99,6 +106,8 @@ class SynthesisCache:
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres, skin the photo saw edge-on)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
+    direct: np.ndarray | None = None     # (F,) bool atlas triangles drawn from the photo where they were (:func:`direct_triangles`)
+    delta: tuple | None = None           # (hooked texture, (Ht,Wt,3) int16 its change from ``texture``) for direct pixels
     build_ms: float = 0.0
 
     def matches(self, model, key: tuple) -> bool:
@@ -140,6 +149,41 @@ def check_synthesis_inputs(photo, model, fit, expression, size: int, frontal: bo
     return np.clip(e, 0.0, 1.0), warnings
 
 
+_BASELINE: dict = {}
+
+
+def neutral_baseline(names) -> np.ndarray:
+    """(K,) float64 over ``names``: the level each expression shape reaches in the fits of real
+    neutral faces (``NEUTRAL_BASELINE``, else the shipped ``resources/neutral-baseline.json``, made by
+    ``benchmarks/bench_synthesize.py baseline`` from the tuning half of the London set; zeros when it
+    is missing).  The fitter explains part of a person's own face with expression shapes (e.g. a nose
+    or jaw shape as noseSneer, jawForward, cheekPuff: the identity basis lacks it); taking those away
+    changes who the person looks like."""
+    table = NEUTRAL_BASELINE
+    if table is None:
+        table = _BASELINE.get("file")
+        if table is None:
+            import json
+
+            from faceedit.paths import resources_dir
+
+            try:
+                table = json.loads((resources_dir() / "neutral-baseline.json").read_text())["weights"]
+            except (OSError, ValueError, KeyError, TypeError):
+                table = {}
+            _BASELINE["file"] = table
+    return np.array([float(table.get(n, 0.0)) for n in names], np.float64)
+
+
+def kept_expression(model, fit, expression: np.ndarray) -> np.ndarray:
+    """The weights the synthesis gives the mesh for the target ``expression`` (K,): each weight at
+    least the fit's own up to the neutral baseline (:func:`neutral_baseline`), ``max(expression,
+    min(fit.expression, baseline))``: what the fit put on the person's own face stays (neutralization
+    then removes the expression, not the face; the photo's own weights are unchanged)."""
+    base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
+    return np.maximum(np.asarray(expression, np.float64), base)
+
+
 def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
     """The mesh (N,3) cm with ``expression``: the identity's vertices ``v_id`` plus the expression
     deltas (the linear model: one matrix-vector product over the basis, no copy of it), else the
@@ -173,8 +217,8 @@ def open_mouth_area(landmarks: np.ndarray) -> float:
 
 def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     """(F,) bool: the drawn skin triangles of the atlas (eyelid and lip margins) that the fit puts
-    inside the photo's eye openings (iBUG 36-41, 42-47) or its open mouth (60-67), where the photo
-    shows the eyeball or the teeth, not skin."""
+    inside the photo's eye openings (iBUG 36-41, 42-47: the centroid) or its open mouth (60-67: the
+    centroid or a corner), where the photo shows the eyeball or the teeth, not skin."""
     from faceedit.render.texture import camera_points
 
     atlas = parts.atlas
@@ -192,6 +236,12 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
     out = np.zeros(atlas.triangles.shape[0], bool)
     out[ok] = mask[q[ok, 1], q[ok, 0]]
+    if len(polygons) == 3:  # the open mouth: also lip triangles with a corner inside it (their texels show teeth)
+        mouth = _polygon_mask(shape, [polygons[2] - lo])
+        for k in range(3):
+            q = np.rint(xy[atlas.triangles[:, k]] - lo).astype(np.int64)
+            ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
+            out[ok] |= mouth[q[ok, 1], q[ok, 0]]
     sk = atlas.part_slice("skin")
     keep = np.zeros_like(out)
     keep[sk] = parts.draw[sk]
@@ -351,10 +401,10 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
 
 
 def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, band: np.ndarray | None = None,
-                  own_pose: bool = False):
+                  own_pose: bool = False, projected: bool = False):
     """The filled atlas texture the synthesis draws: :func:`photo_texture` -> ``symmetric_fill`` ->
     :func:`colour_mouth` (-> :func:`own_pose_colours` with ``own_pose``: for a render in the photo's
-    pose) -> (FilledTexture, teeth_from_photo)."""
+    pose) -> (FilledTexture, teeth_from_photo), and the ProjectedTexture last with ``projected``."""
     from faceedit.render.fill import symmetric_fill
 
     if band is None:
@@ -364,7 +414,7 @@ def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     used = colour_mouth(filled, tex, model, fit)
     if own_pose:
         own_pose_colours(filled, tex, photo, vertices, fit, parts, band)
-    return filled, used
+    return (filled, used, tex) if projected else (filled, used)
 
 
 def own_pose_colours(filled, tex, photo: np.ndarray, vertices: np.ndarray, fit, parts, band: np.ndarray) -> None:
@@ -416,7 +466,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
     band = band_triangles(parts, v_fit, fit)
-    filled, teeth = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True)
+    filled, teeth, tex = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True, projected=True)
     xy, z = camera_points(v_fit, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
@@ -433,6 +483,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
                            band=band, band_move=band_move, hidden=iris_triangles(model, atlas) | unseen_skin(atlas, v_fit, fit))
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
+    cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
     lids = lid_rows(model, atlas)
     lid_img = lid_texture(filled, atlas, lids, band, around=lid_rows(model, atlas, min_cm=0.02))
     cache.lid = (lids, lid_img) if lid_img is not None else None
@@ -500,14 +551,118 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     pose over ``box`` -> Render in box coordinates."""
     from faceedit.render.renderer import render_textured
 
+    from faceedit.render.renderer import render_geometry, shade
+
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
     cull = _cull(cache, vertices, fit, xy)
-    r = render_textured(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px, texture.image,
-                        (y1 - y0, x1 - x0), cull=cull)
+    direct = cache.direct if DIRECT_SAMPLING else None
+    source = None if direct is None else cache.xy_fit[atlas.triangles]
+    r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
+                              (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
+    if direct is not None:
+        sample_photo(cache, r, direct, texture, origin=(x0, y0))
+    if GAP_LIGHT is not None:
+        shade_mouth_gap(cache, r, xy, np.asarray(fit.landmark_vertices, np.int64))
     if cache.lid is not None:
         _cover_lids(cache, r, xy)
     return r
+
+
+def mouth_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
+    """The brightness factor of the mouth interior for lips at ``xy`` (N,2) px (``landmark_vertices``
+    (68,) the iBUG points' vertex ids): the inner-lip gap (61-67, 62-66, 63-65) over the mouth width
+    (48-54) below ``GAP_LIGHT[0]`` -> ``GAP_MIN_SHADE``, above ``GAP_LIGHT[1]`` -> 1, linear between."""
+    p = xy[landmark_vertices]
+    gap = float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in ((61, 67), (62, 66), (63, 65))]))
+    width = max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
+    lo, hi = GAP_LIGHT
+    return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (gap / width - lo) / (hi - lo), GAP_MIN_SHADE, 1.0))
+
+
+def shade_mouth_gap(cache, r, xy: np.ndarray, landmark_vertices: np.ndarray) -> None:
+    """Darken the mouth interior pixels of Render ``r`` by :func:`mouth_gap_shade` of the new lips
+    over that of the photo's (teeth showing through the thin gap of a closing mouth are in shadow,
+    not lit white; a mouth that opens no less than in the photo keeps its colours).  In place."""
+    k = mouth_gap_shade(xy, landmark_vertices) / mouth_gap_shade(cache.xy_fit, landmark_vertices)
+    if k >= 1.0:
+        return
+    sl = cache.parts.atlas.part_slice("mouth")
+    t = r.triangle
+    px = (t >= sl.start) & (t < sl.stop)
+    if px.any():
+        r.image[px] = (r.image[px].astype(np.float32) * k + 0.5).astype(np.uint8)
+
+
+def direct_triangles(parts, vertices: np.ndarray, fit, tex, band: np.ndarray, hidden: np.ndarray,
+                     teeth_from_photo: bool, min_seen: float = 0.5) -> np.ndarray:
+    """(F,) bool atlas triangles a render in the photo's pose draws straight from the photo, at the
+    place the photo showed each of their surface points (``Render.source``): skin facing the camera
+    in the fit (as :func:`own_pose_colours` gives its texels) but the lid/lip ``band`` and the
+    ``hidden`` rows; eyeball and (when the photo's own teeth are used) mouth triangles of which the
+    photo saw at least ``min_seen`` of the texels (``tex`` the ProjectedTexture).  The atlas copy of
+    the photo is resampled twice (photo -> texel -> pixel at ~1 texel/px), which blurs the face."""
+    from faceedit.render.texture import facing_cosine
+
+    atlas = parts.atlas
+    f = atlas.triangles.shape[0]
+    view = np.asarray(fit.pose.rotation, np.float64)[2].astype(np.float32)
+    facing = facing_cosine(np.asarray(vertices, np.float32), atlas.triangles, view, normalize=False) > 0
+    out = np.zeros(f, bool)
+    sk = atlas.part_slice("skin")
+    out[sk] = facing[sk]
+    seen = np.bincount(atlas.texel_triangle, tex.visible.reshape(-1)[atlas.texel_index], minlength=f)
+    total = np.bincount(atlas.texel_triangle, minlength=f)
+    ok = seen >= min_seen * np.maximum(total, 1)
+    parts_seen = [atlas.part_slice("eyes")] + ([atlas.part_slice("mouth")] if teeth_from_photo else [])
+    for sl in parts_seen:
+        out[sl] = facing[sl] & ok[sl] & (total[sl] > 0)
+    return out & ~band & ~hidden
+
+
+def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
+    """The pixels of Render ``r`` drawn by ``direct`` triangles (F,) take the photo's colour at their
+    ``r.source`` (bilinear, the photo of ``cache``; ``origin`` the render's pixel (0, 0) in that photo),
+    plus what a texture hook changed there (the difference of ``texture`` from the cache's, at the
+    pixel's texel).  A surface point that moved less than ``KEEP_PX[0]`` shows the photo's own pixel
+    (no resampling blur where nothing visibly moved), the move fading in up to ``KEEP_PX[1]``.  In
+    place on ``r.image``."""
+    import cv2
+
+    px = r.coverage & direct[np.maximum(r.triangle, 0)]
+    x0, y0, x1, y1 = r.box
+    if not px.any() or x1 <= x0 or y1 <= y0:
+        return
+    src = r.source[y0:y1, x0:x1]
+    mx, my = np.ascontiguousarray(src[:, :, 0]), np.ascontiguousarray(src[:, :, 1])
+    if KEEP_PX is not None:  # the move fades in linearly from KEEP_PX[0] to KEEP_PX[1] px
+        gx = np.arange(x0, x1, dtype=np.float32) + np.float32(origin[0])
+        gy = np.arange(y0, y1, dtype=np.float32)[:, None] + np.float32(origin[1])
+        mx -= gx
+        my -= gy
+        a, b = KEEP_PX
+        t = cv2.magnitude(mx, my)
+        t -= np.float32(a)
+        t *= np.float32(1.0 / (b - a))
+        np.clip(t, 0, 1, out=t)
+        mx *= t
+        my *= t
+        mx += gx
+        my += gy
+    photo = cv2.remap(cache.photo, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sel = px[y0:y1, x0:x1]
+    base = getattr(cache, "texture", None)
+    if base is not None and texture is not base and texture.image is not base.image:
+        d = cache.delta
+        if d is None or d[0] is not texture:
+            diff = texture.image.astype(np.int16) - base.image.astype(np.int16)
+            d = cache.delta = (texture, diff if diff.any() else None)
+        if d[1] is not None:
+            t = r.texel[y0:y1, x0:x1]
+            add = cv2.remap(d[1], np.ascontiguousarray(t[:, :, 0]), np.ascontiguousarray(t[:, :, 1]), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+            photo = np.clip(photo.astype(np.int16) + add, 0, 255).astype(np.uint8)
+    np.copyto(r.image[y0:y1, x0:x1], photo, where=sel[:, :, None])
 
 
 def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
@@ -669,6 +824,15 @@ class _BoxView:
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
         self.anchors, self.lid = cache.anchors, cache.lid
+        self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
+
+    @property
+    def delta(self):
+        return self._cache.delta
+
+    @delta.setter
+    def delta(self, value):
+        self._cache.delta = value
 
 
 def changed_region(cache: SynthesisCache, triangle: np.ndarray, coverage: np.ndarray, moved_t: np.ndarray, box,
@@ -780,7 +944,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     from faceedit.render.frontalize import composite
     from faceedit.render.texture import camera_points
 
-    v = _vertices(model, cache.v_id, fit.identity, e)
+    v = _vertices(model, cache.v_id, fit.identity, kept_expression(model, fit, e))
     xy, z = camera_points(v, fit.pose)
     moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
     h, w = photo.shape[:2]
@@ -836,7 +1000,7 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
         cache.frontal[parts.atlas.shape] = hit
     texture = _hooked_texture(cache, hit[1], texture_hook, model, fit, e, parts.atlas)
     timings["texture"] = (time.perf_counter() - t0) * 1000.0
-    fr = frontalize(photo, model, fit, size=size, background="photo", expression=e, texture=texture,
+    fr = frontalize(photo, model, fit, size=size, background="photo", expression=kept_expression(model, fit, e), texture=texture,
                     should_cancel=cancel)
     for k, v in fr.timings.items():
         timings["frontal_" + k] = v
