@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+#: shapes whose neutral level is 0: the smile and the lips parting (Neutralize closes the mouth)
+LIP_PARTING = "jawOpen,mouthSmile_L,mouthSmile_R,mouthUpperUp_L,mouthUpperUp_R,mouthLowerDown_L,mouthLowerDown_R,mouthStretch_L,mouthStretch_R,mouthDimple_L,mouthDimple_R"
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("FACEEDIT_SHARED", ROOT.parent / "shared"))
 LONDON = SHARED / "data" / "london-set"
@@ -384,6 +386,7 @@ def cmd_baseline(args) -> int:
                          "people): a fitted weight up to this level is taken as the person's own face, which "
                          "synthesis keeps; made by benchmarks/bench_synthesize.py baseline --write"),
                "percentile": args.write, "photos": len(data),
+               "left_out": [n for n, out in zip(names, left_out) if out],
                "weights": {n: round(float(v), 4) for n, v in zip(names, level) if v >= 0.005}}
         with atomic_write(ROOT / "resources" / "neutral-baseline.json", "w") as f:
             f.write(json.dumps(doc, indent=1) + "\n")
@@ -412,7 +415,9 @@ def main(argv=None) -> int:
     p = sub.add_parser("baseline", help="tune and write the neutral baseline (even half only)")
     _tuning_args(p)
     p.add_argument("--percentiles", default="90,95,100", help="levels tried (leave-one-out); empty: none, only --write")
-    p.add_argument("--leave-out", default="", help="comma-separated shapes whose level is 0 (e.g. the lip-parting ones)")
+    p.add_argument("--leave-out", default=LIP_PARTING,
+                   help="comma-separated shapes whose level is 0 (default: the smile and lip-parting ones, so that "
+                        "Neutralize closes the mouth and removes the smile; '' for none)")
     p.add_argument("--write", type=float, help="write resources/neutral-baseline.json at this percentile")
     p.set_defaults(func=cmd_baseline)
     p = sub.add_parser("speed")

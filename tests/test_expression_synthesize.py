@@ -366,24 +366,25 @@ def test_neutral_baseline_keeps_the_persons_own_face(model):
 
 
 def test_closing_mouth_shades_the_teeth_in_the_gap(model, einstein):
-    """Neutralizing einstein's open mouth: the mouth interior still seen through the nearly closed lips
+    """Nearly closing einstein's open mouth (jawOpen 0.1; Neutralize closes it fully): the mouth interior
+    still seen through the nearly closed lips
     is drawn darker than lit teeth (GAP_LIGHT), and only there (the pixels that differ are darker and
     lie near the mouth)."""
     import faceedit.expression.synthesize as syn
 
     rgb, fit = einstein
-    zero = np.zeros(model.n_expression)
+    nearly = _weights(model, jawOpen=0.1)
     lv = np.asarray(fit.landmark_vertices)
     from faceedit.render.texture import camera_points
 
     xy_old = camera_points(model.vertices(fit.identity, fit.expression), fit.pose)[0]
-    xy_new = camera_points(model.vertices(fit.identity, syn.kept_expression(model, fit, zero)), fit.pose)[0]
+    xy_new = camera_points(model.vertices(fit.identity, syn.kept_expression(model, fit, nearly)), fit.pose)[0]
     assert syn.mouth_gap_shade(xy_old, lv) == 1.0 and syn.mouth_gap_shade(xy_new, lv) < 0.6
-    shaded = syn.synthesize(rgb, model, fit, zero)
+    shaded = syn.synthesize(rgb, model, fit, nearly)
     saved = syn.GAP_LIGHT
     syn.GAP_LIGHT = None
     try:
-        lit = syn.synthesize(rgb, model, fit, zero, cache=shaded.cache)
+        lit = syn.synthesize(rgb, model, fit, nearly, cache=shaded.cache)
     finally:
         syn.GAP_LIGHT = saved
     diff = np.any(shaded.image != lit.image, axis=2)
@@ -396,3 +397,18 @@ def test_closing_mouth_shades_the_teeth_in_the_gap(model, einstein):
 
     near = cv2.dilate(near.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
     assert (diff & near).sum() > 0.9 * diff.sum()
+
+
+def test_neutralize_closes_the_mouth_and_keeps_no_smile(model, einstein):
+    """The neutral baseline keeps no smile and no lip-parting shape: neutralizing einstein's open mouth
+    (jawOpen ~0.3) closes the lips in the mesh (the inner-lip gap at the darkest gap shade)."""
+    import faceedit.expression.synthesize as syn
+    from faceedit.render.texture import camera_points
+
+    rgb, fit = einstein
+    names = list(model.expression_names)
+    kept = syn.kept_expression(model, fit, np.zeros(model.n_expression))
+    for name in ("jawOpen", "mouthSmile_L", "mouthSmile_R", "mouthUpperUp_L", "mouthUpperUp_R"):
+        assert kept[names.index(name)] == 0.0, name
+    xy = camera_points(model.vertices(fit.identity, kept), fit.pose)[0]
+    assert syn.mouth_gap_shade(xy, np.asarray(fit.landmark_vertices)) == syn.GAP_MIN_SHADE
