@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import threading
 import time
+import weakref
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -43,15 +44,26 @@ NEUTRAL_BELOW = 0.2
 LAYER_SIGMA = 6.0
 #: the layer may darken or brighten a texel by at most these factors (hair, lashes in a box stay sane)
 RATIO = (0.6, 1.6)
-#: bounds of the donor layer's gain when it is scaled to the photo's skin (``scale_to_skin``)
-GAIN = (0.5, 2.0)
-#: default amounts of neutralization and of synthesis (x the expression's intensity): chosen on the
-#: even-numbered London people by benchmarks/bench_wrinkles.py loo (the odd ones are the report)
-STRENGTH = 0.7
-SYNTHESIS_STRENGTH = 0.5
-#: how many of Eq. 6's nearest people give the median wrinkle-energy change the layer is scaled to
+#: the share of the predicted wrinkle-energy change applied, neutralization and synthesis (x the
+#: expression's amount): chosen on the even-numbered London people by benchmarks/bench_wrinkles.py
+#: loo (the odd ones are the report)
+STRENGTH = 1.0
+SYNTHESIS_STRENGTH = 0.75
+#: how a region's goal energy is predicted from the table: the median change between the photo's and
+#: the target's expression over ``POOL`` people, as a ratio (x the photo's energy) or a difference
+#: (+ the photo's energy); per task (neutralize, synthesize)
+CHANGE = {"neutralize": "ratio", "synthesize": "difference"}
+#: the people the change is the median over: "all" (every table person with both expressions but
+#: the excluded one) or "peers" (Eq. 6's ``PEERS`` nearest)
+POOL = "all"
+#: how many of Eq. 6's nearest people are the peers
 PEERS = 5
-
+#: neutralization: the share of the region's rebuilt layer taken from the matched neutral patch (the
+#: rest is the photo's own, attenuated); synthesis keeps the photo's own layer and adds the donor's
+MIX = 0.5
+#: the detail band: the brightness factor is divided by its local mean at this scale (patch px), so
+#: tone and shading stay the photo's (0 = off)
+DETAIL_SIGMA = 3.0
 
 def contrast(lum: np.ndarray, sigma: float) -> np.ndarray:
     """(h,w) luminance -> (h,w) float32 Y / Gaussian(Y, sigma) - 1 (the wrinkle layer)."""
@@ -94,18 +106,38 @@ def expression_label(weights: np.ndarray, presets: dict[str, np.ndarray], allowe
     return (best, amount) if amount >= NEUTRAL_BELOW else (NEUTRAL, 0.0)
 
 
-def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: float,
-                keep_out=None, poisson: bool = True) -> np.ndarray:
-    """Move the wrinkle layer of ``image``'s region ``box`` (atlas image (H,W,3) uint8, skin tile
-    ``tile`` px) toward ``layer`` (the patch's contrast, (h,w) float32 at ``PATCH_SIZE``) by
-    ``amount`` in [0, 1] -> the new atlas image (H,W,3) uint8 (a copy; outside the box unchanged)."""
+def layer_ratio(c_own: np.ndarray, c_donor: np.ndarray, wgt: np.ndarray, alpha: float, beta: float,
+                detail_sigma: float = 0.0) -> np.ndarray:
+    """The brightness factor (h,w) float32 that turns a region's own wrinkle layer ``c_own`` (h,w)
+    into ``c_new = c_own + wgt ((alpha - 1) c_own + beta c_donor)`` (``wgt`` (h,w) the soft region
+    mask): ``(1 + c_new) / (1 + c_own)`` within ``RATIO``.  ``detail_sigma`` > 0 (px): the factor is
+    divided by its own Gaussian local mean at that scale, so only the detail band changes and the
+    region's low frequencies (skin tone, shading: what costs identity) stay the photo's."""
+    import cv2
+
+    a = np.float32(alpha) - 1.0
+    c_new = c_own + wgt * (a * c_own + np.float32(beta) * c_donor)
+    ratio = np.clip((1.0 + c_new) / np.maximum(1.0 + c_own, 0.05), RATIO[0], RATIO[1]).astype(np.float32)
+    if detail_sigma > 0:
+        ratio = ratio / np.maximum(cv2.GaussianBlur(ratio, (0, 0), float(detail_sigma), borderType=cv2.BORDER_REFLECT), 0.1)
+        ratio = np.clip(ratio, RATIO[0], RATIO[1])
+    return ratio
+
+
+def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, alpha: float, beta: float,
+                keep_out=None, poisson: bool = True, detail_sigma: float = 0.0) -> np.ndarray:
+    """Give ``image``'s region ``box`` (atlas image (H,W,3) uint8, skin tile ``tile`` px) the wrinkle
+    layer ``alpha`` x its own + ``beta`` x ``layer`` (a patch's contrast, (h,w) float32 at
+    ``PATCH_SIZE``), faded out by the region's soft mask (:func:`layer_ratio`; ``detail_sigma`` in
+    patch px) and Poisson-blended -> the new atlas image (H,W,3) uint8 (a copy; outside the box
+    unchanged)."""
     import cv2
 
     from faceedit.render.poisson import poisson_blend
     from faceedit.wrinkles.features import luminance, patch_to_texture
 
     out = np.array(image, copy=True)
-    if amount <= 0:
+    if alpha == 1.0 and beta == 0.0:
         return out
     wgt, (y0, y1, x0, x1) = region_mask(box, image.shape[:2], tile, keep_out=keep_out)
     if wgt.size == 0 or wgt.max() <= 0:
@@ -117,18 +149,71 @@ def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: fl
     c_patch = cv2.warpAffine(np.asarray(layer, np.float32), m, (x1 - x0, y1 - y0), flags=cv2.INTER_CUBIC,
                              borderMode=cv2.BORDER_REFLECT)
     win = out[y0:y1, x0:x1].astype(np.float32)
-    c_own = contrast(luminance(win), LAYER_SIGMA * float(m[0, 0]))
-    a = np.clip(np.float32(amount) * wgt, 0.0, 1.0)
-    # energy-preserving mix: for layers that are not correlated, the result's wrinkle energy goes
-    # linearly from the photo's (a = 0) to the patch's (a = 1); a plain linear mix would dip between
-    c_new = np.sqrt(1.0 - a) * c_own + np.sqrt(a) * c_patch
-    ratio = np.clip((1.0 + c_new) / np.maximum(1.0 + c_own, 0.05), RATIO[0], RATIO[1])
+    scale = float(m[0, 0])
+    c_own = contrast(luminance(win), LAYER_SIGMA * scale)
+    ratio = layer_ratio(c_own, c_patch, wgt, alpha, beta, detail_sigma * scale)
     guide = win * ratio[:, :, None]
+    region = wgt > 0.02
     if poisson:
-        region = wgt > 0.02
         guide = poisson_blend(win, guide, region)
+    else:
+        guide = np.where(region[:, :, None], guide, win)
     out[y0:y1, x0:x1] = np.clip(guide + 0.5, 0, 255).astype(np.uint8)
     return out
+
+
+def plan_region(own: np.ndarray, c_donor: np.ndarray, mask: np.ndarray, region: str, goal: float, mix: float | None,
+                detail_sigma: float = 0.0, t_max: float = 3.0) -> tuple[float, float, float]:
+    """How much of the photo's own layer (alpha) and of the donor's layer ``c_donor`` (beta) make
+    the region's wrinkle energy (:func:`faceedit.wrinkles.features.luminance_energy` over ``mask``,
+    the measure itself) equal ``goal``, simulated on the region's own patch ``own`` (h,w,3) ->
+    (alpha, beta, the energy reached).  ``mix`` None: the photo's layer is kept whole and the donor's
+    added (alpha = 1; for more wrinkles); else the layer is ``t (sqrt(1 - mix) c_own + sqrt(mix) c_donor')``
+    with c_donor' the donor's layer at the photo's energy and t chosen (for fewer wrinkles: ``mix`` 0
+    only attenuates the photo's own detail).  t is found on a quadratic model of E(t) checked by
+    measurement (up to four evaluations); the best evaluated t is returned."""
+    from faceedit.wrinkles.features import luminance, luminance_energy
+
+    lum = luminance(own)
+    c_own = contrast(lum, LAYER_SIGMA)
+    w = np.asarray(mask, np.float32)
+    e_own = luminance_energy(lum, region, w)
+    e_donor = luminance_energy(np.float32(128.0) * (1.0 + c_donor), region, w)
+    g0 = float(np.sqrt(e_own / max(e_donor, 1e-9))) if e_donor > 0 else 0.0
+    region_px = w > 0.02
+
+    def coef(t):
+        if mix is None:
+            return 1.0, t * g0
+        return t * float(np.sqrt(1.0 - mix)), t * float(np.sqrt(mix)) * g0
+
+    def energy(t):
+        a, b = coef(t)
+        ratio = layer_ratio(c_own, c_donor, w, a, b, detail_sigma)
+        return luminance_energy(np.where(region_px, lum * ratio, lum), region, w)
+
+    # first guess from E(t) ~ e0 + t^2 e_own (layers not correlated; e0 = e_own when adding, ~0 when
+    # the layer is rebuilt), then a scaled guess on that model, then secant steps
+    e0 = e_own if mix is None else 0.0
+    t = float(np.clip(np.sqrt(max(goal - e0, 0.0) / max(e_own, 1e-9)), 0.0, t_max))
+    pts = []
+    for k in range(4):
+        pts.append((t, energy(t)))
+        if abs(pts[-1][1] - goal) <= 0.01 * max(goal, 1e-6):
+            break
+        if k == 0 or abs(pts[-1][0] - pts[-2][0]) < 1e-6 or abs(pts[-1][1] - pts[-2][1]) < 1e-9:
+            c = (pts[-1][1] - e0) / max(t * t, 1e-9)
+            nt = float(np.sqrt(max(goal - e0, 0.0) / c)) if c > 0 else t
+        else:
+            (ta, ea), (tb, eb) = pts[-2], pts[-1]
+            nt = tb + (goal - eb) * (tb - ta) / (eb - ea)
+        nt = float(np.clip(nt, 0.0, t_max))
+        if abs(nt - t) < 1e-4:
+            break
+        t = nt
+    best_t, best_e = min(pts, key=lambda p: abs(p[1] - goal))
+    a, b = coef(best_t)
+    return a, b, best_e
 
 
 @dataclass
@@ -160,19 +245,26 @@ class WrinkleHook:
     """``texture_hook(texture, context) -> texture`` over an open :class:`~faceedit.wrinkles.table.WrinkleTable`.
 
     ``source`` / ``target``: the photo's and the target's expression names (None: from the weights,
-    :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``); ``strength``
-    scales the neutralization (default ``STRENGTH``), ``synthesis_strength`` the synthesis (default
-    ``SYNTHESIS_STRENGTH``; None = ``strength``); ``scale_to_skin``:
-    scale the donor's layer so its wrinkle energy (masked) is the photo's times the median change
-    between the two expressions among Eq. 6's ``PEERS`` nearest people (the change is carried over,
-    not the donor's absolute wrinkle depth; gain within ``GAIN``); ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``:
-    leave that person's rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of
-    the latest call (the rows used)."""
+    :func:`expression_label`); ``weights``: Eq. 6's lambda (default ``match.LAMBDA``).
+
+    Per region the hook first predicts the wrinkle energy the face should have: the photo's own
+    energy moved by ``strength`` (neutralization; default ``STRENGTH``) or ``synthesis_strength``
+    (synthesis; default ``SYNTHESIS_STRENGTH``, None = ``strength``) x the expression's amount of
+    the median change between the two expressions among the table's people (``pool``: "all" or
+    "peers", Eq. 6's ``PEERS`` nearest; ``change`` {task: "ratio" | "difference"}, default
+    ``CHANGE``).  A region is left alone where that change goes the wrong way (a synthesis that
+    would remove wrinkles, a neutralization that would add them).  Then the matched person's patch
+    gives the layer, at the amount that reaches the predicted energy (:func:`plan_region`; ``mix``:
+    neutralization's donor share, default ``MIX``; ``detail_sigma``: ``DETAIL_SIGMA``).
+    ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``: leave that person's
+    rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of the latest call
+    (the rows used)."""
 
     def __init__(self, table, *, source: str | None = None, target: str | None = None,
                  weights: dict[str, float] | None = None, strength: float = STRENGTH, neutralize: bool = True,
                  synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
-                 scale_to_skin: bool = True, synthesis_strength: float | None = SYNTHESIS_STRENGTH):
+                 synthesis_strength: float | None = SYNTHESIS_STRENGTH, change: dict | None = None,
+                 pool: str = POOL, mix: float = MIX, detail_sigma: float = DETAIL_SIGMA):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
@@ -180,12 +272,16 @@ class WrinkleHook:
         self.do_neutralize, self.do_synthesize = neutralize, synthesize
         self.exclude_person = exclude_person
         self.poisson = poisson
-        self.scale_to_skin = scale_to_skin
+        self.change = dict(CHANGE, **(change or {}))
+        if set(self.change.values()) - {"ratio", "difference"} or pool not in ("all", "peers"):
+            raise ValueError(f"change must be 'ratio' or 'difference' and pool 'all' or 'peers' (got {self.change}, {pool!r})")
+        self.pool, self.mix, self.detail_sigma = pool, float(mix), float(detail_sigma)
         self.last = WrinkleUse()
         self._lock = threading.Lock()
         self._indices: dict = {}
         self._presets: dict | None = None
         self._layers: dict = {}
+        self._energies = _energy_cache(table)
 
     @classmethod
     def open(cls, path, target: str | None = None, **options) -> WrinkleHook:
@@ -241,14 +337,54 @@ class WrinkleHook:
 
         return wrinkle_energy(patch, region, self._mask(region, model))
 
-    def _energy(self, row: int, neutral: bool, model) -> float:
-        """Masked wrinkle energy of a table row's patch (or neutral patch), cached."""
-        key = ("energy", row, neutral)
-        e = self._layers.get(key)
+    def _energy(self, row: int, neutral: bool, model, region: str | None = None) -> float:
+        """Masked wrinkle energy of a table row's patch (or neutral patch), cached for the table."""
+        key = (id(model), row, neutral)
+        e = self._energies.get(key)
         if e is None:
             patch = self.table.neutral_patch(row) if neutral else self.table.patch(row)
-            e = self._layers[key] = self._own_energy(patch, self.table.row(row).region, model)
+            e = self._energies[key] = self._own_energy(patch, region or self.table.row(row).region, model)
         return e
+
+    def _rows_of(self, expression: str) -> list:
+        key = ("rows", expression)
+        rows = self._layers.get(key)
+        if rows is None:
+            rows = self._layers[key] = [r for r in self.table.rows(expression=expression, included=True)
+                                        if r.person != self.exclude_person]
+        return rows
+
+    def predicted_change(self, expression: str, region: str, to_neutral: bool, model,
+                         persons=None) -> float | None:
+        """The median change of the region's wrinkle energy between ``expression`` and neutral
+        (``to_neutral``: expression -> neutral, else neutral -> expression) over the table's people
+        (``persons``: only those; default all but the excluded one), as a ratio or a difference
+        (``change``) -> the number, None when no row has it."""
+        kind = self.change["neutralize" if to_neutral else "synthesize"]
+        key = ("change", expression, region, to_neutral, kind, None if persons is None else tuple(sorted(persons)))
+        if key in self._layers:
+            return self._layers[key]
+        vals = []
+        for r in self._rows_of(expression):
+            if r.region != region or (persons is not None and r.person not in persons):
+                continue
+            e_x, e_n = self._energy(r.id, False, model, region), self._energy(r.id, True, model, region)
+            a, b = (e_x, e_n) if to_neutral else (e_n, e_x)
+            vals.append(b / max(a, 1e-9) if kind == "ratio" else b - a)
+        out = self._layers[key] = float(np.median(vals)) if vals else None
+        return out
+
+    def goal_energy(self, e_own: float, expression: str, region: str, to_neutral: bool, amount: float, model,
+                    persons=None) -> float | None:
+        """The energy the region should get: ``e_own`` moved by ``amount`` x the predicted change
+        (:meth:`predicted_change`), at least a tenth of ``e_own``; None when the table has no change
+        for it."""
+        ch = self.predicted_change(expression, region, to_neutral, model, persons)
+        if ch is None:
+            return None
+        kind = self.change["neutralize" if to_neutral else "synthesize"]
+        full = e_own * ch if kind == "ratio" else e_own + ch
+        return max(e_own + float(amount) * (full - e_own), 0.1 * e_own)
 
     def _person_rows(self, person: str, expression: str, matched: dict) -> dict[str, int]:
         """{region: row id} of ``person``'s included rows of ``expression``: the matched ones, and for
@@ -316,21 +452,26 @@ class WrinkleHook:
             cut = cut or patches(img)
             return {r: patch_features(cut[r], r) for r in REGIONS}
 
-        def transfer(img, rows: dict, own: dict, neutral_layer: bool, amount: float, peers: list[dict]):
-            """Blend each region's donor layer, scaled to this face's skin (see ``scale_to_skin``)."""
+        def transfer(img, expression: str, rows: dict, own: dict, to_neutral: bool, amount: float,
+                     peers: list[str]) -> tuple[np.ndarray, dict]:
+            """Per region: the goal energy, then the donor row's layer (its neutral patch when
+            ``to_neutral``) blended at the amount that reaches it -> (image, {region: (energy of the
+            photo, goal, reached)} of the regions changed)."""
+            done = {}
+            persons = frozenset(peers) if self.pool == "peers" else None
             for r, row in rows.items():
-                layer = self._layer(row, neutral=neutral_layer)
-                if self.scale_to_skin:
-                    # the donor's layer of the other expression at the energy this face should have
-                    # there: its own energy times the median change (other / photo's expression)
-                    # of the nearest people (``peers``: their rows), robust to one donor's extremes
-                    ratios = [self._energy(p[r], neutral_layer, model) / max(self._energy(p[r], not neutral_layer, model), 1e-6)
-                              for p in peers if r in p]
-                    e_goal = self._own_energy(own[r], r, model) * float(np.median(ratios))
-                    e_layer = self._energy(row, neutral_layer, model)
-                    layer = layer * float(np.clip(np.sqrt(e_goal / max(e_layer, 1e-6)), GAIN[0], GAIN[1]))
-                img = blend_layer(img, boxes[r], tile, layer, amount, keep_out, self.poisson)
-            return img
+                mask = self._mask(r, model)
+                e_own = self._own_energy(own[r], r, model)
+                goal = self.goal_energy(e_own, expression, r, to_neutral, amount, model, persons)
+                # gate: the change must go the expression's way (fewer wrinkles toward neutral)
+                if goal is None or (goal >= e_own if to_neutral else goal <= e_own):
+                    continue
+                layer = self._layer(row, neutral=to_neutral)
+                alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None,
+                                                   self.detail_sigma)
+                img = blend_layer(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, self.detail_sigma)
+                done[r] = (round(e_own, 4), round(goal, 4), round(reached, 4))
+            return img, done
 
         # neutralization: remove the share of the photo's expression that the target drops
         if self.do_neutralize and source != NEUTRAL and source in expressions:
@@ -347,9 +488,9 @@ class WrinkleHook:
                 m = found[0] if found else None
                 if m is not None:
                     rows = self._person_rows(m.person, source, m.rows)
-                    peers = [self._person_rows(f.person, source, f.rows) for f in found]
-                    image = transfer(image, rows, own, True, amount, peers)
-                    use.neutralize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": amount}
+                    image, energy = transfer(image, source, rows, own, True, amount, [f.person for f in found])
+                    use.neutralize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": amount,
+                                      "energy": energy}
         # synthesis: the target's wrinkles from the person whose neutral face is nearest
         if self.do_synthesize and target != NEUTRAL and target != source and target in expressions:
             a_t = amount_of(target, tgt_w)
@@ -362,13 +503,25 @@ class WrinkleHook:
                 m = found[0] if found else None
                 if m is not None:
                     rows = self._person_rows(m.person, target, {})
-                    # the peers' rows of the target expression (their neutral patch is on each row)
-                    peers = [self._person_rows(f.person, target, {}) for f in found]
-                    image = transfer(image, rows, own, False, a, peers)
-                    use.synthesize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": a}
+                    image, energy = transfer(image, target, rows, own, False, a, [f.person for f in found])
+                    use.synthesize = {"person": m.person, "rows": rows, "distance": m.distance, "amount": a,
+                                      "energy": energy}
         use.ms = 1000.0 * (time.perf_counter() - t0)
         self.last = use
         return replace(texture, image=image) if image is not texture.image else texture
+
+
+_ENERGIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_ENERGIES_LOCK = threading.Lock()
+
+
+def _energy_cache(table) -> dict:
+    """The energies of ``table``'s patches, shared by every hook on that open table."""
+    with _ENERGIES_LOCK:
+        try:
+            return _ENERGIES.setdefault(table, {})
+        except TypeError:  # not weak-referenceable: a hook's own cache
+            return {}
 
 
 def _restrict(index, persons: frozenset):
@@ -383,5 +536,6 @@ def _restrict(index, persons: frozenset):
     return FeatureIndex.from_arrays(index.expression, ids, F, keep)
 
 
-__all__ = ["LAYER_SIGMA", "NEUTRAL_BELOW", "STRENGTH", "SYNTHESIS_STRENGTH", "WrinkleHook", "WrinkleUse", "blend_layer", "contrast",
+__all__ = ["CHANGE", "DETAIL_SIGMA", "LAYER_SIGMA", "MIX", "NEUTRAL_BELOW", "POOL", "STRENGTH", "SYNTHESIS_STRENGTH", "WrinkleHook",
+           "WrinkleUse", "blend_layer", "contrast", "layer_ratio", "plan_region",
            "expression_label", "intensity", "preset_vectors"]

@@ -214,13 +214,18 @@ def wrinkle_energy(patch: np.ndarray, region: str, mask: np.ndarray | None = Non
     """The region's wrinkle energy: the mean Gabor energy (all filters) of the patch's normalized
     contrast, weighted by ``mask`` (h,w) (e.g. :func:`patch_mask`; default uniform) -> a scalar
     >= 0 (larger = more and deeper wrinkles)."""
+    return luminance_energy(luminance(patch), region, mask)
+
+
+def luminance_energy(lum: np.ndarray, region: str, mask: np.ndarray | None = None) -> float:
+    """:func:`wrinkle_energy` of a patch's luminance (h,w) float (0-255) -> a scalar >= 0."""
     bank = BANKS[region]
-    e = gabor_energy(normalise_illumination(luminance(patch)), bank).sum(0)
+    e = gabor_energy(normalise_illumination(lum), bank).sum(0)
     if mask is None:
         return float(e.mean())
     w = np.asarray(mask, np.float32)
     return float((e * w).sum() / max(float(w.sum()), 1e-6))
 
 
-__all__ = ["BANKS", "Bank", "TEXTURE_TILE", "cut_patch", "cut_patches", "face_patches", "face_texture", "feature_dim", "gabor_energy", "luminance",
+__all__ = ["BANKS", "Bank", "TEXTURE_TILE", "cut_patch", "cut_patches", "face_patches", "face_texture", "feature_dim", "gabor_energy", "luminance", "luminance_energy",
            "normalise_illumination", "patch_features", "patch_mask", "pool", "wrinkle_energy"]
