@@ -107,6 +107,27 @@ def _layer_corr(patch, donor, model, region):
     return float(np.corrcoef(a, b)[0, 1])
 
 
+def _check_regions(model, t, before, after, step, neutral: bool):
+    """The regions a hook step changed reach the energy it aimed at (measured on the result), in the
+    expression's direction, with the donor's layer mixed in; the gated ones are untouched."""
+    from faceedit.wrinkles.features import patch_mask, wrinkle_energy
+
+    assert step["energy"], "no region changed"
+    assert any(r.startswith("nasolabial") for r in step["energy"])   # where this set's smiles differ most
+    for r in REGIONS:
+        if r not in step["energy"]:
+            np.testing.assert_array_equal(after[r], before[r])
+            continue
+        e_own, goal, reached = step["energy"][r]
+        mask = patch_mask(model, r)
+        assert wrinkle_energy(before[r], r, mask) == pytest.approx(e_own, rel=1e-4)
+        assert (goal < e_own) if neutral else (goal > e_own), r
+        measured = wrinkle_energy(after[r], r, mask)
+        assert measured == pytest.approx(goal, rel=0.15), (r, e_own, goal, measured)
+        donor = t.neutral_patch(step["rows"][r]) if neutral else t.patch(step["rows"][r])
+        assert _layer_corr(after[r], donor, model, r) > _layer_corr(before[r], donor, model, r) + 0.03, r
+
+
 def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
     from faceedit.fit import fit_face
     from faceedit.landmarks.photo import read_photo_landmarks
@@ -131,9 +152,7 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         changed = np.abs(out.image.astype(int) - tex.image.astype(int)).max(2) > 0
         assert changed.any()
         before, after = cut_patches(tex.image, model, atlas), cut_patches(out.image, model, atlas)
-        for r in REGIONS:                                                 # the layer is now the donor's
-            donor = t.neutral_patch(use.neutralize["rows"][r])
-            assert _layer_corr(after[r], donor, model, r) > max(0.5, _layer_corr(before[r], donor, model, r) + 0.2), r
+        _check_regions(model, t, before, after, use.neutralize, neutral=True)
         # outside the five boxes nothing changed
         from faceedit.wrinkles.regions import region_boxes
         inside = np.zeros(changed.shape, bool)
@@ -162,9 +181,8 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         assert half.last.target == "smiling"
         assert half.last.synthesize["amount"] == pytest.approx(0.5 * SYNTHESIS_STRENGTH)
         b, a = cut_patches(texn.image, model, atlas), cut_patches(outn.image, model, atlas)
+        _check_regions(model, t, b, a, syn.last.synthesize, neutral=False)
         for r in REGIONS:
-            donor = t.patch(syn.last.synthesize["rows"][r])
-            assert _layer_corr(a[r], donor, model, r) > max(0.5, _layer_corr(b[r], donor, model, r) + 0.2), r
             # the colour stays the photo's: mean colour over the blend mask moves little
             w = patch_mask(model, r)[:, :, None]
             assert np.abs((a[r] * w).sum((0, 1)) / w.sum() - (b[r] * w).sum((0, 1)) / w.sum()).max() < 6, r

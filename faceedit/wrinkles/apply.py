@@ -470,7 +470,7 @@ class WrinkleHook:
                 alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None,
                                                    self.detail_sigma)
                 img = blend_layer(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, self.detail_sigma)
-                done[r] = (round(e_own, 4), round(goal, 4), round(reached, 4))
+                done[r] = (float(e_own), float(goal), float(reached))
             return img, done
 
         # neutralization: remove the share of the photo's expression that the target drops
