@@ -6,7 +6,7 @@
 
 The table (all 70 people, neutral + smiling) lives in build/wrinkles/london.sqlite (built when
 missing; never committed).  loo: leave-one-person-out (the person's own rows are excluded from
-every match).  Settings (Eq. 6 weights, strength) are chosen on the even-numbered people and the
+every match).  Settings (SETTINGS: how the goal energy is predicted, how much of it) are chosen on the even-numbered people (the energy objective, then the identity cost of the best IDENTITY_CHECKED) and the
 numbers are reported on the odd-numbered ones.
 - Neutralize each smiling photo: the masked region energy (features.wrinkle_energy over the
   region's blend mask) of the texture the result is rendered from, with wrinkles and geometry only
@@ -42,12 +42,29 @@ TABLE = ROOT / "build" / "wrinkles" / "london.sqlite"
 OUT = ROOT / "build" / "wrinkles"
 REGIONS_SHORT = {"eye_corner_left": "eye L", "eye_corner_right": "eye R", "glabella": "glabella",
                  "nasolabial_left": "naso L", "nasolabial_right": "naso R"}
-_WEIGHTS = {"default": None, "uniform": {r: 1.0 for r in REGIONS_SHORT},
-            "folds": {"nasolabial_left": 1.0, "nasolabial_right": 1.0}}
-#: the candidates tuned on the even people, for each task apart: Eq. 6 weights x strength
-#: (the layer scaled to the skin; one unscaled candidate for comparison)
-SETTINGS = {f"{w} x{st:g}": {"weights": _WEIGHTS[w], "strength": st} for w in _WEIGHTS for st in (1.0, 0.7, 0.5)}
-SETTINGS["default x1 unscaled"] = {"weights": None, "strength": 1.0, "scale_to_skin": False}
+#: the candidates tuned on the even people, for each task apart (options of apply.WrinkleHook; a
+#: task's "strength" is its share of the predicted change): how the region's goal energy is predicted
+#: (the median change over Eq. 6's nearest people, or over all the table's people), and how much of it
+SETTINGS = {
+    "neutralize": {
+        "peers5 x1": {"pool": {"neutralize": "peers"}, "peers": 5, "strength": 1.0},
+        "peers5 x0.75": {"pool": {"neutralize": "peers"}, "peers": 5, "strength": 0.75},
+        "peers10 x1": {"pool": {"neutralize": "peers"}, "peers": 10, "strength": 1.0},
+        "peers10 x1 mix0": {"pool": {"neutralize": "peers"}, "peers": 10, "strength": 1.0, "mix": 0.0},
+        "all x1": {"pool": {"neutralize": "all"}, "strength": 1.0},
+        "all x0.75": {"pool": {"neutralize": "all"}, "strength": 0.75},
+    },
+    "synthesize": {
+        "all x1": {"pool": {"synthesize": "all"}, "strength": 1.0},
+        "all x0.75": {"pool": {"synthesize": "all"}, "strength": 0.75},
+        "all x0.5": {"pool": {"synthesize": "all"}, "strength": 0.5},
+        "peers20 x1": {"pool": {"synthesize": "peers"}, "peers": 20, "strength": 1.0},
+    },
+}
+#: how many of each task's best settings (energy objective) have their identity cost measured on the
+#: even people; the chosen one is the best by energy whose mean identity distance with wrinkles is no
+#: higher than without (else the one whose is the lowest)
+IDENTITY_CHECKED = 2
 TASKS = ("neutralize", "synthesize")
 
 
@@ -172,7 +189,10 @@ def _score(rows, tasks=TASKS) -> float:
     return s / n
 
 
-def _identity(model, table, faces, people, settings: dict):
+def _identity(model, table, faces, people, settings: dict, tasks=TASKS, base: dict | None = None):
+    """dlib distances to the real photo of the target expression: the input, geometry only, with
+    wrinkles (``settings`` {task: setting}).  ``base``: a dict to keep the parts that do not depend on
+    the setting in (geometry-only syntheses, the real photos' descriptors) across calls."""
     from faceedit.evaluation.embedding import face_descriptor
     from faceedit.expression.presets import load_preset, weights_vector
     from faceedit.expression.synthesize import synthesize
@@ -180,23 +200,33 @@ def _identity(model, table, faces, people, settings: dict):
 
     smile = weights_vector(load_preset("smiling").weights, model.expression_names)
     zero = np.zeros(model.n_expression)
+    base = {} if base is None else base
     out = []
     for p in people:
         for task, src, dst, target in (("neutralize", "smiling", "neutral", zero), ("synthesize", "neutral", "smiling", smile)):
+            if task not in tasks:
+                continue
             rgb, fit, _ = faces[p, src]
-            real, real_fit, _ = faces[p, dst]
             lm = np.asarray(fit.target_landmarks)
             box = (*lm.min(0), *lm.max(0))
-            lm_r = np.asarray(real_fit.target_landmarks)
-            d_real = face_descriptor(real, (*lm_r.min(0), *lm_r.max(0)))   # each photo in its own face box
-            geo = synthesize(rgb, model, fit, target)
+            if (p, task) not in base:
+                real, real_fit, _ = faces[p, dst]
+                lm_r = np.asarray(real_fit.target_landmarks)
+                d_real = face_descriptor(real, (*lm_r.min(0), *lm_r.max(0)))   # each photo in its own face box
+                geo = synthesize(rgb, model, fit, target)
+                base[p, task] = (d_real, geo, float(np.linalg.norm(face_descriptor(rgb, box) - d_real)),
+                                 float(np.linalg.norm(face_descriptor(geo.image, box) - d_real)))
+            d_real, geo, d_input, d_geo = base[p, task]
             hook = WrinkleHook(table, exclude_person=p, source=src, **_hook_options(settings[task], task))
             wr = synthesize(rgb, model, fit, target, cache=geo.cache, texture_hook=hook)
-            out.append({"person": p, "task": task,
-                        "input": float(np.linalg.norm(face_descriptor(rgb, box) - d_real)),
-                        "geometry": float(np.linalg.norm(face_descriptor(geo.image, box) - d_real)),
+            out.append({"person": p, "task": task, "input": d_input, "geometry": d_geo,
                         "wrinkles": float(np.linalg.norm(face_descriptor(wr.image, box) - d_real))})
     return out
+
+
+def _identity_mean(rows, task: str) -> tuple[float, float]:
+    sel = [r for r in rows if r["task"] == task]
+    return float(np.mean([r["geometry"] for r in sel])), float(np.mean([r["wrinkles"] for r in sel]))
 
 
 def loo(args) -> None:
@@ -216,16 +246,31 @@ def loo(args) -> None:
     print(f"{len(people)} people ({len(even)} even for tuning, {len(odd)} odd for the report), textures in "
           f"{time.perf_counter() - t0:.0f} s", flush=True)
     scores = {t: {} for t in TASKS}
-    for name, setting in SETTINGS.items():
-        for task in TASKS:
+    for task in TASKS:
+        for name, setting in SETTINGS[task].items():
             scores[task][name] = _score(_energy_rows(model, table, faces, even, {task: setting}, (task,)), (task,))
-        print(f"  tune (even): {name:<20} objective (wrinkle gap / geometry gap, lower is better): "
-              + ", ".join(f"{t} {scores[t][name]:.3f}" for t in TASKS), flush=True)
-    best = {t: min(scores[t], key=scores[t].get) for t in TASKS}
+            print(f"  tune (even): {task:<10} {name:<18} objective (wrinkle gap / geometry gap, lower is better): "
+                  f"{scores[task][name]:.3f}", flush=True)
+    best, ident_tune = {}, {t: {} for t in TASKS}
+    base: dict = {}
+    for task in TASKS:
+        ranked = sorted(scores[task], key=scores[task].get)
+        checked = ranked[: IDENTITY_CHECKED] if not args.no_identity else ranked[:1]
+        for name in checked:
+            if args.no_identity:
+                break
+            rows_i = _identity(model, table, faces, even, {task: SETTINGS[task][name]}, (task,), base)
+            ident_tune[task][name] = _identity_mean(rows_i, task)
+            g, w = ident_tune[task][name]
+            print(f"  identity (even): {task:<10} {name:<18} dlib distance geometry only {g:.4f}, with wrinkles {w:.4f}",
+                  flush=True)
+        ok = [n for n in checked if n not in ident_tune[task] or ident_tune[task][n][1] <= ident_tune[task][n][0]]
+        best[task] = ok[0] if ok else min(checked, key=lambda n: ident_tune[task][n][1] - ident_tune[task][n][0])
     print(f"chosen on the even people: {best}")
-    chosen = {t: SETTINGS[best[t]] for t in TASKS}
+    chosen = {t: SETTINGS[t][best[t]] for t in TASKS}
     rows = _energy_rows(model, table, faces, odd, chosen)
-    report = {"setting": best, "tuning": scores, "people_tune": even, "people_report": odd, "rows": rows}
+    report = {"setting": best, "settings": chosen, "tuning": scores, "identity_tuning": ident_tune, "people_tune": even,
+              "people_report": odd, "rows": rows}
     for task in ("neutralize", "synthesize"):
         summ = _summary(rows, task)
         report[task] = summ

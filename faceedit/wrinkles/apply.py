@@ -53,9 +53,9 @@ SYNTHESIS_STRENGTH = 0.75
 #: the target's expression over ``POOL`` people, as a ratio (x the photo's energy) or a difference
 #: (+ the photo's energy); per task (neutralize, synthesize)
 CHANGE = {"neutralize": "ratio", "synthesize": "difference"}
-#: the people the change is the median over: "all" (every table person with both expressions but
-#: the excluded one) or "peers" (Eq. 6's ``PEERS`` nearest)
-POOL = "all"
+#: the people the change is the median over, per task: "all" (every table person with both
+#: expressions but the excluded one) or "peers" (Eq. 6's ``PEERS`` nearest)
+POOL = {"neutralize": "peers", "synthesize": "all"}
 #: how many of Eq. 6's nearest people are the peers
 PEERS = 5
 #: neutralization: the share of the region's rebuilt layer taken from the matched neutral patch (the
@@ -251,8 +251,8 @@ class WrinkleHook:
     energy moved by ``strength`` (neutralization; default ``STRENGTH``) or ``synthesis_strength``
     (synthesis; default ``SYNTHESIS_STRENGTH``, None = ``strength``) x the expression's amount of
     the median change between the two expressions among the table's people (``pool``: "all" or
-    "peers", Eq. 6's ``PEERS`` nearest; ``change`` {task: "ratio" | "difference"}, default
-    ``CHANGE``).  A region is left alone where that change goes the wrong way (a synthesis that
+    "peers", Eq. 6's ``peers`` nearest, per task, default ``POOL``; ``change`` {task: "ratio" |
+    "difference"}, default ``CHANGE``).  A region is left alone where that change goes the wrong way (a synthesis that
     would remove wrinkles, a neutralization that would add them).  Then the matched person's patch
     gives the layer, at the amount that reaches the predicted energy (:func:`plan_region`; ``mix``:
     neutralization's donor share, default ``MIX``; ``detail_sigma``: ``DETAIL_SIGMA``).
@@ -264,7 +264,7 @@ class WrinkleHook:
                  weights: dict[str, float] | None = None, strength: float = STRENGTH, neutralize: bool = True,
                  synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
                  synthesis_strength: float | None = SYNTHESIS_STRENGTH, change: dict | None = None,
-                 pool: str = POOL, mix: float = MIX, detail_sigma: float = DETAIL_SIGMA):
+                 pool: dict | None = None, peers: int = PEERS, mix: float = MIX, detail_sigma: float = DETAIL_SIGMA):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
@@ -273,9 +273,10 @@ class WrinkleHook:
         self.exclude_person = exclude_person
         self.poisson = poisson
         self.change = dict(CHANGE, **(change or {}))
-        if set(self.change.values()) - {"ratio", "difference"} or pool not in ("all", "peers"):
-            raise ValueError(f"change must be 'ratio' or 'difference' and pool 'all' or 'peers' (got {self.change}, {pool!r})")
-        self.pool, self.mix, self.detail_sigma = pool, float(mix), float(detail_sigma)
+        self.pool = dict(POOL, **(pool or {}))
+        if set(self.change.values()) - {"ratio", "difference"} or set(self.pool.values()) - {"all", "peers"}:
+            raise ValueError(f"change must be 'ratio' or 'difference' and pool 'all' or 'peers' (got {self.change}, {self.pool})")
+        self.peers, self.mix, self.detail_sigma = max(1, int(peers)), float(mix), float(detail_sigma)
         self.last = WrinkleUse()
         self._lock = threading.Lock()
         self._indices: dict = {}
@@ -458,7 +459,7 @@ class WrinkleHook:
             ``to_neutral``) blended at the amount that reaches it -> (image, {region: (energy of the
             photo, goal, reached)} of the regions changed)."""
             done = {}
-            persons = frozenset(peers) if self.pool == "peers" else None
+            persons = frozenset(peers) if self.pool["neutralize" if to_neutral else "synthesize"] == "peers" else None
             for r, row in rows.items():
                 mask = self._mask(r, model)
                 e_own = self._own_energy(own[r], r, model)
@@ -484,7 +485,7 @@ class WrinkleHook:
             if amount > 0:
                 own = cut0 if cut0 is not None else patches(image)
                 f0 = feats0 if feats0 is not None else features(image, own)
-                found = match_persons(self._index(source), f0, self.weights, self.exclude_person, PEERS)
+                found = match_persons(self._index(source), f0, self.weights, self.exclude_person, self.peers)
                 m = found[0] if found else None
                 if m is not None:
                     rows = self._person_rows(m.person, source, m.rows)
@@ -499,7 +500,7 @@ class WrinkleHook:
                 having = frozenset(r.person for r in self.table.rows(expression=target, included=True))
                 own = patches(image)
                 found = match_persons(self._index(NEUTRAL, having), features(image, own), self.weights,
-                                      self.exclude_person, PEERS)
+                                      self.exclude_person, self.peers)
                 m = found[0] if found else None
                 if m is not None:
                     rows = self._person_rows(m.person, target, {})
