@@ -4,20 +4,32 @@ so the renderer warps them to the output geometry like the rest of the skin.
 
 No Qt.  Per region, the *wrinkle layer* is the luminance contrast Y / (local mean of Y) - 1
 (:func:`contrast`: the same high-pass detail the features see, without the skin colour).  A
-region's new texture is the photo's texture with its contrast moved toward the layer of a
-table patch, ``T * (1 + c_new) / (1 + c_own)`` with ``c_new = sqrt(1 - a) c_own + sqrt(a) c_patch``
-(the wrinkle energy moves linearly with ``a``) and ``a`` the blend amount times the region's soft
-mask (zero in the eye openings and lips), and then
-Poisson-blended into the texture (:func:`faceedit.render.poisson.poisson_blend`), so skin tone and
-lighting stay the photo's and no seam shows.
+region is changed in two steps:
+
+1. **How much**: the wrinkle energy it should have (:meth:`WrinkleHook.goal_energy`): the photo's
+   own energy (:func:`faceedit.wrinkles.features.wrinkle_energy` over the region's mask) moved by
+   the blend amount x the median change between the two expressions among the table's people
+   (Eq. 6's nearest ``PEERS`` or all of them, ``POOL``; as a ratio or a difference, ``CHANGE``).
+   Where that change goes the wrong way (a synthesis that would remove wrinkles, a neutralization
+   that would add them) the region is left alone.
+2. **Which wrinkles**: the matched table patch's layer, mixed with the photo's own
+   (``c_new = alpha c_own + beta c_patch``; neutralization rebuilds the layer from both, ``MIX``,
+   synthesis keeps the photo's and adds the donor's), at the amount that reaches the goal energy
+   (:func:`plan_region`, solved on the measure itself), applied as a brightness factor
+   ``(1 + c_new) / (1 + c_own)`` of the texture restricted to the detail band (``DETAIL_SIGMA``:
+   the factor over its local mean, so tone and shading stay) and faded by the region's soft mask
+   (zero in the eye openings and lips), then Poisson-blended into the texture
+   (:func:`faceedit.render.poisson.poisson_blend`), so skin tone and lighting stay the photo's and
+   no seam shows.
 
 - **Neutralization** (the photo's expression -> less of it): the photo's patches are matched
   (Eq. 6, :mod:`faceedit.wrinkles.match`) against the rows of the photo's expression; the matched
-  person's *neutral* patches give the layer; amount = the share of the photo's expression the
-  target drops (1 for a full neutralization).
+  person's *neutral* patches give the layer; blend amount = ``STRENGTH`` x the share of the photo's
+  expression the target drops (1 for a full neutralization).
 - **Synthesis** (-> another expression): the (neutralized) face is matched against the neutral rows
-  of the people who have the target expression; that person's target patches give the layer; amount
-  = the target's intensity (its weights projected on the expression's preset, in [0, 1]).
+  of the people who have the target expression; that person's target patches give the layer; blend
+  amount = ``SYNTHESIS_STRENGTH`` x the target's intensity (its weights projected on the
+  expression's preset, in [0, 1]).
 
 The expressions are named by the table's vocabulary: the photo's expression is given
 (``source=``) or the table expression whose rows its patches match best (Eq. 6 distance; the fitted
