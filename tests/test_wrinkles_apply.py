@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from datapaths import shared_path
-from faceedit.wrinkles.apply import LAYER_SIGMA, blend_layer, contrast, layer_ratio, plan_region
+from faceedit.wrinkles.apply import LAYER_SIGMA, blend_layer, blend_mixed, contrast, layer_ratio, plan_region
 from faceedit.wrinkles.features import cut_patches, luminance, patch_mask, wrinkle_energy
 from faceedit.wrinkles.regions import keep_out_polygons, region_boxes
 
@@ -51,7 +51,7 @@ def test_plan_region_reaches_the_energy_asked_for(model, textures, factor, mix):
         assert 0 < alpha < 1 and beta > 0
     # what the plan says is what the texture gets (measured on the patch cut from the result)
     tex, atlas = textures
-    out = blend_layer(tex["002_neutral"], region_boxes(model)[REGION], 512, donor, alpha, beta,
+    out = blend_mixed(tex["002_neutral"], region_boxes(model)[REGION], 512, donor, alpha, beta,
                       keep_out_polygons(model), True, 3.0)
     measured = wrinkle_energy(cut_patches(out, model, atlas)[REGION], REGION, mask)
     assert measured == pytest.approx(goal, rel=0.12)
@@ -76,3 +76,22 @@ def test_detail_band_keeps_tone_and_shading(model, textures):
         shift[sigma] = float(np.abs(lo[inner]).mean())
         assert np.std((new - lum)[inner]) > 2.0          # the detail did change
     assert shift[3.0] < 0.6 * shift[0.0], shift
+
+
+def test_blend_layer_amount_moves_the_layer_to_the_donor(model, textures):
+    """The preview's call (amount 1, positional keep-out): the region's layer becomes the donor's."""
+    tex, atlas = textures
+    donor_patch = _patches(model, textures, "010_smiling")[REGION]
+    donor = contrast(luminance(donor_patch), LAYER_SIGMA)
+    before = _patches(model, textures, "002_neutral")[REGION]
+    out = blend_layer(tex["002_neutral"], region_boxes(model)[REGION], 512, donor, 1.0, keep_out_polygons(model))
+    after = cut_patches(out, model, atlas)[REGION]
+    full = patch_mask(model, REGION) > 0.99
+
+    def corr(a, b):
+        return float(np.corrcoef(contrast(luminance(a), LAYER_SIGMA)[full], contrast(luminance(b), LAYER_SIGMA)[full])[0, 1])
+
+    assert corr(after, donor_patch) > max(0.5, corr(before, donor_patch) + 0.2)
+    assert blend_layer(tex["002_neutral"], region_boxes(model)[REGION], 512, donor, 0.0) is not tex["002_neutral"]
+    np.testing.assert_array_equal(blend_layer(tex["002_neutral"], region_boxes(model)[REGION], 512, donor, 0.0),
+                                  tex["002_neutral"])

@@ -136,7 +136,18 @@ def layer_ratio(c_own: np.ndarray, c_donor: np.ndarray, wgt: np.ndarray, alpha: 
     return ratio
 
 
-def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, alpha: float, beta: float,
+def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: float, keep_out=None,
+                poisson: bool = True, detail_sigma: float = DETAIL_SIGMA) -> np.ndarray:
+    """Move the wrinkle layer of ``image``'s region ``box`` toward ``layer`` (a patch's contrast,
+    (h,w) float32 at ``PATCH_SIZE``) by ``amount`` in [0, 1] (1: the donor's layer where the mask is
+    full; ``sqrt(1 - amount)`` of the own and ``sqrt(amount)`` of the donor's between, so the energy
+    moves about linearly) -> the new atlas image (:func:`blend_mixed`)."""
+    a = float(np.clip(amount, 0.0, 1.0))
+    return blend_mixed(image, box, tile, layer, float(np.sqrt(1.0 - a)), float(np.sqrt(a)), keep_out, poisson,
+                       detail_sigma)
+
+
+def blend_mixed(image: np.ndarray, box, tile: int, layer: np.ndarray, alpha: float, beta: float,
                 keep_out=None, poisson: bool = True, detail_sigma: float = 0.0) -> np.ndarray:
     """Give ``image``'s region ``box`` (atlas image (H,W,3) uint8, skin tile ``tile`` px) the wrinkle
     layer ``alpha`` x its own + ``beta`` x ``layer`` (a patch's contrast, (h,w) float32 at
@@ -482,7 +493,7 @@ class WrinkleHook:
                 layer = self._layer(row, neutral=to_neutral)
                 alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None,
                                                    self.detail_sigma)
-                img = blend_layer(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, self.detail_sigma)
+                img = blend_mixed(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, self.detail_sigma)
                 done[r] = (float(e_own), float(goal), float(reached))
             return img, done
 
@@ -550,5 +561,5 @@ def _restrict(index, persons: frozenset):
 
 
 __all__ = ["CHANGE", "DETAIL_SIGMA", "LAYER_SIGMA", "MIX", "NEUTRAL_BELOW", "POOL", "STRENGTH", "SYNTHESIS_STRENGTH", "WrinkleHook",
-           "WrinkleUse", "blend_layer", "contrast", "layer_ratio", "plan_region",
+           "WrinkleUse", "blend_layer", "blend_mixed", "contrast", "layer_ratio", "plan_region",
            "expression_label", "intensity", "preset_vectors"]
