@@ -59,6 +59,8 @@ SETTINGS = {
         "all x0.75": {"pool": {"synthesize": "all"}, "strength": 0.75},
         "all x0.5": {"pool": {"synthesize": "all"}, "strength": 0.5},
         "peers20 x1": {"pool": {"synthesize": "peers"}, "peers": 20, "strength": 1.0},
+        "all x0.75 detail1.5": {"pool": {"synthesize": "all"}, "strength": 0.75, "detail_sigma": 1.5},
+        "all x0.5 detail1.5": {"pool": {"synthesize": "all"}, "strength": 0.5, "detail_sigma": 1.5},
     },
 }
 #: how many of each task's best settings (energy objective) have their identity cost measured on the
@@ -245,15 +247,19 @@ def loo(args) -> None:
     faces = _faces(model, table, people)
     print(f"{len(people)} people ({len(even)} even for tuning, {len(odd)} odd for the report), textures in "
           f"{time.perf_counter() - t0:.0f} s", flush=True)
-    scores = {t: {} for t in TASKS}
-    for task in TASKS:
+    scores, best = {t: {} for t in TASKS}, {}
+    if args.choose:  # the settings chosen by an earlier tuning run: report the odd people only
+        best = dict(part.split("=", 1) for part in args.choose.split(";"))
+        if set(best) != set(TASKS) or any(best[t] not in SETTINGS[t] for t in TASKS):
+            raise SystemExit(f"--choose: give neutralize=NAME;synthesize=NAME of {SETTINGS}")
+    for task in TASKS if not args.choose else ():
         for name, setting in SETTINGS[task].items():
             scores[task][name] = _score(_energy_rows(model, table, faces, even, {task: setting}, (task,)), (task,))
             print(f"  tune (even): {task:<10} {name:<18} objective (wrinkle gap / geometry gap, lower is better): "
                   f"{scores[task][name]:.3f}", flush=True)
-    best, ident_tune = {}, {t: {} for t in TASKS}
+    ident_tune = {t: {} for t in TASKS}
     base: dict = {}
-    for task in TASKS:
+    for task in TASKS if not args.choose else ():
         ranked = sorted(scores[task], key=scores[task].get)
         checked = ranked[: IDENTITY_CHECKED] if not args.no_identity else ranked[:1]
         for name in checked:
@@ -433,6 +439,8 @@ def main() -> int:
     lo = sub.add_parser("loo")
     lo.add_argument("--limit", type=int, help="first N people only (a quick run)")
     lo.add_argument("--no-identity", action="store_true")
+    lo.add_argument("--choose", help='skip the tuning: "neutralize=NAME;synthesize=NAME" (names of SETTINGS, as an '
+                    'earlier run chose them on the even people); reports the odd people')
     sub.add_parser("speed")
     args = ap.parse_args()
     if args.cmd == "build":

@@ -225,7 +225,9 @@ def test_synthesize_with_wrinkles(built, model, model_path, capsys, tmp_path):
     assert main(["synthesize", photo, "--preset", "smiling", "--model", str(model_path), "--wrinkles", str(table),
                  "--out", str(wr)]) == 0
     out = capsys.readouterr().out
-    assert "wrinkles: photo neutral, target smiling; synthesized x0.50 from person" in out
+    from faceedit.wrinkles.apply import SYNTHESIS_STRENGTH
+
+    assert f"wrinkles: photo neutral, target smiling; synthesized x{SYNTHESIS_STRENGTH:.2f} from person" in out
     a, b = load_image(geo).rgb.astype(int), load_image(wr).rgb.astype(int)
     diff = np.abs(a - b).max(2) > 0
     assert diff.any() and diff.mean() < 0.05       # a few small regions of the face

@@ -69,7 +69,7 @@ CHANGE = {"neutralize": "ratio", "synthesize": "difference"}
 #: expressions but the excluded one) or "peers" (Eq. 6's ``PEERS`` nearest)
 POOL = {"neutralize": "peers", "synthesize": "all"}
 #: how many of Eq. 6's nearest people are the peers
-PEERS = 5
+PEERS = 10
 #: neutralization: the share of the region's rebuilt layer taken from the matched neutral patch (the
 #: rest is the photo's own, attenuated); synthesis keeps the photo's own layer and adds the donor's
 MIX = 0.5
