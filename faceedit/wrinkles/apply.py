@@ -70,12 +70,14 @@ CHANGE = {"neutralize": "ratio", "synthesize": "difference"}
 POOL = {"neutralize": "peers", "synthesize": "all"}
 #: how many of Eq. 6's nearest people are the peers
 PEERS = 10
+#: the regions each task changes
+CHANGED = {"neutralize": REGIONS, "synthesize": REGIONS}
 #: neutralization: the share of the region's rebuilt layer taken from the matched neutral patch (the
 #: rest is the photo's own, attenuated); synthesis keeps the photo's own layer and adds the donor's
 MIX = 0.5
-#: the detail band: the brightness factor is divided by its local mean at this scale (patch px), so
-#: tone and shading stay the photo's (0 = off)
-DETAIL_SIGMA = 3.0
+#: the detail band per task: the brightness factor is divided by its local mean at this scale (patch
+#: px), so tone and shading stay the photo's (0 = off)
+DETAIL_SIGMA = {"neutralize": 3.0, "synthesize": 1.5}
 
 def contrast(lum: np.ndarray, sigma: float) -> np.ndarray:
     """(h,w) luminance -> (h,w) float32 Y / Gaussian(Y, sigma) - 1 (the wrinkle layer)."""
@@ -137,7 +139,7 @@ def layer_ratio(c_own: np.ndarray, c_donor: np.ndarray, wgt: np.ndarray, alpha: 
 
 
 def blend_layer(image: np.ndarray, box, tile: int, layer: np.ndarray, amount: float, keep_out=None,
-                poisson: bool = True, detail_sigma: float = DETAIL_SIGMA) -> np.ndarray:
+                poisson: bool = True, detail_sigma: float = DETAIL_SIGMA["neutralize"]) -> np.ndarray:
     """Move the wrinkle layer of ``image``'s region ``box`` toward ``layer`` (a patch's contrast,
     (h,w) float32 at ``PATCH_SIZE``) by ``amount`` in [0, 1] (1: the donor's layer where the mask is
     full; ``sqrt(1 - amount)`` of the own and ``sqrt(amount)`` of the donor's between, so the energy
@@ -278,7 +280,9 @@ class WrinkleHook:
     "difference"}, default ``CHANGE``).  A region is left alone where that change goes the wrong way (a synthesis that
     would remove wrinkles, a neutralization that would add them).  Then the matched person's patch
     gives the layer, at the amount that reaches the predicted energy (:func:`plan_region`; ``mix``:
-    neutralization's donor share, default ``MIX``; ``detail_sigma``: ``DETAIL_SIGMA``).
+    neutralization's donor share, default ``MIX``; ``detail_sigma``: one value or {task: value}, default
+    ``DETAIL_SIGMA``); ``regions``
+    {task: regions it changes}, default ``CHANGED``.
     ``neutralize`` / ``synthesize``: turn either step off; ``exclude_person``: leave that person's
     rows out (leave-one-out evaluation).  ``last`` is the :class:`WrinkleUse` of the latest call
     (the rows used)."""
@@ -287,7 +291,8 @@ class WrinkleHook:
                  weights: dict[str, float] | None = None, strength: float = STRENGTH, neutralize: bool = True,
                  synthesize: bool = True, exclude_person: str | None = None, poisson: bool = True,
                  synthesis_strength: float | None = SYNTHESIS_STRENGTH, change: dict | None = None,
-                 pool: dict | None = None, peers: int = PEERS, mix: float = MIX, detail_sigma: float = DETAIL_SIGMA):
+                 pool: dict | None = None, peers: int = PEERS, mix: float = MIX, detail_sigma: float | dict | None = None,
+                 regions: dict | None = None):
         self.table = table
         self.source, self.target = source, target
         self.weights, self.strength = weights, float(strength)
@@ -299,7 +304,14 @@ class WrinkleHook:
         self.pool = dict(POOL, **(pool or {}))
         if set(self.change.values()) - {"ratio", "difference"} or set(self.pool.values()) - {"all", "peers"}:
             raise ValueError(f"change must be 'ratio' or 'difference' and pool 'all' or 'peers' (got {self.change}, {self.pool})")
-        self.peers, self.mix, self.detail_sigma = max(1, int(peers)), float(mix), float(detail_sigma)
+        self.peers, self.mix = max(1, int(peers)), float(mix)
+        if detail_sigma is None or isinstance(detail_sigma, dict):
+            self.detail_sigma = {t: float(v) for t, v in dict(DETAIL_SIGMA, **(detail_sigma or {})).items()}
+        else:
+            self.detail_sigma = {t: float(detail_sigma) for t in DETAIL_SIGMA}
+        self.regions = {t: tuple(v) for t, v in dict(CHANGED, **(regions or {})).items()}
+        if any(set(v) - set(REGIONS) for v in self.regions.values()):
+            raise ValueError(f"unknown wrinkle regions in {self.regions} (regions: {', '.join(REGIONS)})")
         self.last = WrinkleUse()
         self._lock = threading.Lock()
         self._indices: dict = {}
@@ -484,6 +496,8 @@ class WrinkleHook:
             done = {}
             persons = frozenset(peers) if self.pool["neutralize" if to_neutral else "synthesize"] == "peers" else None
             for r, row in rows.items():
+                if r not in self.regions["neutralize" if to_neutral else "synthesize"]:
+                    continue
                 mask = self._mask(r, model)
                 e_own = self._own_energy(own[r], r, model)
                 goal = self.goal_energy(e_own, expression, r, to_neutral, amount, model, persons)
@@ -491,9 +505,9 @@ class WrinkleHook:
                 if goal is None or (goal >= e_own if to_neutral else goal <= e_own):
                     continue
                 layer = self._layer(row, neutral=to_neutral)
-                alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None,
-                                                   self.detail_sigma)
-                img = blend_mixed(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, self.detail_sigma)
+                sigma = self.detail_sigma["neutralize" if to_neutral else "synthesize"]
+                alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None, sigma)
+                img = blend_mixed(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, sigma)
                 done[r] = (float(e_own), float(goal), float(reached))
             return img, done
 
