@@ -185,6 +185,15 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         assert half.last.synthesize["amount"] == pytest.approx(0.5 * SYNTHESIS_STRENGTH)
         b, a = cut_patches(texn.image, model, atlas), cut_patches(outn.image, model, atlas)
         _check_regions(model, t, b, a, syn.last.synthesize, neutral=False)
+        only = WrinkleHook(t, target="smiling", exclude_person="011", synthesis_strength=1.0,
+                           regions={"synthesize": ("nasolabial_left",)})
+        one = cut_patches(only(texn, ctxn).image, model, atlas)
+        assert set(only.last.synthesize["energy"]) == {"nasolabial_left"}
+        for r in REGIONS:
+            if r != "nasolabial_left":
+                np.testing.assert_array_equal(one[r], b[r])
+        with pytest.raises(ValueError, match="unknown wrinkle regions"):
+            WrinkleHook(t, regions={"synthesize": ("forehead",)})
         for r in REGIONS:
             # the colour stays the photo's: mean colour over the blend mask moves little
             w = patch_mask(model, r)[:, :, None]
