@@ -107,6 +107,30 @@ def _layer_corr(patch, donor, model, region):
     return float(np.corrcoef(a, b)[0, 1])
 
 
+def _check_regions(model, t, before, after, step, neutral: bool):
+    """The regions a hook step changed reach the energy it aimed at (measured on the result), in the
+    expression's direction, with the donor's layer mixed in; the gated ones are untouched."""
+    from faceedit.wrinkles.features import patch_mask, wrinkle_energy
+
+    assert step["energy"], "no region changed"
+    assert any(r.startswith("nasolabial") for r in step["energy"])   # where this set's smiles differ most
+    for r in REGIONS:
+        if r not in step["energy"]:
+            np.testing.assert_array_equal(after[r], before[r])
+            continue
+        e_own, goal, reached = step["energy"][r]
+        mask = patch_mask(model, r)
+        assert wrinkle_energy(before[r], r, mask) == pytest.approx(e_own, rel=1e-4)
+        assert (goal < e_own) if neutral else (goal > e_own), r
+        measured = wrinkle_energy(after[r], r, mask)
+        # the texture gets what the plan reached, most of the way to the goal (a goal far beyond the
+        # photo's energy can be cut short by the brightness bounds, RATIO)
+        assert measured == pytest.approx(reached, rel=0.15), (r, e_own, goal, reached, measured)
+        assert abs(measured - goal) < 0.6 * abs(e_own - goal), (r, e_own, goal, measured)
+        donor = t.neutral_patch(step["rows"][r]) if neutral else t.patch(step["rows"][r])
+        assert _layer_corr(after[r], donor, model, r) > _layer_corr(before[r], donor, model, r) + 0.03, r
+
+
 def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
     from faceedit.fit import fit_face
     from faceedit.landmarks.photo import read_photo_landmarks
@@ -131,9 +155,7 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         changed = np.abs(out.image.astype(int) - tex.image.astype(int)).max(2) > 0
         assert changed.any()
         before, after = cut_patches(tex.image, model, atlas), cut_patches(out.image, model, atlas)
-        for r in REGIONS:                                                 # the layer is now the donor's
-            donor = t.neutral_patch(use.neutralize["rows"][r])
-            assert _layer_corr(after[r], donor, model, r) > max(0.5, _layer_corr(before[r], donor, model, r) + 0.2), r
+        _check_regions(model, t, before, after, use.neutralize, neutral=True)
         # outside the five boxes nothing changed
         from faceedit.wrinkles.regions import region_boxes
         inside = np.zeros(changed.shape, bool)
@@ -162,9 +184,17 @@ def test_neutralize_hook_takes_the_matched_neutral_layer(model, built):
         assert half.last.target == "smiling"
         assert half.last.synthesize["amount"] == pytest.approx(0.5 * SYNTHESIS_STRENGTH)
         b, a = cut_patches(texn.image, model, atlas), cut_patches(outn.image, model, atlas)
+        _check_regions(model, t, b, a, syn.last.synthesize, neutral=False)
+        only = WrinkleHook(t, target="smiling", exclude_person="011", synthesis_strength=1.0,
+                           regions={"synthesize": ("nasolabial_left",)})
+        one = cut_patches(only(texn, ctxn).image, model, atlas)
+        assert set(only.last.synthesize["energy"]) == {"nasolabial_left"}
         for r in REGIONS:
-            donor = t.patch(syn.last.synthesize["rows"][r])
-            assert _layer_corr(a[r], donor, model, r) > max(0.5, _layer_corr(b[r], donor, model, r) + 0.2), r
+            if r != "nasolabial_left":
+                np.testing.assert_array_equal(one[r], b[r])
+        with pytest.raises(ValueError, match="unknown wrinkle regions"):
+            WrinkleHook(t, regions={"synthesize": ("forehead",)})
+        for r in REGIONS:
             # the colour stays the photo's: mean colour over the blend mask moves little
             w = patch_mask(model, r)[:, :, None]
             assert np.abs((a[r] * w).sum((0, 1)) / w.sum() - (b[r] * w).sum((0, 1)) / w.sum()).max() < 6, r
@@ -207,7 +237,9 @@ def test_synthesize_with_wrinkles(built, model, model_path, capsys, tmp_path):
     assert main(["synthesize", photo, "--preset", "smiling", "--model", str(model_path), "--wrinkles", str(table),
                  "--out", str(wr)]) == 0
     out = capsys.readouterr().out
-    assert "wrinkles: photo neutral, target smiling; synthesized x0.50 from person" in out
+    from faceedit.wrinkles.apply import SYNTHESIS_STRENGTH
+
+    assert f"wrinkles: photo neutral, target smiling; synthesized x{SYNTHESIS_STRENGTH:.2f} from person" in out
     a, b = load_image(geo).rgb.astype(int), load_image(wr).rgb.astype(int)
     diff = np.abs(a - b).max(2) > 0
     assert diff.any() and diff.mean() < 0.05       # a few small regions of the face
