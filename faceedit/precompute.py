@@ -43,7 +43,10 @@ def caches_spec() -> dict:
     """What this code's caches are built with (JSON-safe); compared with a file's to find stale ones."""
     from faceedit.fit.solver import candidate_args
 
-    return {"version": CACHES_VERSION, "candidates": list(candidate_args()), "atlas": dict(ATLAS_OPTIONS)}
+    from faceedit.render.atlas import ATLAS_VERSION
+
+    return {"version": CACHES_VERSION, "candidates": list(candidate_args()), "atlas": dict(ATLAS_OPTIONS),
+            "atlas_version": ATLAS_VERSION}
 
 
 def _same(a, b) -> bool:

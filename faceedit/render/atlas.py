@@ -3,7 +3,8 @@ unwrapped by a :class:`~faceedit.render.texture.TextureLayout` and stacked into 
 and the model's left-right symmetry carried into that image (the mirror texel of each texel).
 
 No Qt.  Atlas rows: the skin layout (UV tiles 0-1, face and head/neck) on top; below it the
-two eyeballs (both in UV tile 0 of the model, so each gets its own square) and the mouth
+two eyeballs' outer shells (both in UV tile 0 of the model, so each gets its own square; the
+hidden inner iris spheres, which share the shells' UVs, are left out: :func:`eye_shell`) and the mouth
 (gums/tongue tile 2, teeth tile 3) side by side.  Built once per model (~0.5 s) and cached.
 """
 
@@ -42,19 +43,38 @@ def interior_triangles(model) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def eyeball_front(model, name: str) -> np.ndarray:
+def eyeball_front(model, name: str, shell_only: bool = False) -> np.ndarray:
     """(F,) bool: triangles of the eyeball ``name`` that can ever be seen (facing within ~107
-    degrees of +z in the neutral mesh)."""
+    degrees of +z in the neutral mesh).  ``shell_only``: only the outer (sclera) shell's, see
+    :func:`eye_shell`."""
     m = model.vertex_masks
     if name not in m:
         return np.zeros(model.n_triangles, bool)
     tris = model.triangles
     out = m[name][tris].all(1)
+    if shell_only:
+        out &= eye_shell(model, name)
     t = tris[out]  # the normals of this eyeball's triangles only (a start-up cost on the whole mesh)
     v = np.asarray(model.neutral, np.float64)
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
     out[out] = fn[:, 2] / np.maximum(np.linalg.norm(fn, axis=1), 1e-12) > -0.3
     return out
+
+
+def eye_shell(model, name: str) -> np.ndarray:
+    """(F,) bool: the triangles of eyeball ``name`` ("eyeball_left"/"eyeball_right") that a photo
+    can show.  ICT's eyeball is two closed meshes: the sclera shell (with the cornea bulge; the
+    photo's iris and pupil are painted on it) and an inner iris sphere 1-2 mm behind it, hidden
+    everywhere, whose UVs cover the same texels as the shell's.  Unwrapped together the two
+    overwrite each other's texels (the photo seen on the shell, the colour of whatever the inner
+    sphere's point projects to), which smeared the frontal eyes; so only the shell is unwrapped.
+    A model that names no sclera/iris parts: the whole eyeball."""
+    m = model.vertex_masks
+    side = name.rsplit("_", 1)[-1]
+    inner = m.get(f"iris_{side}")
+    if inner is None or f"sclera_{side}" not in m:
+        return np.ones(model.n_triangles, bool)
+    return ~inner[model.triangles].any(1)
 
 
 @dataclass
@@ -126,8 +146,8 @@ def build_atlas(model, skin_tile: int = 512, eye_tile: int = 128, mouth_tile: in
     n_uv = uv.shape[0]
     # the right eyeball's UVs moved one tile to the right, so both eyeballs unwrap side by side
     uv2 = np.concatenate([uv, uv + np.array([1.0, 0.0])])
-    eye_l = np.flatnonzero(eyeball_front(model, "eyeball_left"))
-    eye_r = np.flatnonzero(eyeball_front(model, "eyeball_right"))
+    eye_l = np.flatnonzero(eyeball_front(model, "eyeball_left", shell_only=True))
+    eye_r = np.flatnonzero(eyeball_front(model, "eyeball_right", shell_only=True))
     m = model.vertex_masks
     mouth_mask = np.zeros(model.n_vertices, bool)
     for name in ("teeth", "gums_tongue"):
@@ -235,13 +255,18 @@ def mirror_map(atlas: Atlas, symmetry: np.ndarray) -> np.ndarray:
     return out.reshape(h, w, 2)
 
 
+#: bump when what :func:`build_atlas` makes changes (part contents, layout): it keys
+#: :func:`atlas_for`'s cache and the model file's stored atlas (``faceedit.precompute.caches_spec``),
+#: so an atlas built by older code is never reused.  2: the eye part is the sclera shells only.
+ATLAS_VERSION = 2
+
 _CACHE: dict[tuple, tuple[weakref.ref, Atlas]] = {}
 _LOCK = threading.Lock()
 
 
 def atlas_for(model, **options) -> Atlas:
     """``build_atlas(model, **options)``, built once per model object and options (thread-safe)."""
-    opts = tuple(sorted(options.items()))
+    opts = (ATLAS_VERSION,) + tuple(sorted(options.items()))
     with _LOCK:
         hit = _CACHE.get((id(model), opts))
         if hit is not None and hit[0]() is model:
