@@ -62,10 +62,11 @@ def cmd_speed(args) -> int:
     print(f"frontal_parts(model, {tile}) (atlas + mirror map, once per model and tile): "
           f"{1000 * (time.perf_counter() - t):.0f} ms")
     totals, cpus, renders, rcpus, steps = [], [], [], [], {}
+    opts = {} if getattr(args, "sample_photo", "default") == "default" else {"sample_photo": args.sample_photo == "on"}
     for path, rgb, lm in _photos(args.limit):
         fit = fit_face(model, lm)
-        frontalize(rgb, model, fit)  # warm
-        r, wall, cpu = _timed(lambda: frontalize(rgb, model, fit), args.repeats)
+        frontalize(rgb, model, fit, **opts)  # warm
+        r, wall, cpu = _timed(lambda: frontalize(rgb, model, fit, **opts), args.repeats)
         totals += wall
         cpus += cpu
         for k, v in r.timings.items():
@@ -73,7 +74,8 @@ def cmd_speed(args) -> int:
                 steps.setdefault(k, []).append(v)
         expr = fit.expression.copy()
         expr[0] = min(1.0, expr[0] + 0.3)
-        _, rwall, rcpu = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture), args.repeats)
+        _, rwall, rcpu = _timed(lambda: frontalize(rgb, model, fit, expression=expr, texture=r.texture, **opts),
+                                args.repeats)
         renders += rwall
         rcpus += rcpu
         print(f"{path.name:28s} {rgb.shape[1]}x{rgb.shape[0]} yaw {fit.pose.yaw:+6.1f}  frontalize "
@@ -268,6 +270,8 @@ def main(argv=None) -> int:
     s = sub.add_parser("speed")
     s.add_argument("--limit", type=int, default=24)
     s.add_argument("--repeats", type=int, default=5)
+    s.add_argument("--sample-photo", choices=("default", "on", "off"), default="default",
+                   help="frontalize(sample_photo=): seen pixels straight from the photo (default: the product's)")
     for name in ("raster", "poisson", "editor"):
         p = sub.add_parser(name)
         p.add_argument("--repeats", type=int, default=5)

@@ -120,6 +120,7 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
                 _fill_from_visible(img, tex.visible)
             src = np.where(tex.visible, PHOTO, 2).astype(np.uint8)
             filled = FilledTexture(image=img, source=src, confidence=tex.confidence, covered=tex.covered, layout=atlas)
+        filled.plain = True  # its seen texels are the photo's projection: frontalize samples the photo there (the product's way)
         variants[method] = frontalize(photo, model, fit, size=size, texture=filled)
     sym = variants["symmetric"]
     face = (reference.max(2) > 0) & sym.coverage

@@ -28,13 +28,17 @@ POISSON_CELLS = 128  # the Poisson correction is solved on a grid about this man
 class FilledTexture:
     """``image`` (H,W,3) uint8 the filled texture; ``source`` (H,W) uint8 where each texel came
     from (PHOTO, MIRROR, SMOOTH; 255 outside the covered texels); ``confidence`` (H,W) float32
-    of the photo; ``covered`` (H,W) bool; ``layout`` the texture's layout (or atlas)."""
+    of the photo; ``covered`` (H,W) bool; ``layout`` the texture's layout (or atlas);
+    ``plain``: its PHOTO texels are the photo's plain projection (nothing painted on them since), so a
+    renderer may sample the photo itself there instead (``faceedit.render.frontalize``'s
+    ``sample_photo``); set by whoever made it so (frontalize does for its own textures)."""
 
     image: np.ndarray
     source: np.ndarray
     confidence: np.ndarray
     covered: np.ndarray
     layout: object
+    plain: bool = False
 
     def strip_uv(self, uv: np.ndarray) -> np.ndarray:
         return self.layout.strip_uv(uv)

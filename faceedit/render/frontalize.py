@@ -26,6 +26,7 @@ EYE_Y = 0.42          # canonical eye line, fraction of the output height
 EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
 BACKGROUNDS = ("none", "photo")
 SKIN_TILE = 384       # default texture px of the face's UV tile (see skin_tile_for)
+SAMPLE_PHOTO = True  # frontalize(sample_photo=): seen pixels straight from the photo (see frontalize)
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
 LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
@@ -236,6 +237,25 @@ def background_anchors(model, parts: FrontalParts, fit, v_fit: np.ndarray, xy_ou
     return np.concatenate(src), np.concatenate(dst)
 
 
+def draw_photo(render, photo: np.ndarray, xy: np.ndarray, photo_xy: np.ndarray, triangles: np.ndarray,
+               where: np.ndarray) -> None:
+    """Paint ``render.image`` (H,W,3) uint8 in place at the pixels ``where`` (H,W) bool with the
+    photo's colour at the same surface point: the pixel's triangle (``render.triangle``, rows of
+    ``triangles`` (F,3)) and barycentrics in the render (vertices at ``xy`` (V,2) px) carried to
+    the vertices' photo positions ``photo_xy`` (V,2) px, sampled bilinearly from ``photo`` (H',W',3)."""
+    import cv2
+
+    from faceedit.render.renderer import retexel
+
+    x0, y0, x1, y1 = render.box
+    if x1 <= x0 or y1 <= y0:
+        return
+    tex = retexel(render, xy, triangles, np.asarray(photo_xy, np.float64)[triangles])[y0:y1, x0:x1]
+    looked = cv2.remap(np.ascontiguousarray(photo), np.ascontiguousarray(tex[:, :, 0]), np.ascontiguousarray(tex[:, :, 1]),
+                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    np.copyto(render.image[y0:y1, x0:x1], looked, where=where[y0:y1, x0:x1, None])
+
+
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
               feather_px: float = FEATHER_PX) -> np.ndarray:
     """The rendered ``face`` (H,W,3) uint8 over ``background`` (H,W,3) uint8 -> RGB, the
@@ -254,7 +274,7 @@ def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | N
 def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
                background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
                fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
-               parallel: bool = True) -> FrontalResult:
+               parallel: bool = True, sample_photo: bool | None = None) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -267,6 +287,13 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     (skips the texture and fill steps: a slider change or another option re-renders only).
     ``should_cancel()``: polled between steps (raises Cancelled).  ``parallel``: compute the output
     geometry in a second thread while the texture is made (the same result; False: one thread).
+    ``sample_photo``: the pixels the photo saw take its colour at the same surface point directly
+    (output pixel -> triangle and barycentrics -> the point projected with the fit's pose -> the
+    photo, bilinear: one resampling, :func:`faceedit.render.renderer.retexel`); the atlas texture
+    (photo -> atlas -> output, two resamplings) only for the filled pixels.  False: every pixel
+    from the atlas.  None (default): :data:`SAMPLE_PHOTO` when the texture is made here or is a
+    ``plain`` one (an earlier call's), False for a caller's own texture (e.g. one with wrinkles
+    painted on it: its colours are what must show).
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     (Its matrix products run on one BLAS thread: OpenBLAS's pool is slower for these sizes and much
     slower when the other core is busy; ``faceedit.fit._blas``.)
@@ -276,11 +303,11 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     with single_threaded_blas():
         return _frontalize(photo, model, fit, neutral=neutral, size=size, background=background, canonical=canonical,
                            expression=expression, fill=fill, blend=blend, texture=texture,
-                           should_cancel=should_cancel, parallel=parallel)
+                           should_cancel=should_cancel, parallel=parallel, sample_photo=sample_photo)
 
 
 def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expression, fill, blend, texture,
-                should_cancel, parallel) -> FrontalResult:
+                should_cancel, parallel, sample_photo) -> FrontalResult:
     """:func:`frontalize`'s steps."""
     from faceedit.errors import Cancelled
     from faceedit.fit._blas import single_threaded_blas
@@ -307,9 +334,11 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
     step("atlas")  # ~0 ms, except the first time for a model and tile size (built, then cached)
     atlas = parts.atlas
     reuse = texture is not None and texture.layout is atlas
+    if sample_photo is None:
+        sample_photo = SAMPLE_PHOTO and (not reuse or bool(getattr(texture, "plain", False)))
     # the geometry the photo shows: for the texture, the background and the default output
     # (not computed on a re-render with the texture given, e.g. a slider move)
-    need_fit = not reuse or background == "photo" or (not neutral and expression is None)
+    need_fit = not reuse or background == "photo" or sample_photo or (not neutral and expression is None)
     v_fit = model.vertices(fit.identity, fit.expression) if need_fit else None
     step("prepare")
     shape = (size, size) if canonical else photo.shape[:2]
@@ -335,11 +364,11 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
         if background == "photo":
             src, dst = background_anchors(model, parts, fit, v_fit, xy)
             back = warp_background(photo, src, dst, shape)
-        return pose, geom, back
+        return pose, geom, back, xy
 
     if reuse:
         filled = texture
-        pose, geom, back = geometry()
+        pose, geom, back, xy_out = geometry()
     else:
         # the output geometry is independent of the texture: on a second core while the texture
         # and the fill are made (the compiled kernels and most numpy work release the GIL)
@@ -348,14 +377,17 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
             tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
             step("texture")
             filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
+            filled.plain = True
             step("fill")
         finally:
             if worker is not None:
                 worker.thread.join()
-        pose, geom, back = worker.result() if worker is not None else geometry()
+        pose, geom, back, xy_out = worker.result() if worker is not None else geometry()
     r = shade(geom, filled.image)
-    step("render")
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
+    if sample_photo:
+        draw_photo(r, photo, xy_out, camera_points(v_fit, fit.pose)[0], atlas.triangles, r.coverage & (src_code == PHOTO))
+    step("render")
     conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
     is_filled = r.coverage & (src_code != PHOTO)
     image = composite(r.image, r.coverage, back)  # back: the warped photo, or None
@@ -398,5 +430,6 @@ def _unfilled(tex):
     return FilledTexture(image=tex.image, source=source, confidence=conf, covered=tex.covered, layout=tex.layout)
 
 
-__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "FrontalResult", "composite", "frontal_pose",
+__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
+           "frontal_pose",
            "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]

@@ -121,6 +121,30 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
 
 
+def retexel(render: Render, xy: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray) -> np.ndarray:
+    """The texel map of ``render`` (from :func:`render_geometry` of ``xy`` (V,2) px and ``triangles``
+    (F,3)) for another texture whose triangle corners sit at ``corner_px`` (F,3,2) px -> (H,W,2)
+    float32 (-1 where not covered).  E.g. ``corner_px`` = the photo px of the corners (the mesh
+    projected with the fit's pose): the photo pixel each rendered pixel shows, for sampling the
+    photo directly instead of through a texture."""
+    h, w = render.coverage.shape
+    tris = np.asarray(triangles, np.int64)
+    cpx = np.ascontiguousarray(corner_px, np.float64)
+    xy = np.ascontiguousarray(xy, np.float64)
+    texel = np.full((h, w, 2), -1.0, np.float32)
+    k = native()
+    if k is not None:
+        keep = np.arange(tris.shape[0], dtype=np.int64)
+        coef = np.empty((tris.shape[0], 6))
+        k.texel_coefficients(xy, np.ascontiguousarray(tris), cpx, keep, coef)
+        k.texel_map(np.ascontiguousarray(render.triangle, np.int32), w, *render.box, keep, coef,
+                    np.empty((h, w), np.int32), texel)
+        return texel
+    ys, xs = np.nonzero(render.coverage)
+    texel[ys, xs] = texel_at(xy[tris], cpx, render.triangle[ys, xs].astype(np.int64), xs, ys)
+    return texel
+
+
 def shade(render: Render, texture: np.ndarray) -> Render:
     """``render`` (from :func:`render_geometry`) with its ``image`` (H,W,C) uint8: ``texture``
     (Ht,Wt,C) uint8 sampled bilinearly at each covered pixel's texel (0 elsewhere)."""
