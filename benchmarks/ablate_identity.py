@@ -170,11 +170,12 @@ def embed(task):
                     from faceedit.render import fill as F
                     from faceedit.render.frontalize import frontalize
 
-                    F.symmetric_fill.__defaults__ = (o.get("keep", F.KEEP),) + F.symmetric_fill.__defaults__[1:]
                     from faceedit.render.texture import camera_points
 
+                    _eyes(o.get("old_eyes", False))
                     res = frontalize(photo, model, fit, size=o["size"], background=o["background"],
-                                     sample_photo=o["sample_photo"], parallel=False)
+                                     sample_photo=o["sample_photo"], parallel=False, blend=o.get("blend", True),
+                                     fill_keep=o.get("keep", F.KEEP))
                     img = frontal_rgb(res.image, 128)
                     if o["chip"] == "known":
                         v = model.vertices(fit.identity, fit.expression)

@@ -86,7 +86,7 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
     compare with the frontal render of the same textured model."""
     from faceedit.fit import Pose
     from faceedit.render.fill import PHOTO, FilledTexture, symmetric_fill
-    from faceedit.render.frontalize import frontal_pose, frontalize
+    from faceedit.render.frontalize import FILL_KEEP, frontal_pose, frontalize
     from faceedit.render.texture import _fill_from_visible, texture_with_confidence
 
     identity = np.zeros(model.n_identity) if identity is None else identity
@@ -111,9 +111,9 @@ def round_trip(model, texture: np.ndarray, yaw: float, identity: np.ndarray | No
     variants = {}
     for method in METHODS:
         if method == "symmetric":
-            filled = symmetric_fill(tex, atlas.mirror)
+            filled = symmetric_fill(tex, atlas.mirror, keep=FILL_KEEP)  # as frontalize fills
         elif method == "mirror_paste":
-            filled = symmetric_fill(tex, atlas.mirror, blend=False)
+            filled = symmetric_fill(tex, atlas.mirror, keep=FILL_KEEP, blend=False)
         else:
             img = tex.image.copy()
             if method == "nearest":

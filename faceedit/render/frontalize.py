@@ -26,6 +26,10 @@ EYE_Y = 0.42          # canonical eye line, fraction of the output height
 EYE_DISTANCE = 0.25   # canonical distance between the eye centres, fraction of the output width
 BACKGROUNDS = ("none", "photo")
 SKIN_TILE = 384       # default texture px of the face's UV tile (see skin_tile_for)
+#: the fill's keep threshold for frontal images (fill.KEEP = 0.5 for the editor's 3D view and the
+#: exports): chosen for identity on lfw-dev's even half (benchmarks/ablate_identity.py; docs/BENCHMARKS.md
+#: "frontid"): 0.3 keeps more of what the photo saw at grazing angles
+FILL_KEEP = 0.3
 SAMPLE_PHOTO = True  # frontalize(sample_photo=): seen pixels straight from the photo (see frontalize)
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
@@ -274,7 +278,7 @@ def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | N
 def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
                background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
                fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
-               parallel: bool = True, sample_photo: bool | None = None) -> FrontalResult:
+               parallel: bool = True, sample_photo: bool | None = None, fill_keep: float = FILL_KEEP) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -293,7 +297,9 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     (photo -> atlas -> output, two resamplings) only for the filled pixels.  False: every pixel
     from the atlas.  None (default): :data:`SAMPLE_PHOTO` when the texture is made here or is a
     ``plain`` one (an earlier call's), False for a caller's own texture (e.g. one with wrinkles
-    painted on it: its colours are what must show).
+    painted on it: its colours are what must show).  ``fill_keep``: the fill's ``keep`` (a texel the
+    photo saw at a lower confidence takes its mirror's colour when that was seen better;
+    ``faceedit.render.fill.symmetric_fill``).
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     (Its matrix products run on one BLAS thread: OpenBLAS's pool is slower for these sizes and much
     slower when the other core is busy; ``faceedit.fit._blas``.)
@@ -303,11 +309,12 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     with single_threaded_blas():
         return _frontalize(photo, model, fit, neutral=neutral, size=size, background=background, canonical=canonical,
                            expression=expression, fill=fill, blend=blend, texture=texture,
-                           should_cancel=should_cancel, parallel=parallel, sample_photo=sample_photo)
+                           should_cancel=should_cancel, parallel=parallel, sample_photo=sample_photo,
+                           fill_keep=fill_keep)
 
 
 def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expression, fill, blend, texture,
-                should_cancel, parallel, sample_photo) -> FrontalResult:
+                should_cancel, parallel, sample_photo, fill_keep) -> FrontalResult:
     """:func:`frontalize`'s steps."""
     from faceedit.errors import Cancelled
     from faceedit.fit._blas import single_threaded_blas
@@ -376,7 +383,7 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
         try:
             tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
             step("texture")
-            filled = symmetric_fill(tex, atlas.mirror, blend=blend) if fill else _unfilled(tex)
+            filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend) if fill else _unfilled(tex)
             filled.plain = True
             step("fill")
         finally:
@@ -430,6 +437,6 @@ def _unfilled(tex):
     return FilledTexture(image=tex.image, source=source, confidence=conf, covered=tex.covered, layout=tex.layout)
 
 
-__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
+__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "FILL_KEEP", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
            "frontal_pose",
            "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]
