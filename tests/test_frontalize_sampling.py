@@ -121,3 +121,22 @@ def test_a_callers_own_texture_is_what_shows(model, lfpw):
     painted = replace(first.texture, image=np.full_like(first.texture.image, 200), plain=False)
     own = frontalize(rgb, model, fit, texture=painted)
     assert (own.image[own.coverage][:, :3] == 200).all()
+
+
+def test_frontal_fill_keeps_more_of_what_the_photo_saw(model):
+    """fill_keep (FILL_KEEP 0.3 for frontal images, fill.KEEP 0.5 elsewhere): a lower threshold keeps
+    the photo's grazing-angle texels, so less of a turned face is filled from the mirror."""
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.io.landmark_files import read_landmarks
+    from faceedit.render.fill import KEEP
+    from faceedit.render.frontalize import FILL_KEEP, frontalize
+
+    img = shared_path("data", "fixtures", "breakingbad.jpg")   # yaw ~ +45
+    rgb = load_image(img).rgb
+    fit = fit_face(model, read_landmarks(img.with_suffix(".pts")))
+    assert FILL_KEEP < KEEP
+    low, high = frontalize(rgb, model, fit), frontalize(rgb, model, fit, fill_keep=KEEP)
+    np.testing.assert_array_equal(low.coverage, high.coverage)
+    assert high.filled[~low.filled].sum() > 0 and not (low.filled & ~high.filled).any()
+    assert low.filled_fraction < high.filled_fraction - 0.02
