@@ -31,7 +31,8 @@ class FilledTexture:
     of the photo; ``covered`` (H,W) bool; ``layout`` the texture's layout (or atlas);
     ``plain``: its PHOTO texels are the photo's plain projection (nothing painted on them since), so a
     renderer may sample the photo itself there instead (``faceedit.render.frontalize``'s
-    ``sample_photo``); set by whoever made it so (frontalize does for its own textures)."""
+    ``sample_photo``); set by whoever made it so (frontalize does for its own textures), with
+    ``photo_xy`` (N,2) px the mesh's vertices in the photo it was projected from (or None)."""
 
     image: np.ndarray
     source: np.ndarray
@@ -39,6 +40,7 @@ class FilledTexture:
     covered: np.ndarray
     layout: object
     plain: bool = False
+    photo_xy: np.ndarray | None = None
 
     def strip_uv(self, uv: np.ndarray) -> np.ndarray:
         return self.layout.strip_uv(uv)

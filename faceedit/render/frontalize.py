@@ -341,11 +341,12 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
     step("atlas")  # ~0 ms, except the first time for a model and tile size (built, then cached)
     atlas = parts.atlas
     reuse = texture is not None and texture.layout is atlas
+    seen_xy = getattr(texture, "photo_xy", None) if reuse else None  # the photo px of the vertices
     if sample_photo is None:
         sample_photo = SAMPLE_PHOTO and (not reuse or bool(getattr(texture, "plain", False)))
     # the geometry the photo shows: for the texture, the background and the default output
     # (not computed on a re-render with the texture given, e.g. a slider move)
-    need_fit = not reuse or background == "photo" or sample_photo or (not neutral and expression is None)
+    need_fit = not reuse or background == "photo" or (sample_photo and seen_xy is None) or (not neutral and expression is None)
     v_fit = model.vertices(fit.identity, fit.expression) if need_fit else None
     step("prepare")
     shape = (size, size) if canonical else photo.shape[:2]
@@ -385,6 +386,7 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
             step("texture")
             filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend) if fill else _unfilled(tex)
             filled.plain = True
+            filled.photo_xy = camera_points(v_fit, fit.pose)[0]
             step("fill")
         finally:
             if worker is not None:
@@ -393,7 +395,9 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
     r = shade(geom, filled.image)
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
     if sample_photo:
-        draw_photo(r, photo, xy_out, camera_points(v_fit, fit.pose)[0], atlas.triangles, r.coverage & (src_code == PHOTO))
+        if seen_xy is None:
+            seen_xy = filled.photo_xy if getattr(filled, "photo_xy", None) is not None else camera_points(v_fit, fit.pose)[0]
+        draw_photo(r, photo, xy_out, seen_xy, atlas.triangles, r.coverage & (src_code == PHOTO))
     step("render")
     conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
     is_filled = r.coverage & (src_code != PHOTO)
