@@ -30,8 +30,9 @@ model: install
 run: model
 	$(BIN)/faceedit $(IMAGE)
 
-# The tests compile their own model from the local archive (never a download).
-$(TEST_MODEL): $(MODEL_ARCHIVE) | install
+# The tests compile their own model from the local archive (never a download); again when the
+# start-up caches it stores change (precompute.CACHES_VERSION, atlas.ATLAS_VERSION).
+$(TEST_MODEL): $(MODEL_ARCHIVE) faceedit/precompute.py faceedit/render/atlas.py | install
 	@test -f "$(MODEL_ARCHIVE)" || { echo "error: face model archive $(MODEL_ARCHIVE) is missing"; exit 1; }
 	$(BIN)/faceedit model install "$(MODEL_ARCHIVE)" --dest $@
 
