@@ -241,23 +241,33 @@ def background_anchors(model, parts: FrontalParts, fit, v_fit: np.ndarray, xy_ou
     return np.concatenate(src), np.concatenate(dst)
 
 
-def draw_photo(render, photo: np.ndarray, xy: np.ndarray, photo_xy: np.ndarray, triangles: np.ndarray,
-               where: np.ndarray) -> None:
-    """Paint ``render.image`` (H,W,3) uint8 in place at the pixels ``where`` (H,W) bool with the
-    photo's colour at the same surface point: the pixel's triangle (``render.triangle``, rows of
-    ``triangles`` (F,3)) and barycentrics in the render (vertices at ``xy`` (V,2) px) carried to
-    the vertices' photo positions ``photo_xy`` (V,2) px, sampled bilinearly from ``photo`` (H',W',3)."""
+def photo_colours(render, photo: np.ndarray, xy: np.ndarray, photo_xy: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """The photo's colour at the surface point of each pixel in ``render.box`` -> (y1-y0, x1-x0, 3)
+    uint8: the pixel's triangle (``render.triangle``, rows of ``triangles`` (F,3)) and barycentrics
+    in the render (vertices at ``xy`` (V,2) px) carried to the vertices' photo positions
+    ``photo_xy`` (V,2) px, sampled bilinearly from ``photo`` (H',W',3) (meaningless where not covered)."""
     import cv2
 
     from faceedit.render.renderer import retexel
 
     x0, y0, x1, y1 = render.box
     if x1 <= x0 or y1 <= y0:
-        return
+        return np.zeros((max(0, y1 - y0), max(0, x1 - x0), 3), np.uint8)
     tex = retexel(render, xy, triangles, np.asarray(photo_xy, np.float64)[triangles])[y0:y1, x0:x1]
-    looked = cv2.remap(np.ascontiguousarray(photo), np.ascontiguousarray(tex[:, :, 0]), np.ascontiguousarray(tex[:, :, 1]),
-                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    np.copyto(render.image[y0:y1, x0:x1], looked, where=where[y0:y1, x0:x1, None])
+    return cv2.remap(np.ascontiguousarray(photo), np.ascontiguousarray(tex[:, :, 0]), np.ascontiguousarray(tex[:, :, 1]),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def draw_photo(render, photo: np.ndarray, xy: np.ndarray, photo_xy: np.ndarray, triangles: np.ndarray,
+               where: np.ndarray, colours: np.ndarray | None = None) -> None:
+    """Paint ``render.image`` (H,W,3) uint8 in place at the pixels ``where`` (H,W) bool with the
+    photo's colour at the same surface point (:func:`photo_colours`, or ``colours`` when already made)."""
+    x0, y0, x1, y1 = render.box
+    if x1 <= x0 or y1 <= y0:
+        return
+    if colours is None:
+        colours = photo_colours(render, photo, xy, photo_xy, triangles)
+    np.copyto(render.image[y0:y1, x0:x1], colours, where=where[y0:y1, x0:x1, None])
 
 
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,
@@ -372,11 +382,15 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
         if background == "photo":
             src, dst = background_anchors(model, parts, fit, v_fit, xy)
             back = warp_background(photo, src, dst, shape)
-        return pose, geom, back, xy
+        sxy = direct = None
+        if sample_photo:  # the photo's colours of the output pixels need no texture either
+            sxy = seen_xy if seen_xy is not None else camera_points(v_fit, fit.pose)[0]
+            direct = photo_colours(geom, photo, xy, sxy, atlas.triangles)
+        return pose, geom, back, xy, sxy, direct
 
     if reuse:
         filled = texture
-        pose, geom, back, xy_out = geometry()
+        pose, geom, back, xy_out, sxy, direct = geometry()
     else:
         # the output geometry is independent of the texture: on a second core while the texture
         # and the fill are made (the compiled kernels and most numpy work release the GIL)
@@ -386,18 +400,16 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
             step("texture")
             filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend) if fill else _unfilled(tex)
             filled.plain = True
-            filled.photo_xy = camera_points(v_fit, fit.pose)[0]
             step("fill")
         finally:
             if worker is not None:
                 worker.thread.join()
-        pose, geom, back, xy_out = worker.result() if worker is not None else geometry()
+        pose, geom, back, xy_out, sxy, direct = worker.result() if worker is not None else geometry()
+        filled.photo_xy = sxy if sxy is not None else camera_points(v_fit, fit.pose)[0]
     r = shade(geom, filled.image)
     src_code = lookup(r.texel, r.coverage, filled.source, fill=255)
     if sample_photo:
-        if seen_xy is None:
-            seen_xy = filled.photo_xy if getattr(filled, "photo_xy", None) is not None else camera_points(v_fit, fit.pose)[0]
-        draw_photo(r, photo, xy_out, seen_xy, atlas.triangles, r.coverage & (src_code == PHOTO))
+        draw_photo(r, photo, xy_out, sxy, atlas.triangles, r.coverage & (src_code == PHOTO), colours=direct)
     step("render")
     conf = lookup(r.texel, r.coverage, filled.confidence, fill=0.0)
     is_filled = r.coverage & (src_code != PHOTO)
@@ -442,5 +454,6 @@ def _unfilled(tex):
 
 
 __all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "FILL_KEEP", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
+           "photo_colours",
            "frontal_pose",
            "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]
