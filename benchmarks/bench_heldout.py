@@ -79,13 +79,16 @@ def cmd_fetch(args) -> int:
 
 
 def _timed(fn, repeats: int):
-    wall, cpu, out = [], [], None
-    for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        out = fn()
-        cpu.append(1000 * (time.process_time() - c))
-        wall.append(1000 * (time.perf_counter() - w))
+    """(result, median wall ms, median CPU ms) of ``repeats`` calls (bench_frontalize's timer)."""
+    out, wall, cpu = _bench_frontalize()._timed(fn, repeats)
     return out, statistics.median(wall), statistics.median(cpu)
+
+
+def _bench_frontalize():
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_frontalize
+
+    return bench_frontalize
 
 
 def person_of(name: str) -> str | None:

@@ -8,18 +8,12 @@ in the environment turns them off (as it does the renderer's, :mod:`faceedit.ren
 
 from __future__ import annotations
 
-import os
+from faceedit.native import load, switched_off
 
-try:  # built by `pip install` (setup.py); optional, so a missing compiler never breaks the install
-    from faceedit.fit import _kernels as _native
-except ImportError:  # pragma: no cover - depends on the install
-    _native = None
-
+_native = load("faceedit.fit._kernels")
 AVAILABLE = _native is not None
 
 
 def native():
     """The compiled module, or None (not built, or ``FACEEDIT_NO_KERNELS`` set)."""
-    if _native is None or os.environ.get("FACEEDIT_NO_KERNELS", "") not in ("", "0"):
-        return None
-    return _native
+    return None if switched_off() else _native
