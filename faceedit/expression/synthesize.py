@@ -104,7 +104,7 @@ class SynthesisCache:
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
-    hidden: np.ndarray | None = None     # (F,) bool never drawn (the inner iris spheres, skin the photo saw edge-on)
+    hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
     direct: np.ndarray | None = None     # (F,) bool atlas triangles drawn from the photo where they were (:func:`direct_triangles`)
     delta: tuple | None = None           # (hooked texture, (Ht,Wt,3) int16 its change from ``texture``) for direct pixels
@@ -248,37 +248,6 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     return out & keep
 
 
-_SHELLS: dict = {}
-
-
-def sclera_layout(model, atlas):
-    """The eye part of ``atlas`` unwrapped from the sclera shells only (the outer surface of each
-    eyeball, the one a photo shows) -> TextureLayout of the eye part's shape, or None when the model
-    names no sclera.  Cached per (model, atlas)."""
-    from faceedit.render.texture import TextureLayout
-
-    key = (id(model), id(atlas))
-    hit = _SHELLS.get(key)
-    if hit is not None and hit[0] is atlas:
-        return hit[1]
-    m = model.vertex_masks
-    if "sclera_left" not in m or "sclera_right" not in m:
-        return None
-    part = atlas.part("eyes")
-    rows = part.rows
-    tris, tuv = model.triangles, model.triangle_uvs
-    left = rows[m["sclera_left"][tris[rows]].all(1)]
-    right = rows[m["sclera_right"][tris[rows]].all(1)]
-    uv = np.asarray(model.uv_coords, np.float64)
-    uv2 = np.concatenate([uv, uv + np.array([1.0, 0.0])])  # the right eyeball one tile right, as in the atlas
-    lay = TextureLayout.build(tris[np.concatenate([left, right])], uv2,
-                              np.concatenate([tuv[left], tuv[right] + uv.shape[0]]), first_tile=0, tile_count=2,
-                              tile_size=part.layout.shape[0])
-    _SHELLS.clear()
-    _SHELLS[key] = (atlas, lay)
-    return lay
-
-
 def unseen_skin(atlas, vertices: np.ndarray, fit, min_cos: float = UNSEEN_COS) -> np.ndarray:
     """(F,) bool skin triangles of the atlas that the photo saw edge-on or from behind (cos(normal, view)
     below ``min_cos`` in the fit): never re-rendered in the photo's pose (their texture is the mirror
@@ -290,16 +259,6 @@ def unseen_skin(atlas, vertices: np.ndarray, fit, min_cos: float = UNSEEN_COS) -
     out = np.zeros(atlas.triangles.shape[0], bool)
     sk = atlas.part_slice("skin")
     out[sk] = cos[sk] < min_cos
-    return out
-
-
-def iris_triangles(model, atlas) -> np.ndarray:
-    """(F,) bool atlas triangles of the inner (iris) spheres: never drawn (the sclera shell is in front)."""
-    m = model.vertex_masks
-    out = np.zeros(atlas.triangles.shape[0], bool)
-    for name in ("iris_left", "iris_right"):
-        if name in m:
-            out |= m[name][atlas.triangles].all(1)
     return out
 
 
@@ -315,15 +274,6 @@ def photo_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     rows = np.concatenate([np.arange(sk.start, sk.stop), np.arange(ey.start, ey.stop)])
     occluders = atlas.triangles[rows[~band[rows]]]
     tex = texture_with_confidence(photo, vertices, fit.pose, atlas, occluders=occluders)
-    # the eyeballs: ICT's iris mesh is a second full sphere just inside the sclera shell, unwrapped
-    # onto the same texels; the texels are taken again from the shell alone (what the photo shows)
-    shell = sclera_layout(model, atlas)
-    if shell is not None:
-        eyes = texture_with_confidence(photo, vertices, fit.pose, shell, occluders=occluders)
-        ox, oy = atlas.part("eyes").offset
-        eh, ew = shell.shape
-        for a, b in ((tex.image, eyes.image), (tex.visible, eyes.visible), (tex.confidence, eyes.confidence)):
-            a[oy:oy + eh, ox:ox + ew][eyes.covered] = b[eyes.covered]
     inside = atlas.texel_index[band[atlas.texel_triangle]]
     tex.visible.reshape(-1)[inside] = False
     tex.confidence.reshape(-1)[inside] = 0.0
@@ -481,7 +431,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
-                           band=band, band_move=band_move, hidden=iris_triangles(model, atlas) | unseen_skin(atlas, v_fit, fit))
+                           band=band, band_move=band_move, hidden=unseen_skin(atlas, v_fit, fit))
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
     cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
     lids = lid_rows(model, atlas)
@@ -549,8 +499,6 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
                       texture, box: tuple[int, int, int, int]):
     """The face with the new mesh ``vertices`` (projected ``xy``, ``z``) re-rendered in the photo's
     pose over ``box`` -> Render in box coordinates."""
-    from faceedit.render.renderer import render_textured
-
     from faceedit.render.renderer import render_geometry, shade
 
     x0, y0, x1, y1 = box
@@ -941,7 +889,6 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         return _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel, timings, warnings)
     texture = _hooked_texture(cache, cache.texture, texture_hook, model, fit, e, cache.parts.atlas)
     step("texture")
-    from faceedit.render.frontalize import composite
     from faceedit.render.texture import camera_points
 
     v = _vertices(model, cache.v_id, fit.identity, kept_expression(model, fit, e))
