@@ -221,7 +221,8 @@ def cmd_editor(args) -> int:
     win.docks["frontal"].raise_()  # a tab behind the Result dock computes only when in front
     ctrl.wait_settled(120)
     shown: list = []
-    view.resultChanged.connect(lambda r: shown.append(time.perf_counter()))
+    ui_cpu: list = []  # the UI thread's own CPU time from the call to each image shown
+    view.resultChanged.connect(lambda r: (shown.append(time.perf_counter()), ui_cpu.append(time.thread_time())))
 
     def wait_shown(t, timeout=30.0):
         while not shown and time.perf_counter() - t < timeout:
@@ -233,6 +234,7 @@ def cmd_editor(args) -> int:
 
     rng = np.random.default_rng(0)
     drop_ms, slider_ms, drop_cpu, slider_cpu = [], [], [], []
+    drop_ui, drop_phases, fit_ms = [], [], []
     s = ctrl.session
     for k in range(args.repeats):
         ctrl.wait_settled(60)
@@ -240,12 +242,19 @@ def cmd_editor(args) -> int:
             QCoreApplication.processEvents()
         i = [8, 4, 12, 33, 48][k % 5]
         shown.clear()
-        t, c = time.perf_counter(), time.process_time()
+        ui_cpu.clear()
+        t, c, u = time.perf_counter(), time.process_time(), time.thread_time()
         ctrl.begin_drag(i)
         ctrl.end_drag(i, s.landmarks[i] + rng.uniform(-4, 4, 2))
         ctrl.wait_settled(60)
         drop_ms.append(wait_shown(t))
         drop_cpu.append(1000 * (time.process_time() - c))
+        if ui_cpu:
+            drop_ui.append(1000 * (ui_cpu[-1] - u))
+            drop_phases.append(dict(getattr(view, "last_phases", {}) or {"wait": 0, "work": 0, "work_cpu": 0, "deliver": 0}))
+            fit_ms.append(s.fit.fit_ms)
+        while getattr(win.mesh_view, "redraw_pending", False):  # the 3D view's deferred redraw (not in the times above)
+            QCoreApplication.processEvents()
         shown.clear()
         t, c = time.perf_counter(), time.process_time()
         ctrl.set_weight("jawOpen", float(rng.uniform(0.1, 0.6)))
@@ -257,6 +266,10 @@ def cmd_editor(args) -> int:
     print(f"process CPU until shown (all threads: fit, 3D view texture and redraw, frontal): drop median "
           f"{statistics.median(drop_cpu):.0f} ms, slider median {statistics.median(slider_cpu):.0f} ms; "
           f"load average {os.getloadavg()[0]:.1f}")
+    if drop_phases:
+        print(f"drop: settling fit median {statistics.median(fit_ms):.0f} ms; UI thread CPU until shown median "
+              f"{statistics.median(drop_ui):.0f} ms; frontal phases (median ms): " + ", ".join(
+                  f"{p} {statistics.median(d[p] for d in drop_phases):.0f}" for p in ("wait", "work", "work_cpu", "deliver")))
     print(f"target <= 150 ms after a fit: {'met' if statistics.median(drop_ms) <= 150 else 'MISSED'}")
     win.close()
     return 0

@@ -9,6 +9,10 @@ marks a pending refit, started with the newest inputs (warm-started from the cur
 rounds and iterations, see ``LIVE_OPTIONS``) and their results are shown even when the drag
 has moved on; after the drop a full fit settles.  Fits are remembered per input
 (``Session.cached_fit``), so undo/redo shows the earlier fit at once.
+
+The 3D view's texture (the photo projected onto a new fit, ~150-250 ms of CPU) waits while
+``defer_texture()`` is true (the window's result docks computing the new fit's image, which the
+user waits for), at most ``TEXTURE_DEFER_MS``: on two cores the two used to slow each other down.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from PySide6.QtGui import QUndoStack
 
 from faceedit.errors import Cancelled, FaceEditError
 from faceedit.gui import commands as C
-from faceedit.gui.workers import Task, TaskRunner
+from faceedit.gui.workers import Deferred, Task, TaskRunner
 from faceedit.precompute import TEXTURE_TILE
 from faceedit.render.atlas import interior_triangles, skin_triangles
 from faceedit.startup_log import STARTUP
@@ -80,6 +84,7 @@ class EditorController(QObject):
     #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
     detect_variants: int | None = None
     LIVE_OPTIONS: ClassVar[dict] = {"max_rounds": 1, "refit_iter": 12, "max_iter": 60}  # FitOptions while dragging
+    TEXTURE_DEFER_MS = 1000.0  # the texture projection waits at most this long for defer_texture()
 
     def __init__(self, model, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -96,6 +101,11 @@ class EditorController(QObject):
         self._pending_live = False
         self._open_task: Task | None = None
         self._texture_task: Task | None = None
+        #: () -> bool: while true, a new fit's texture projection waits (see the module docstring)
+        self.defer_texture = None
+        self._texture_later = Deferred(self._texture_due,
+                                       lambda: self.defer_texture is not None and self.defer_texture(),
+                                       self.TEXTURE_DEFER_MS, 10, self)
         self._dragging = False
         self._warm: threading.Thread | None = None
         self._prepare_lock = threading.Lock()
@@ -121,7 +131,8 @@ class EditorController(QObject):
 
     @property
     def busy(self) -> bool:
-        return any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
+        return (any(t is not None for t in (self._fit_task, self._open_task, self._texture_task))
+                or self._texture_later.pending)
 
     @property
     def settled(self) -> bool:
@@ -475,6 +486,7 @@ class EditorController(QObject):
         for t in (self._open_task, self._fit_task, self._texture_task):
             if t is not None:
                 t.cancel()
+        self._texture_later.cancel()
 
     # -- texture -------------------------------------------------------------------------------
     def texture_layout(self):
@@ -488,7 +500,14 @@ class EditorController(QObject):
 
         return texture_atlas(self.model)
 
-    def _ensure_texture(self) -> None:
+    def _texture_due(self) -> None:
+        self._ensure_texture(now=True)
+        if not self.busy:  # nothing to project any more (the fit or the photo went)
+            self._notify_busy()
+
+    def _ensure_texture(self, now: bool = False) -> None:
+        """Project the photo onto the current fit for the 3D view (background), unless it is done
+        or remembered; it waits while ``defer_texture()`` (``now``: the wait is over)."""
         fit = self.session.fit
         if fit is None:
             return
@@ -500,7 +519,14 @@ class EditorController(QObject):
             self.textureChanged.emit(tex)
             return
         if self._texture_task is not None:
+            if getattr(self._texture_task, "fit", None) is fit:
+                return  # already being projected
             self._texture_task.cancel()
+            self._texture_task = None
+        if not now and self.defer_texture is not None and self.defer_texture():
+            self._texture_later.request()
+            return
+        self._texture_later.cancel()
         photo = self.session.image
         model = self.model
 
@@ -534,6 +560,7 @@ class EditorController(QObject):
             self._notify_busy()
 
         task = Task(work, "texture")
+        task.fit = fit
         self._texture_task = task
         self.runner.start(task, done, failed, self.progress.emit)
         self._notify_busy()

@@ -45,6 +45,8 @@ class ImageDock(ShownOnly, QWidget):
         self.image_label.setMinimumSize(256, 256)
         self.image_label.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Expanding)
         lay.addWidget(self.image_label, 1)
+        # the 3D view's redraw and texture wait while this dock computes (MainWindow.foreground_work)
+        getattr(window, "foreground_work", []).append(lambda: self.busy)
         self.info = QLabel("")
         self.info.setObjectName(f"{prefix}-info")
         self.info.setWordWrap(True)

@@ -238,7 +238,8 @@ class MainWindow(QMainWindow):
     """``model``: a FaceModel, or None with ``model_error`` saying why there is none.
 
     ``overlaysUpdated`` fires when the photo overlays show a new fit (repainted),
-    ``meshUpdated`` when the 3D view has drawn a new shape or expression.
+    ``meshUpdated`` when the 3D view has drawn (a new shape, expression or texture; the redraw
+    waits for the result docks, ``MeshView.update_later``).
     """
 
     overlaysUpdated = Signal()
@@ -260,6 +261,9 @@ class MainWindow(QMainWindow):
         self.facs_panel = None
         self.docks: dict[str, QDockWidget] = {}
         self.teardown_hooks: list = []  # called when the window closes (panels disconnect here)
+        #: () -> bool of the views whose result the user waits for (the result docks register
+        #: theirs): while one is true, the 3D view's redraw and its texture projection wait
+        self.foreground_work: list = []
         self._torn_down = False
         self._install_task = None
         self.stack = QStackedWidget()
@@ -410,6 +414,8 @@ class MainWindow(QMainWindow):
         from faceedit.gui.controller import interior_triangles, skin_triangles
 
         self.mesh_view = MeshView(model, skin_triangles(model), interior_triangles(model), self)
+        self.mesh_view.defer_while = ctrl.defer_texture = self.foreground_busy
+        self.mesh_view.rendered.connect(self.meshUpdated)
         self.live_mesh = LiveMesh(model)
         self.splitter = QSplitter(Qt.Horizontal)
         self.splitter.addWidget(self.photo_view)
@@ -512,6 +518,13 @@ class MainWindow(QMainWindow):
             self._show_expression()
         self._update_actions()
 
+    def foreground_busy(self) -> bool:
+        """A result the user waits for is being computed (``foreground_work``)."""
+        try:
+            return any(busy() for busy in self.foreground_work)
+        except RuntimeError:  # a dock deleted while the window closes
+            return False
+
     def _project_fitted(self, ids: np.ndarray) -> np.ndarray:
         from faceedit.fit import project
 
@@ -526,20 +539,20 @@ class MainWindow(QMainWindow):
             self.photo_view.set_wireframe_source(None)
             return
         self.live_mesh.set_weights(fit.identity, s.expression())
-        # the photo overlays first (what the user is looking at after a drop), drawn now ...
+        # the photo overlays first (what the user is looking at after a drop), drawn now, then the
+        # result docks start their worker (they hear of the fit after this window) and the 3D view
+        # redraws when their image is shown (MeshView.update_later): work on the UI thread while
+        # their worker runs holds the interpreter lock and slows it down several times over
         self.photo_view.set_fit(fit, self._project_fitted)
         self._update_wireframe()
         self.photo_view.view.viewport().repaint()
         self.overlaysUpdated.emit()
-        # ... then the 3D view
         self.mesh_view.set_landmark_vertices(fit.landmark_vertices)
+        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
         if not getattr(self, "_camera_set", False):
             self._camera_set = True
-            self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
-            self.mesh_view.reset_camera_frontal()
-        else:
-            self.mesh_view.set_vertices(self.live_mesh.vertices)
-        self.meshUpdated.emit()
+            self.mesh_view.reset_camera_frontal(render=False)
+        self.mesh_view.update_later()
         if self.facs_panel is not None:
             self.facs_panel.set_enabled(True)
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
@@ -549,8 +562,8 @@ class MainWindow(QMainWindow):
         if s.fit is None:
             return
         self.live_mesh.set_expression(s.expression())
-        self.mesh_view.set_vertices(self.live_mesh.vertices)
-        self.meshUpdated.emit()
+        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
+        self.mesh_view.update_later()  # coalesced; after the result docks' new image
         if self.facs_panel is not None:
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
         if self.photo_view.overlay_visible("wireframe"):
@@ -570,11 +583,12 @@ class MainWindow(QMainWindow):
 
     def _on_texture(self, result) -> None:
         if result is None:
-            self.mesh_view.set_texture(None)
+            self.mesh_view.set_texture(None, render=False)
             self.mesh_view.set_interior_colors(None)
-            return
-        self.mesh_view.set_interior_colors(result.interior_colors)
-        self.mesh_view.set_texture(result.texture.image)
+        else:
+            self.mesh_view.set_interior_colors(result.interior_colors)
+            self.mesh_view.set_texture(result.texture.image, render=False)
+        self.mesh_view.update_later()
 
     def _on_failed(self, exc: BaseException, action: str) -> None:
         self.status_label.setText(f"Could not {action}.")
@@ -583,10 +597,10 @@ class MainWindow(QMainWindow):
     def _on_progress(self, text: str, fraction: float) -> None:
         if text:
             self.status_label.setText(text)
-        if fraction < 0:
-            self.progress_bar.setRange(0, 0)
-        else:
-            self.progress_bar.setRange(0, 100)
+        top = 0 if fraction < 0 else 100  # a range change restarts the bar's animation: only when it changes
+        if self.progress_bar.maximum() != top:
+            self.progress_bar.setRange(0, top)
+        if top:
             self.progress_bar.setValue(int(fraction * 100))
 
     def _on_busy(self, busy: bool) -> None:

@@ -19,6 +19,16 @@ normal solver; numpy arrays only, no VTK object and no OpenGL); after the first 
 :meth:`MeshView.build` creates the VTK meshes, the plotter and the actors on the UI thread.  Until then every setter only records its state (shape, texture, colours, toggles,
 camera), applied by ``build``; anything that needs the real view (``plotter``, ``skin``,
 ``screenshot()`` ...) builds it at once.
+
+Latency (issue 8/9): a software-GL redraw holds the UI thread (and the interpreter lock) for
+30-100 ms, so the editor does not redraw on every change.  :meth:`MeshView.update_later` marks the
+scene changed and redraws at the end of the event-loop pass, coalescing every change made
+meanwhile; while ``defer_while()`` is true (a result dock is computing: ``MainWindow.foreground_busy``)
+the redraw waits, at most ``DEFER_MAX_MS``, so the result is shown first and the redraw does not
+compete with its worker.  A Qt paint of the widget that is not a resize and comes while the scene
+is unchanged (or a deferred redraw is due) shows the last frame again (``vtkRenderWindow.Frame``,
+< 1 ms) instead of rendering the scene anew: window relayouts (the status bar's progress bar, the
+docks) used to re-render it each time.  ``current`` says whether what is shown is the scene.
 """
 
 from __future__ import annotations
@@ -27,9 +37,10 @@ import threading
 
 import numpy as np
 import shiboken6
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
+from faceedit.gui.workers import Deferred
 from faceedit.render.texture import unweld_uv
 
 BACKGROUND = (0.18, 0.19, 0.22)
@@ -68,10 +79,42 @@ _BUILT = frozenset({"plotter", "skin", "interior", "landmarks", "skin_actor", "i
                     "landmark_actor", "_skin_vid", "_int_vid", "_skin_uv_ids", "_int_tris", "_pv",
                     "_normals", "_skin_tris", "_all_tris"})
 
+_INTERACTOR = None
+
+
+def _interactor_class():
+    """pyvistaqt's QtInteractor whose paint shows the last frame again when the scene did not change
+    (see the module docstring; the view decides: :meth:`MeshView._paint_reuses_frame`)."""
+    global _INTERACTOR
+    if _INTERACTOR is None:
+        from pyvistaqt import QtInteractor
+
+        class _Interactor(QtInteractor):
+            mesh_view = None
+
+            def paintEvent(self, ev):  # noqa: N802 - Qt API
+                view = self.mesh_view
+                if view is not None and view._paint_reuses_frame():
+                    self.render_window.Frame()
+                    return
+                super().paintEvent(ev)
+                if view is not None:
+                    view._drawn()
+
+        _INTERACTOR = _Interactor
+    return _INTERACTOR
+
 
 class MeshView(QWidget):
     """``set_vertices(V (N,3))`` updates every actor; ``set_texture(ProjectedTexture|None)``.
-    Built after the first paint (see the module docstring); ``built`` says whether it is."""
+    Built after the first paint (see the module docstring); ``built`` says whether it is.
+    Setters given ``render=False`` leave the redraw to :meth:`update_later` or :meth:`render`;
+    ``renders`` counts the redraws (not the paints that show the last frame again)."""
+
+    rendered = Signal()   # the scene was drawn by render() (not a paint showing the last frame)
+
+    DEFER_MAX_MS = 300.0  # a deferred redraw waits at most this long for ``defer_while``
+    DEFER_POLL_MS = 8     # how often a deferred redraw looks again
 
     def __init__(self, model, skin_triangles: np.ndarray, interior_triangles: np.ndarray,
                  parent: QWidget | None = None) -> None:
@@ -90,6 +133,9 @@ class MeshView(QWidget):
         self._flags = {"smooth": True, "wireframe": False, "landmarks": False, "interior": True}
         self._camera: tuple = ("frontal",)
         self._build_scheduled = False
+        self._stale = True
+        self._drawn_size = None
+        self._later = Deferred(self._render_due, None, self.DEFER_MAX_MS, self.DEFER_POLL_MS, self)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         self._placeholder = _Placeholder(self._schedule_build)
@@ -217,8 +263,6 @@ class MeshView(QWidget):
     def _build(self) -> None:
         """The plotter and the actors (UI thread; the meshes from ``_prepare``)."""
         import pyvista as pv
-        from pyvistaqt import QtInteractor
-
         if self._prep.is_alive():
             self._prep.join()
         if not self.__dict__.get("_prepared"):
@@ -226,7 +270,8 @@ class MeshView(QWidget):
         self._make_meshes(pv)
         self._pv = pv
         # auto_update off: we render when something changed, never on a timer
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=1)
+        self.plotter = _interactor_class()(self, auto_update=False, multi_samples=1)
+        self.plotter.mesh_view = self
         self.plotter.set_background(BACKGROUND)
         self.layout().addWidget(self.plotter.interactor)
         self.plotter.enable_parallel_projection()
@@ -260,6 +305,7 @@ class MeshView(QWidget):
     def set_vertices(self, vertices: np.ndarray, render: bool = True) -> None:
         """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed)."""
         v = np.asarray(vertices, np.float32)
+        self._stale = True
         if not self.built:
             self._vertices = v
             return
@@ -289,6 +335,7 @@ class MeshView(QWidget):
         if ids.shape == self._lm_ids.shape and np.array_equal(ids, self._lm_ids):
             return
         self._lm_ids = ids.copy()
+        self._stale = True
         if not self.built:
             return
         self.landmarks.points[:] = self._vertices[self._lm_ids]
@@ -297,6 +344,7 @@ class MeshView(QWidget):
     def set_texture(self, image: np.ndarray | None, render: bool = True) -> None:
         """The skin texture (H, W, 3) uint8 (tiles 0-1 side by side), or None for plain skin colour."""
         self._texture_image = image
+        self._stale = True
         if not self.built:
             return
         if image is None:
@@ -311,6 +359,7 @@ class MeshView(QWidget):
     def set_interior_colors(self, colors: np.ndarray | None) -> None:
         """Per-vertex colours (N,3) uint8 of the whole model; the interior actor uses its vertices."""
         self._interior_colors = colors
+        self._stale = True
         if not self.built:
             return
         if colors is None:
@@ -330,12 +379,14 @@ class MeshView(QWidget):
     # -- display toggles -----------------------------------------------------------------
     def set_textured(self, on: bool) -> None:
         self._textured = bool(on)
+        self._stale = True
         if self.built:
             self._apply_texture()
             self.render()
 
     def _set_flag(self, key: str, on: bool) -> None:
         self._flags[key] = bool(on)
+        self._stale = True
         if self.built:
             self._apply_flags()
             self.render()
@@ -351,6 +402,7 @@ class MeshView(QWidget):
 
     def set_interior_visible(self, on: bool, render: bool = True) -> None:
         self._flags["interior"] = bool(on)
+        self._stale = True
         if not self.built:
             return
         self.interior_actor.visibility = bool(on)
@@ -377,6 +429,7 @@ class MeshView(QWidget):
         self._look(r.T @ np.array([0.0, 0.0, 1.0]), r.T @ np.array([0.0, 1.0, 0.0]), render)
 
     def _look(self, direction: np.ndarray, up: np.ndarray, render: bool) -> None:
+        self._stale = True
         if not self.built:
             return
         center, size = self._frame()
@@ -394,8 +447,53 @@ class MeshView(QWidget):
         """Draw now (synchronously; nothing before the view is built)."""
         if not self.built:
             return
+        self._later.cancel()
         self.renders += 1
         self.plotter._render()
+        self._drawn()
+        self.rendered.emit()
+
+    def update_later(self) -> None:
+        """Redraw at the end of this event-loop pass (one redraw for every change made until then),
+        later while ``defer_while()`` is true (at most ``DEFER_MAX_MS`` after this call)."""
+        self._stale = True
+        if self.built:
+            self._later.request()
+
+    def _render_due(self) -> None:
+        if self._stale and shiboken6.isValid(self):
+            self.render()
+
+    @property
+    def defer_while(self):
+        """() -> bool: while true, :meth:`update_later`'s redraw waits (at most DEFER_MAX_MS)."""
+        return self._later.wait_while
+
+    @defer_while.setter
+    def defer_while(self, fn) -> None:
+        self._later.wait_while = fn
+
+    @property
+    def redraw_pending(self) -> bool:
+        """An :meth:`update_later` redraw is due."""
+        return self._later.pending
+
+    @property
+    def current(self) -> bool:
+        """What the view shows is the scene as set (no change waits for a redraw)."""
+        return not self.built or not self._stale
+
+    def _drawn(self) -> None:
+        """The scene was rendered (by :meth:`render` or a paint)."""
+        self._stale = False
+        self._drawn_size = tuple(self.plotter.render_window.GetSize())
+
+    def _paint_reuses_frame(self) -> bool:
+        """A paint shows the last frame again: the window was drawn at this size and the scene did
+        not change since, or it changed and a deferred redraw is due (it draws it)."""
+        if self._drawn_size is None or tuple(self.plotter.render_window.GetSize()) != self._drawn_size:
+            return False
+        return not self._stale or self._later.pending
 
     def screenshot(self) -> np.ndarray:
         """What the view shows -> (H, W, 3) uint8."""
@@ -403,6 +501,7 @@ class MeshView(QWidget):
         return np.asarray(self.plotter.screenshot(return_img=True))[:, :, :3].copy()
 
     def close_plotter(self) -> None:
+        self._later.cancel()
         if not self.built:
             return
         try:

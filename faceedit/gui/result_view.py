@@ -62,7 +62,9 @@ def diagnostic_image(result, mode: str) -> np.ndarray:
 class ResultView(ImageDock):
     """The frontal result dock.  ``resultChanged(FrontalResult)`` fires when a new image is shown;
     ``result`` is the current one (None before the first), computed at ``SIZE`` px; the export
-    renders at ``EXPORT_SIZE``."""
+    renders at ``EXPORT_SIZE``.  ``last_phases`` of the last image shown, ms: "wait" (the request
+    to the worker starting), "work" (the worker's wall time; "work_cpu" its thread's CPU),
+    "deliver" (its end to the image shown)."""
 
     SIZE = 384          # shown in the dock (a smaller face tile: faster updates)
     EXPORT_SIZE = 512   # File > Export > Frontal Image
@@ -75,6 +77,8 @@ class ResultView(ImageDock):
         self._texture = None  # (fit, FilledTexture) reused while the fit stays the same
         self._running_fit = None  # the fit the running task frontalizes
         self._started = 0.0
+        self._requested_at = None  # when the inputs of the next image changed (for last_phases)
+        self.last_phases: dict[str, float] = {}
         self.neutral_box = QCheckBox("Neutral geometry")
         self.neutral_box.setObjectName("frontal-neutral")
         self.background_box = QComboBox()
@@ -90,9 +94,11 @@ class ResultView(ImageDock):
         self.neutral_box.toggled.connect(lambda _on: self._options_changed(True))
         self.background_box.currentIndexChanged.connect(lambda _i: self._options_changed(True))
         self.show_box.currentIndexChanged.connect(lambda _i: self._options_changed(False))
-        # first: a new fit starts the frontal task before the other views redraw (the 3D view's
-        # software-GL render holds the UI thread for tens of ms)
-        self.session.changed.connect(self._on_session, first=True)
+        # after the window's own views: the photo overlays are drawn at once (~10 ms), then the
+        # worker starts and the UI thread stays idle until its image is shown (the 3D view's redraw
+        # and texture wait for it: MainWindow.foreground_work); starting it first made it share
+        # the interpreter lock with those repaints, several times slower
+        self.session.changed.connect(self._on_session)
         window.teardown_hooks.append(self._teardown)
         if self.session.fit is not None:
             self.request()
@@ -173,6 +179,8 @@ class ResultView(ImageDock):
             return
         if self.skip_hidden():  # a closed dock or a tab behind another: catch up when shown
             return
+        if self._requested_at is None:
+            self._requested_at = time.perf_counter()
         if self._task is not None:
             self._pending = True
             if (supersede and self._running_fit is not s.fit) or time.perf_counter() - self._started < self.RESTART_S:
@@ -189,11 +197,15 @@ class ResultView(ImageDock):
         texture = self._texture[1] if self._texture is not None and self._texture[0] is fit else None
         neutral, background, size = self.neutral, self.background, self.SIZE
         self._running_fit = fit
+        requested_at, self._requested_at = self._requested_at or time.perf_counter(), None
+        phases: dict[str, float] = {}
 
         def work(report, should_cancel):
+            phases["start"], cpu = time.perf_counter(), time.thread_time()
             report("Frontalizing…", -1.0)
             r = frontalize(photo, model, fit, neutral=neutral, size=size, background=background,
                            expression=expression, texture=texture, should_cancel=should_cancel)
+            phases["end"], phases["cpu"] = time.perf_counter(), (time.thread_time() - cpu) * 1000
             return fit, r
 
         def done(out):
@@ -205,6 +217,10 @@ class ResultView(ImageDock):
             self.result = r
             self.error = None
             self._show()
+            now = time.perf_counter()
+            self.last_phases = {"wait": (phases["start"] - requested_at) * 1000,
+                                "work": (phases["end"] - phases["start"]) * 1000, "work_cpu": phases["cpu"],
+                                "deliver": (now - phases["end"]) * 1000}
             self.resultChanged.emit(r)
             if self._pending:
                 self._pending = False

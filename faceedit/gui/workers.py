@@ -147,3 +147,56 @@ class LatestTask:
     @property
     def busy(self) -> bool:
         return self.task is not None or self.pending
+
+
+class Deferred:
+    """``fn()`` run once at the end of the event-loop pass after :meth:`request` (every request made
+    until then runs it once), and later while ``wait_while()`` is true, at most ``max_ms`` after the
+    first request (polled every ``poll_ms``).  The editor defers the UI work that is not the
+    result the user waits for (the 3D view's redraw, the photo's fit overlays) while a result
+    dock computes: on the UI thread that work holds the interpreter lock and slows the worker
+    down several times over (measured: a 40 ms-CPU frontalization took 60-70 ms wall beside an
+    idle UI thread, 140-460 ms beside repaints)."""
+
+    def __init__(self, fn: Callable[[], Any], wait_while: Callable[[], bool] | None = None,
+                 max_ms: float = 300.0, poll_ms: int = 8, parent: QObject | None = None) -> None:
+        from PySide6.QtCore import QTimer
+
+        self.fn = fn
+        self.wait_while = wait_while
+        self.max_ms = max_ms
+        self.poll_ms = poll_ms
+        self._since = 0.0
+        self.timer = QTimer(parent)
+        self.timer.setSingleShot(True)
+        self.timer.timeout.connect(self._due)
+
+    def request(self) -> None:
+        import time
+
+        if self.timer.isActive():
+            return
+        self._since = time.perf_counter()
+        self.timer.start(0)
+
+    @property
+    def pending(self) -> bool:
+        return self.timer.isActive()
+
+    def cancel(self) -> None:
+        self.timer.stop()
+
+    def flush(self) -> None:
+        """Run it now if it is pending."""
+        if self.timer.isActive():
+            self.timer.stop()
+            self.fn()
+
+    def _due(self) -> None:
+        import time
+
+        waited = (time.perf_counter() - self._since) * 1000.0
+        if self.wait_while is not None and waited < self.max_ms and self.wait_while():
+            self.timer.start(self.poll_ms)
+            return
+        self.fn()

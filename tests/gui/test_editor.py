@@ -138,7 +138,11 @@ def test_slider_moves_mesh_live_and_merges_into_one_undo_step(fitted_window, qtb
         row.slider.setValue(v)
     after = np.array(mesh.skin.points, copy=True)
     assert s.overrides["jawOpen"] == pytest.approx(0.65)
-    assert mesh.renders >= renders0 + 3  # drawn on every move
+    # the points follow every move at once; the redraw waits for the end of the event-loop pass
+    # (and the Result dock's image), one for the three moves, and the view ends current
+    assert mesh.redraw_pending and not mesh.current
+    qtbot.waitUntil(lambda: mesh.current, timeout=10000)
+    assert mesh.renders == renders0 + 1
     moved = np.linalg.norm(after - before, axis=1)
     assert moved.max() > 0.5  # cm: the jaw opened
     # the model says where: the mesh equals the model evaluated with the new weight
