@@ -79,6 +79,8 @@ def main(argv=None) -> int:
         win.mesh_view.render = lambda *a, **k: None
     shown: list[tuple[float, str, object]] = []
     view.resultChanged.connect(lambda r: shown.append((time.perf_counter(), view.shown_quality, r)))
+    drawn: list[float] = []  # the 3D view drew (meshUpdated)
+    win.meshUpdated.connect(lambda: drawn.append(time.perf_counter()))
 
     def wait(quality: str, t0: float, timeout: float = 60.0):
         """ms from t0 to the first image of ``quality`` shown after t0 (NaN on timeout), its result."""
@@ -90,13 +92,14 @@ def main(argv=None) -> int:
             time.sleep(0.0005)
         return float("nan"), None
 
-    def idle():
-        while view.busy or view._full_timer.isActive():
+    def idle():  # nothing computes and the 3D view shows the last move
+        while view.busy or view._full_timer.isActive() or getattr(win.mesh_view, "redraw_pending", False):
             QCoreApplication.processEvents()
             time.sleep(0.001)
 
     rng = np.random.default_rng(0)
     rows = {"preview": [], "release": [], "move+release": []}
+    mesh_after = []  # move+release -> the 3D view drawn with it
     engine = {"preview": [], "full": []}
     phases = {"preview": [], "full": []}
     before_request: list[float] = []  # ms from the slider move to the view's request (the UI thread's other work)
@@ -135,6 +138,7 @@ def main(argv=None) -> int:
             rows["release"].append(ms)
             idle()
             shown.clear()
+            drawn.clear()
             t0 = time.perf_counter()
             ctrl.set_weight(name, float(rng.uniform(0.0, 0.2)))
             ctrl.end_weight_drag()
@@ -144,6 +148,8 @@ def main(argv=None) -> int:
                 engine["full"].append(sum(r.timings.values()))
                 phases["full"].append(dict(view.last_phases))
             idle()
+            if drawn:
+                mesh_after.append((drawn[-1] - t0) * 1000)
     load = os.getloadavg()[0]
     print(f"photos: {', '.join(used)}; {args.repeats} repeats each; load average {load:.1f}"
           + ("; 3D view redraw off" if args.no_3d else ""))
@@ -162,6 +168,7 @@ def main(argv=None) -> int:
         if v:
             print(f"{key} phases (median ms): " + ", ".join(
                 f"{p} {statistics.median(d[p] for d in v):.0f}" for p in ("wait", "work", "work_cpu", "deliver")))
+    print(f"move+release -> the 3D view drawn with it: {stats(mesh_after)}")
     print(f"slider move -> the view's request (UI thread: 3D view update and redraw, FACS panel): "
           f"{stats(before_request)}")
     full, prev = statistics.median(rows["move+release"]), statistics.median(rows["preview"])
