@@ -125,6 +125,7 @@ def measure_startup(photo: str | None) -> dict:
 
 
 def bench_sliders(win, moves: int) -> dict:
+    from PySide6.QtCore import QCoreApplication
 
     panel = win.facs_panel
     mesh = win.mesh_view
@@ -136,6 +137,8 @@ def bench_sliders(win, moves: int) -> dict:
         before = mesh.renders
         t = time.perf_counter()
         row.slider.setValue(value if value != row.slider.value() else value + 1)
+        while getattr(mesh, "redraw_pending", False):  # the redraw waits for the end of the pass
+            QCoreApplication.processEvents()
         times.append((time.perf_counter() - t) * 1000)
         renders += mesh.renders - before
         if k % 10 == 9:

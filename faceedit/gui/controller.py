@@ -38,6 +38,7 @@ from faceedit.session import (
     FIT,
     IMAGE,
     METHOD,
+    VIEW,
     Session,
     load_project,
     save_project,
@@ -79,6 +80,7 @@ class EditorController(QObject):
     projectPathChanged = Signal(object)    # Path or None
     idle = Signal()                        # nothing is running any more
     weightDragEnded = Signal()             # an expression slider was released (end_weight_drag)
+    modifiedChanged = Signal(bool)         # ``modified`` changed
 
     TEXTURE_TILE = TEXTURE_TILE  # px per UV tile of the skin texture (faceedit.precompute)
     #: predictions the detected landmarks average (faceedit.landmarks.refine; None = its default)
@@ -121,7 +123,9 @@ class EditorController(QObject):
         self._user_cancel = False
         #: an expression slider moves (set_weight / a merged set_expression) and was not released yet
         self.weight_dragging = False
+        self._view_modified = False  # the result docks' options changed since the last save or open
         self.session.changed.connect(self._on_session_changed)
+        self.undo_stack.cleanChanged.connect(self._clean_changed)
 
     # -- state ----------------------------------------------------------------------------
     @property
@@ -150,7 +154,27 @@ class EditorController(QObject):
         if not busy:
             self.idle.emit()
 
+    @property
+    def modified(self) -> bool:
+        """Something the project saves changed since it was saved or opened: an edit (the undo
+        stack is not clean) or a result dock's options (``Session.view_options``: saved in the
+        project, not undo steps)."""
+        return not self.undo_stack.isClean() or self._view_modified
+
+    def _clean_changed(self, clean: bool) -> None:
+        try:
+            self.modifiedChanged.emit(not clean or self._view_modified)
+        except RuntimeError:  # the window and its controller are going away
+            pass
+
+    def _set_view_modified(self, on: bool) -> None:
+        if on != self._view_modified:
+            self._view_modified = on
+            self.modifiedChanged.emit(self.modified)
+
     def _on_session_changed(self, kind, detail) -> None:
+        if kind == VIEW:
+            self._set_view_modified(True)
         if kind == IMAGE:
             self.texture = None
             self._textures.clear()
@@ -227,6 +251,7 @@ class EditorController(QObject):
             self.failed.emit(exc, f"open {path.name}")
             return False
         self.undo_stack.clear()
+        self._set_view_modified(False)  # a new document (the view options stay as they are)
         self.project_path = None
         self.projectPathChanged.emit(None)
         self.session.set_image(np.ascontiguousarray(loaded.rgb), path)
@@ -364,6 +389,7 @@ class EditorController(QObject):
             return False
         self.undo_stack.clear()
         self.session.assign(loaded)
+        self._set_view_modified(False)
         self.detect_level = None
         self.project_path = path
         self.projectPathChanged.emit(path)
@@ -382,6 +408,7 @@ class EditorController(QObject):
         written = save_project(self.session, path, embed_image)
         self.project_path = written
         self.undo_stack.setClean()
+        self._set_view_modified(False)
         self.projectPathChanged.emit(written)
         return written
 

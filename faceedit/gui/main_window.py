@@ -439,7 +439,7 @@ class MainWindow(QMainWindow):
         ctrl.progress.connect(self._on_progress)
         ctrl.busyChanged.connect(self._on_busy)
         ctrl.textureChanged.connect(self._on_texture)
-        ctrl.undo_stack.cleanChanged.connect(self._update_title)
+        ctrl.modifiedChanged.connect(self._update_title)
         ctrl.undo_stack.indexChanged.connect(self._update_actions)
         ctrl.projectPathChanged.connect(self._update_title)
         ctrl.imageOpened.connect(self._update_title)
@@ -628,7 +628,7 @@ class MainWindow(QMainWindow):
             else:
                 doc = None
             if doc:
-                star = "" if ctrl.undo_stack.isClean() else " *"
+                star = " *" if ctrl.modified else ""
                 name = f"{doc}{star} — FaceEdit"
         self.setWindowTitle(name)
 
@@ -660,7 +660,7 @@ class MainWindow(QMainWindow):
         """Before the current edits go away (quit, open another file): Save / Discard / Cancel.
         True when it is fine to go on (saved, discarded, or nothing to save)."""
         ctrl = self.controller
-        if ctrl is None or ctrl.undo_stack.isClean() or ctrl.session.image is None:
+        if ctrl is None or not ctrl.modified or ctrl.session.image is None:
             return True
         name = Path(ctrl.project_path or ctrl.session.image_path or "the photo").name
         answer = self.dialogs.unsaved_changes(
@@ -1045,7 +1045,7 @@ class MainWindow(QMainWindow):
             ctrl.session.changed.disconnect(self._on_session_changed)
             for sig, slot in ((ctrl.failed, self._on_failed), (ctrl.progress, self._on_progress),
                               (ctrl.busyChanged, self._on_busy), (ctrl.textureChanged, self._on_texture),
-                              (ctrl.undo_stack.cleanChanged, self._update_title),
+                              (ctrl.modifiedChanged, self._update_title),
                               (ctrl.undo_stack.indexChanged, self._update_actions),
                               (ctrl.projectPathChanged, self._update_title),
                               (ctrl.imageOpened, self._update_title)):

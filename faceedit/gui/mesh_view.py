@@ -113,7 +113,8 @@ class MeshView(QWidget):
 
     rendered = Signal()   # the scene was drawn by render() (not a paint showing the last frame)
 
-    DEFER_MAX_MS = 300.0  # a deferred redraw waits at most this long for ``defer_while``
+    DEFER_MAX_MS = 1000.0  # a deferred redraw waits at most this long for ``defer_while`` (a safety net: during a
+    #                        slider drag with the Result dock computing, the 3D view redraws about once a second)
     DEFER_POLL_MS = 8     # how often a deferred redraw looks again
 
     def __init__(self, model, skin_triangles: np.ndarray, interior_triangles: np.ndarray,

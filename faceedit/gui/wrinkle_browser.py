@@ -13,7 +13,8 @@ wrinkle table (``faceedit.wrinkles.table.WrinkleTable``, an SQLite file).
 - File > Add Photos to Wrinkle Table… (``faceedit.wrinkles.build`` in the background, with
   progress and cancel).
 
-The browser observes the session and never changes it.
+The browser observes the session and never changes the face; its "Wrinkles in the result" toggle
+is saved in the project (``Session.view_options["wrinkles"] = {"in_result": bool}``).
 """
 
 from __future__ import annotations
@@ -56,8 +57,9 @@ from faceedit.gui.wrinkle_commands import DeleteRowsCommand, UpdateRowsCommand, 
 from faceedit.gui.wrinkle_match import MatchesPane, face_wrinkles, match_face
 from faceedit.gui.wrinkle_model import ID_ROLE, PatchListModel, region_label, rgb_pixmap
 from faceedit.gui.wrinkle_preview import PreviewPane, preview_patch
-from faceedit.session import FIT, IMAGE
+from faceedit.session import FIT, IMAGE, VIEW
 
+OPTIONS_KEY = "wrinkles"  # this dock's entry in Session.view_options (saved in the project): {"in_result": bool}
 TABLE_FILTER = "Wrinkle tables (*.sqlite *.db);;All files (*)"
 #: suggestions in the flag box (any text is a flag; empty = not flagged)
 FLAGS = ("", "check", "blurry", "occluded", "misaligned", "not this expression")
@@ -179,6 +181,8 @@ class WrinkleBrowser(QWidget):
 
             self.wrinkle_result = WrinkleResult(self, view)
             self.result_box.toggled.connect(self.wrinkle_result.set_enabled)
+            self.result_box.toggled.connect(self._save_in_result)
+            self._show_in_result()
         else:
             self.result_box.setVisible(False)
         self.session.changed.connect(self._on_session)
@@ -744,7 +748,23 @@ class WrinkleBrowser(QWidget):
         self.rowsChanged.emit()
 
     # -- the current face's matches ---------------------------------------------------------
+    # -- "Wrinkles in the result": saved in the project (Session.view_options[OPTIONS_KEY]) ------
+    def _save_in_result(self, on: bool) -> None:
+        opts = self.session.view_options
+        saved = opts.get(OPTIONS_KEY) if isinstance(opts.get(OPTIONS_KEY), dict) else {}
+        if saved.get("in_result") is not bool(on):
+            self.session.set_view_options({**opts, OPTIONS_KEY: {**saved, "in_result": bool(on)}})
+
+    def _show_in_result(self) -> None:
+        """The checkbox as the session's options say (a project opened; absent or ill-typed: off)."""
+        saved = self.session.view_options.get(OPTIONS_KEY)
+        on = isinstance(saved, dict) and saved.get("in_result") is True
+        if self.wrinkle_result is not None and self.result_box.isChecked() != on:
+            self.result_box.setChecked(on)  # toggled: the Result dock's hook follows
+
     def _on_session(self, kind, detail) -> None:
+        if kind == VIEW:
+            self._show_in_result()
         if kind == IMAGE:
             self._preview_cache = None
             self.preview_pane.set_preview(None)

@@ -286,3 +286,46 @@ def test_export_result_image(editor, qtbot, tmp_path):
         got = np.asarray(im.convert("RGB"))
     np.testing.assert_array_equal(got, r.image)
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_result_options_mark_the_project_unsaved_and_wrinkles_in_the_result_reopens(editor, qtbot, tmp_path):
+    win = editor
+    ctrl, s = win.controller, win.controller.session
+    front, browser = win.result_view, win.wrinkle_browser
+    project = tmp_path / "options.faceedit"
+    assert win.save_project_to(project)
+    assert not ctrl.modified and " *" not in win.windowTitle()
+    try:
+        # a result dock's option is saved in the project: changing it marks it unsaved (no undo step)
+        front.background_box.setCurrentIndex(front.background_box.findData("photo"))
+        assert ctrl.modified and " *" in win.windowTitle() and ctrl.undo_stack.isClean()
+        browser.result_box.setChecked(True)
+        assert s.view_options["wrinkles"] == {"in_result": True}
+        assert win.save_project_to(project)
+        assert not ctrl.modified and " *" not in win.windowTitle()
+        browser.result_box.setChecked(False)
+        assert ctrl.modified and s.view_options["wrinkles"] == {"in_result": False}
+        front.background_box.setCurrentIndex(front.background_box.findData("none"))
+        win.dialogs.responder.seen.clear()
+        assert win.open_path(project)  # unsaved options: the user is asked first (the recorder discards)
+        assert win.dialogs.responder.kinds("unsaved")
+        qtbot.waitUntil(lambda: ctrl.settled, timeout=60000)
+        assert browser.result_box.isChecked() and front.background == "photo" and not ctrl.modified
+        # a project saved without the option (older files) opens with it off
+        assert win.save_project_to(project)
+        with zipfile.ZipFile(project) as z:
+            files = {n: z.read(n) for n in z.namelist()}
+        doc = json.loads(files["project.json"])
+        assert doc["result_view"]["wrinkles"] == {"in_result": True}
+        del doc["result_view"]["wrinkles"]
+        files["project.json"] = json.dumps(doc).encode()
+        old = tmp_path / "old-options.faceedit"
+        with zipfile.ZipFile(old, "w") as z:
+            for n, data in files.items():
+                z.writestr(n, data)
+        assert win.open_path(old)
+        qtbot.waitUntil(lambda: ctrl.settled, timeout=60000)
+        assert not browser.result_box.isChecked() and not ctrl.modified
+    finally:
+        browser.result_box.setChecked(False)
+        front.background_box.setCurrentIndex(front.background_box.findData("none"))
