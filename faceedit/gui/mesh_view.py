@@ -28,12 +28,16 @@ the redraw waits, at most ``DEFER_MAX_MS``, so the result is shown first and the
 compete with its worker.  A Qt paint of the widget that is not a resize and comes while the scene
 is unchanged (or a deferred redraw is due) shows the last frame again (``vtkRenderWindow.Frame``,
 < 1 ms) instead of rendering the scene anew: window relayouts (the status bar's progress bar, the
-docks) used to re-render it each time.  ``current`` says whether what is shown is the scene.
+docks) used to re-render it each time.  A paint within ``FRAME_AGAIN_MS`` of the last such one is not
+answered: the buffer swap of ``Frame`` itself makes X and Qt send another paint (a loop of ~30 paints
+a second that slowed the result docks' worker down 1.5-2x).  ``current`` says whether what is shown
+is the scene.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import shiboken6
@@ -95,7 +99,7 @@ def _interactor_class():
             def paintEvent(self, ev):  # noqa: N802 - Qt API
                 view = self.mesh_view
                 if view is not None and view._paint_reuses_frame():
-                    self.render_window.Frame()
+                    view._show_last_frame()
                     return
                 super().paintEvent(ev)
                 if view is not None:
@@ -136,6 +140,7 @@ class MeshView(QWidget):
         self._build_scheduled = False
         self._stale = True
         self._drawn_size = None
+        self._framed_at = 0.0
         self._later = Deferred(self._render_due, None, self.DEFER_MAX_MS, self.DEFER_POLL_MS, self)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -488,6 +493,17 @@ class MeshView(QWidget):
         """The scene was rendered (by :meth:`render` or a paint)."""
         self._stale = False
         self._drawn_size = tuple(self.plotter.render_window.GetSize())
+
+    #: a paint this soon after the last frame was shown again is not answered: showing it
+    #: (``Frame``, a buffer swap) makes X and Qt send another paint, ~30 a second otherwise
+    FRAME_AGAIN_MS = 150.0
+
+    def _show_last_frame(self) -> None:
+        now = time.perf_counter()
+        if (now - self._framed_at) * 1000.0 < self.FRAME_AGAIN_MS:
+            return
+        self._framed_at = now
+        self.plotter.render_window.Frame()
 
     def _paint_reuses_frame(self) -> bool:
         """A paint shows the last frame again: the window was drawn at this size and the scene did

@@ -117,6 +117,25 @@ def test_a_paint_of_an_unchanged_scene_does_not_render_it_again(fitted_window, q
     QCoreApplication.processEvents()
     assert renders == [] and mesh.current
     np.testing.assert_array_equal(_shown_pixels(mesh), frame)
+    # showing the last frame again must not ask for another paint (it did, ~30 a second)
+    from PySide6.QtCore import QEvent, QObject
+
+    paints = []
+
+    class Count(QObject):
+        def eventFilter(self, obj, ev):
+            if obj is widget and ev.type() == QEvent.Paint:
+                paints.append(1)
+            return False
+
+    counter = Count()
+    QCoreApplication.instance().installEventFilter(counter)
+    try:
+        widget.update()
+        qtbot.wait(600)
+    finally:
+        QCoreApplication.instance().removeEventFilter(counter)
+    assert 1 <= len(paints) <= 4 and renders == []
     # a changed scene without a redraw scheduled: the paint draws it
     mesh.landmark_actor.visibility = True
     mesh._stale = True
