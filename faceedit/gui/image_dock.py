@@ -80,6 +80,12 @@ class ImageDock(ShownOnly, QWidget):
             self.error = text
             self.resultChanged.emit(None)
 
+    def show_pending(self, text: str) -> None:
+        """A result is being computed: ``text`` in the image's place while none is shown yet (else the
+        last image stays until the new one replaces it)."""
+        if self.shown_image is None:
+            self.image_label.setText(text)
+
     def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
         super().resizeEvent(event)
         if self.result is not None:

@@ -179,6 +179,7 @@ class ResultView(ImageDock):
             return
         if self.skip_hidden():  # a closed dock or a tab behind another: catch up when shown
             return
+        self.show_pending("Frontalizing…")
         if self._requested_at is None:
             self._requested_at = time.perf_counter()
         if self._task is not None:

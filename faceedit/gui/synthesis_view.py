@@ -206,6 +206,7 @@ class SynthesisView(ImageDock):
             return
         if self.skip_hidden():  # a closed dock or a tab behind another: catch up when shown
             return
+        self.show_pending("Synthesizing the expression…")
         if quality is None:
             quality = "preview" if self.controller.weight_dragging else "full"
         self._full_timer.stop()

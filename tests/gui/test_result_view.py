@@ -116,3 +116,18 @@ def test_a_new_fit_outside_a_drag_supersedes_the_running_frontalization(fitted_w
         view.resultChanged.disconnect(record)
         win.controller.inputs_changed()  # back to the controller's own (cached) fit of these landmarks
         qtbot.waitUntil(lambda: win.controller.settled and not view.busy, timeout=60000)
+
+
+def test_a_result_dock_says_it_is_computing_instead_of_no_fit(fitted_window, qtbot):
+    """With a fit and no image shown yet (a photo just fitted), both result docks say what they are
+    computing, not "No fit yet", until their image replaces the text."""
+    win = fitted_window
+    for name, view, text in (("frontal", win.result_view, "Frontalizing…"),
+                             ("synthesis", win.synthesis_view, "Synthesizing the expression…")):
+        win.docks[name].raise_()
+        qtbot.waitUntil(lambda v=view: not v.busy, timeout=60000)
+        view.show_message("No fit yet")      # as after IMAGE, before the fit
+        view.request(supersede=True)
+        assert view.image_label.text() == text
+        qtbot.waitUntil(lambda v=view: v.shown_image is not None, timeout=60000)
+        assert not view.image_label.pixmap().isNull()
