@@ -234,6 +234,9 @@ class NoModelPage(QScrollArea):
             b.setEnabled(not busy)
 
 
+#: work shorter than this shows no progress bar (the status text and Cancel still show at once)
+PROGRESS_DELAY_MS = 250
+
 class MainWindow(QMainWindow):
     """``model``: a FaceModel, or None with ``model_error`` saying why there is none.
 
@@ -292,6 +295,13 @@ class MainWindow(QMainWindow):
         self.cancel_button.setText("Cancel")
         self.cancel_button.setVisible(False)
         self.cancel_button.clicked.connect(self.cancel_work)
+        # the bar shows only for work that lasts (PROGRESS_DELAY_MS): a refit or a result that takes
+        # tens of ms would flash it, and its busy animation and range changes repaint the window on the
+        # UI thread while the worker wants the interpreter lock (issue 8's drop -> result latency)
+        self._progress_timer = QTimer(self)
+        self._progress_timer.setSingleShot(True)
+        self._progress_timer.setInterval(PROGRESS_DELAY_MS)
+        self._progress_timer.timeout.connect(lambda: self.progress_bar.setVisible(True))
         bar.addWidget(self.status_label, 1)
         bar.addPermanentWidget(self.progress_bar)
         bar.addPermanentWidget(self.cancel_button)
@@ -597,6 +607,8 @@ class MainWindow(QMainWindow):
     def _on_progress(self, text: str, fraction: float) -> None:
         if text:
             self.status_label.setText(text)
+        if fraction >= 1.0:  # done ("Ready"): the bar hides with the work; changing its range repaints
+            return
         top = 0 if fraction < 0 else 100  # a range change restarts the bar's animation: only when it changes
         if self.progress_bar.maximum() != top:
             self.progress_bar.setRange(0, top)
@@ -604,7 +616,12 @@ class MainWindow(QMainWindow):
             self.progress_bar.setValue(int(fraction * 100))
 
     def _on_busy(self, busy: bool) -> None:
-        self.progress_bar.setVisible(busy)
+        if busy:
+            if not self.progress_bar.isVisible():
+                self._progress_timer.start()
+        else:
+            self._progress_timer.stop()
+            self.progress_bar.setVisible(False)
         self.cancel_button.setVisible(busy)
         self.cancel_button.setEnabled(busy)
         if not busy and self.controller.session.fit is not None:

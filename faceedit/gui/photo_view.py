@@ -407,6 +407,9 @@ class PhotoView(QWidget):
         self.photo_item = QGraphicsPixmapItem()
         self.photo_item.setPos(-0.5, -0.5)
         self.photo_item.setTransformationMode(Qt.SmoothTransformation)
+        # the photo scaled to the view once per zoom, then blitted: a repaint after every refit (the
+        # overlays moved) no longer re-scales the whole photo with smooth filtering (~15 ms)
+        self.photo_item.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.photo_item.setZValue(0)
         self.scene.addItem(self.photo_item)
         self.wire_item = QGraphicsPixmapItem()

@@ -30,6 +30,21 @@ OPTIONS_KEY = "frontal"  # this dock's entry in Session.view_options (saved in t
 SHOW_MODES = (("result", "Result"), ("filled", "Filled texels"), ("confidence", "Photo confidence"))
 
 
+_BOARDS: dict = {}
+
+
+def _checkerboard(shape: tuple[int, int]) -> np.ndarray:
+    """(h,w,3) uint8 grey checkerboard of 16 px squares behind transparent pixels (made once per size)."""
+    board = _BOARDS.get(shape)
+    if board is None:
+        h, w = shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        board = np.repeat(np.where((yy // 16 + xx // 16) % 2 == 0, 200, 160).astype(np.uint8)[:, :, None], 3, axis=2)
+        _BOARDS.clear()
+        _BOARDS[shape] = board
+    return board
+
+
 def diagnostic_image(result, mode: str) -> np.ndarray:
     """What the view shows for ``mode`` -> (h,w,3) uint8: the frontal image on a checkerboard
     (RGBA) or as is; "filled": red over pixels from the mirror side, blue over smooth-filled
@@ -38,11 +53,16 @@ def diagnostic_image(result, mode: str) -> np.ndarray:
 
     img = result.image
     if img.shape[2] == 4:
-        h, w = img.shape[:2]
-        yy, xx = np.mgrid[0:h, 0:w]
-        board = np.where(((yy // 16 + xx // 16) % 2)[:, :, None] == 0, 200, 160).astype(np.float32)
-        a = img[:, :, 3:4].astype(np.float32) / 255.0
-        rgb = (img[:, :, :3] * a + board * (1 - a)).astype(np.uint8)
+        import cv2
+
+        a = img[:, :, 3]
+        rgb = _checkerboard(img.shape[:2]).copy()
+        cv2.copyTo(np.ascontiguousarray(img[:, :, :3]), (a == 255).view(np.uint8), rgb)
+        board = _BOARDS[img.shape[:2]]
+        part = (a > 0) & (a < 255)  # the coverage's soft edge only: blended
+        if part.any():
+            w = a[part].astype(np.float32)[:, None] / 255.0
+            rgb[part] = (img[part][:, :3] * w + board[part] * (1 - w)).astype(np.uint8)
     else:
         rgb = img.copy()
     if mode == "filled":
