@@ -534,7 +534,7 @@ class EditorController(QObject):
 
     def _ensure_texture(self, now: bool = False) -> None:
         """Project the photo onto the current fit for the 3D view (background), unless it is done
-        or remembered; it waits while ``defer_texture()`` (``now``: the wait is over)."""
+        or remembered; a refit's waits while ``defer_texture()`` (``now``: the wait is over)."""
         fit = self.session.fit
         if fit is None:
             return
@@ -550,7 +550,9 @@ class EditorController(QObject):
                 return  # already being projected
             self._texture_task.cancel()
             self._texture_task = None
-        if not now and self.defer_texture is not None and self.defer_texture():
+        # a refit's texture waits for the result docks (the 3D view shows the last one meanwhile); a
+        # new photo's first texture does not: the 3D view has none of this photo yet
+        if not now and self.texture is not None and self.defer_texture is not None and self.defer_texture():
             self._texture_later.request()
             return
         self._texture_later.cancel()
