@@ -13,7 +13,7 @@ IMAGE ?=
 
 .PHONY: install model run test fuzz bench wheel-check bundle clean
 
-$(BIN)/.installed: pyproject.toml setup.py faceedit/render/_kernels.c faceedit/fit/_kernels.c
+$(BIN)/.installed: pyproject.toml setup.py faceedit/_buffers.h faceedit/render/_kernels.c faceedit/fit/_kernels.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev,bench]'

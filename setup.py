@@ -7,7 +7,8 @@ results, slower; `faceedit.render.kernels.AVAILABLE`, `faceedit.fit.kernels.AVAI
 from setuptools import Extension, setup
 
 FLAGS = ["-O3", "-ffp-contract=off", "-fno-math-errno"]
-setup(ext_modules=[Extension("faceedit.render._kernels", ["faceedit/render/_kernels.c"],
+COMMON = ["faceedit/_buffers.h"]  # the buffer helpers both include
+setup(ext_modules=[Extension("faceedit.render._kernels", ["faceedit/render/_kernels.c"], depends=COMMON,
                              extra_compile_args=FLAGS, optional=True),
-                   Extension("faceedit.fit._kernels", ["faceedit/fit/_kernels.c"],  # the fitter's (contour rounds)
+                   Extension("faceedit.fit._kernels", ["faceedit/fit/_kernels.c"], depends=COMMON,  # the fitter's (contour rounds)
                              extra_compile_args=FLAGS, optional=True)])

@@ -18,28 +18,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* A C-contiguous buffer of exactly `count` items of `itemsize` bytes (count < 0: any length). */
-static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t itemsize, Py_ssize_t count,
-                      const char *name) {
-    view->obj = NULL;
-    view->buf = NULL;
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;
-    if (writable) flags |= PyBUF_WRITABLE;
-    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
-    if (view->itemsize != itemsize || (count >= 0 && view->len != count * itemsize) || view->len % itemsize) {
-        PyErr_Format(PyExc_ValueError, "%s: expected %zd items of %zd bytes, got %zd bytes of %zd-byte items", name,
-                     count, itemsize, view->len, view->itemsize);
-        PyBuffer_Release(view);
-        view->obj = NULL;
-        return -1;
-    }
-    return 0;
-}
-
-static void release(Py_buffer *v) {
-    if (v->obj != NULL) PyBuffer_Release(v);
-    v->obj = NULL;
-}
+#include "../_buffers.h"
 
 /* vertex_normals(vertices f64 (V*3), triangles i64 (F*3), out f64 (V*3)) -> None
  * faceedit.fit.contour.vertex_normals: face normals cross(b - a, c - a) (np.cross's formula),
@@ -50,9 +29,9 @@ static PyObject *vertex_normals(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOO", &o_v, &o_t, &o_o)) return NULL;
     Py_buffer vb, tb, ob;
     vb.obj = tb.obj = ob.obj = NULL;
-    int ok = get_buffer(o_v, &vb, 0, 8, -1, "vertices") == 0 && get_buffer(o_t, &tb, 0, 8, -1, "triangles") == 0;
+    int ok = get_buffer(o_v, &vb, 0, 8, -1, "vertices", 0) == 0 && get_buffer(o_t, &tb, 0, 8, -1, "triangles", 0) == 0;
     Py_ssize_t nv = ok ? vb.len / 24 : 0, nf = ok ? tb.len / 24 : 0;
-    ok = ok && vb.len == nv * 24 && tb.len == nf * 24 && get_buffer(o_o, &ob, 1, 8, 3 * nv, "out") == 0;
+    ok = ok && vb.len == nv * 24 && tb.len == nf * 24 && get_buffer(o_o, &ob, 1, 8, 3 * nv, "out", 0) == 0;
     if (!ok) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "vertex_normals: arrays must be (n, 3)");
         release(&vb); release(&tb); release(&ob);
@@ -133,9 +112,9 @@ static PyObject *convex_hull(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OO", &o_p, &o_o)) return NULL;
     Py_buffer pb, ob;
     pb.obj = ob.obj = NULL;
-    if (get_buffer(o_p, &pb, 0, 8, -1, "points") < 0) return NULL;
+    if (get_buffer(o_p, &pb, 0, 8, -1, "points", 0) < 0) return NULL;
     Py_ssize_t n = pb.len / 16;
-    if (pb.len != n * 16 || get_buffer(o_o, &ob, 1, 8, n, "out") < 0) {
+    if (pb.len != n * 16 || get_buffer(o_o, &ob, 1, 8, n, "out", 0) < 0) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "convex_hull: points must be (n, 2)");
         release(&pb);
         return NULL;
@@ -238,7 +217,7 @@ static PyObject *energy(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOO", &o_plan, &o_S, &o_theta, &o_grad)) return NULL;
     Py_buffer pb, mb, tb, gb;
     pb.obj = mb.obj = tb.obj = gb.obj = NULL;
-    if (get_buffer(o_plan, &pb, 0, 8, -1, "plan") < 0) return NULL;
+    if (get_buffer(o_plan, &pb, 0, 8, -1, "plan", 0) < 0) return NULL;
     const double *plan = pb.buf;
     Py_ssize_t len = pb.len / 8;
     Py_ssize_t n = len >= PLAN_HEADER ? (Py_ssize_t)plan[0] : -1, K = len >= PLAN_HEADER ? (Py_ssize_t)plan[1] : -1;
@@ -249,8 +228,8 @@ static PyObject *energy(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_ssize_t np_ = 6 + K;
-    if (get_buffer(o_S, &mb, 0, 8, 3 * n * K, "shape_matrix") < 0 || get_buffer(o_theta, &tb, 0, 8, np_, "theta") < 0 ||
-        get_buffer(o_grad, &gb, 1, 8, np_, "grad") < 0) {
+    if (get_buffer(o_S, &mb, 0, 8, 3 * n * K, "shape_matrix", 0) < 0 || get_buffer(o_theta, &tb, 0, 8, np_, "theta", 0) < 0 ||
+        get_buffer(o_grad, &gb, 1, 8, np_, "grad", 0) < 0) {
         release(&pb); release(&mb); release(&tb);
         return NULL;
     }
@@ -381,10 +360,10 @@ static PyObject *contact_points(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOdO", &o_p, &o_n, &o_a, &maxd, &o_o)) return NULL;
     Py_buffer pb, nb, ab, ob;
     pb.obj = nb.obj = ab.obj = ob.obj = NULL;
-    int ok = get_buffer(o_p, &pb, 0, 8, -1, "points") == 0;
+    int ok = get_buffer(o_p, &pb, 0, 8, -1, "points", 0) == 0;
     Py_ssize_t n = ok ? pb.len / 16 : 0;
-    ok = ok && pb.len == 16 * n && get_buffer(o_n, &nb, 0, 8, 2 * n, "normals") == 0 &&
-         get_buffer(o_a, &ab, 0, 8, -1, "polygon") == 0 && get_buffer(o_o, &ob, 1, 8, 2 * n, "out") == 0;
+    ok = ok && pb.len == 16 * n && get_buffer(o_n, &nb, 0, 8, 2 * n, "normals", 0) == 0 &&
+         get_buffer(o_a, &ab, 0, 8, -1, "polygon", 0) == 0 && get_buffer(o_o, &ob, 1, 8, 2 * n, "out", 0) == 0;
     Py_ssize_t H = ok ? ab.len / 16 : 0;
     if (ok && (ab.len != 16 * H || H < 1)) {
         PyErr_SetString(PyExc_ValueError, "contact_points: the polygon must be (H, 2), H >= 1");
@@ -448,10 +427,10 @@ static PyObject *nearest_visible(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOO", &o_c, &o_q, &o_v, &o_o)) return NULL;
     Py_buffer cb, qb, vb, ob;
     cb.obj = qb.obj = vb.obj = ob.obj = NULL;
-    int ok = get_buffer(o_c, &cb, 0, 8, -1, "contacts") == 0 && get_buffer(o_q, &qb, 0, 8, -1, "projected") == 0;
+    int ok = get_buffer(o_c, &cb, 0, 8, -1, "contacts", 0) == 0 && get_buffer(o_q, &qb, 0, 8, -1, "projected", 0) == 0;
     Py_ssize_t k = ok ? cb.len / 16 : 0, m = ok ? qb.len / 16 : 0;
-    ok = ok && cb.len == 16 * k && qb.len == 16 * m && get_buffer(o_v, &vb, 0, 1, m, "visible") == 0 &&
-         get_buffer(o_o, &ob, 1, 8, k, "out") == 0;
+    ok = ok && cb.len == 16 * k && qb.len == 16 * m && get_buffer(o_v, &vb, 0, 1, m, "visible", 0) == 0 &&
+         get_buffer(o_o, &ob, 1, 8, k, "out", 0) == 0;
     if (!ok) {
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "nearest_visible: points must be (n, 2)");
         release(&cb); release(&qb); release(&vb); release(&ob);

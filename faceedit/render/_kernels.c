@@ -14,32 +14,7 @@
 #include <stdint.h>
 #include <string.h>
 
-/* A C-contiguous buffer of exactly `count` items of `itemsize` bytes (or None when allowed). */
-static int get_buffer(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t itemsize,
-                      Py_ssize_t count, const char *name, int allow_none) {
-    view->obj = NULL;
-    view->buf = NULL;
-    if (obj == Py_None) {
-        if (allow_none) return 0;
-        PyErr_Format(PyExc_TypeError, "%s must not be None", name);
-        return -1;
-    }
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;
-    if (writable) flags |= PyBUF_WRITABLE;
-    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
-    if (view->itemsize != itemsize || (count >= 0 && view->len != count * itemsize)) {
-        PyErr_Format(PyExc_ValueError, "%s: expected %zd items of %zd bytes, got %zd bytes of %zd-byte items",
-                     name, count, itemsize, view->len, view->itemsize);
-        PyBuffer_Release(view);
-        view->obj = NULL;
-        return -1;
-    }
-    return 0;
-}
-
-static void release(Py_buffer *v) {
-    if (v->obj != NULL) PyBuffer_Release(v);
-}
+#include "../_buffers.h"
 
 /* raster(points f64 (V,2), tris i64 (F,3), depth f64 (V,) | None, h, w, x0, y0, x1, y1,
  *        tri_out i32 (h*w), zbuf f64 (h*w), bary f32 (h*w*3) | None) -> None
