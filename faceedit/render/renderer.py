@@ -118,21 +118,15 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
                              keep64, coef)
         k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
-        if source_px is not None:
-            source = np.full((h, w, 2), -1.0, np.float32)
-            k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(source_px, np.float64),
-                                 keep64, coef)
-            k.texel_map(tri_k, w, *box, keep64, coef, np.empty((h, w), np.int32), source)
     else:
         ys, xs = np.nonzero(cov)
         tk = tri_k[ys, xs]
         tri[ys, xs] = keep[tk]
         texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
-        if source_px is not None:
-            source = np.full((h, w, 2), -1.0, np.float32)
-            source[ys, xs] = texel_at(xy[sub], np.asarray(source_px, np.float64)[keep], tk, xs, ys)
-    return Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box,
-                  source=source if source_px is not None else None)
+    r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+    if source_px is not None:
+        r.source = retexel(r, xy, tris, source_px)
+    return r
 
 
 def retexel(render: Render, xy: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray) -> np.ndarray:
