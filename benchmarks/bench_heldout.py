@@ -85,7 +85,9 @@ def _timed(fn, repeats: int):
 
 
 def _bench_frontalize():
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
     import bench_frontalize
 
     return bench_frontalize

@@ -161,9 +161,9 @@ class EditorController(QObject):
         project, not undo steps)."""
         return not self.undo_stack.isClean() or self._view_modified
 
-    def _clean_changed(self, clean: bool) -> None:
+    def _clean_changed(self, _clean: bool) -> None:
         try:
-            self.modifiedChanged.emit(not clean or self._view_modified)
+            self.modifiedChanged.emit(self.modified)
         except RuntimeError:  # the window and its controller are going away
             pass
 

@@ -237,6 +237,7 @@ class NoModelPage(QScrollArea):
 #: work shorter than this shows no progress bar (the status text and Cancel still show at once)
 PROGRESS_DELAY_MS = 250
 
+
 class MainWindow(QMainWindow):
     """``model``: a FaceModel, or None with ``model_error`` saying why there is none.
 

@@ -56,9 +56,9 @@ def diagnostic_image(result, mode: str) -> np.ndarray:
         import cv2
 
         a = img[:, :, 3]
-        rgb = _checkerboard(img.shape[:2]).copy()
+        board = _checkerboard(img.shape[:2])
+        rgb = board.copy()
         cv2.copyTo(np.ascontiguousarray(img[:, :, :3]), (a == 255).view(np.uint8), rgb)
-        board = _BOARDS[img.shape[:2]]
         part = (a > 0) & (a < 255)  # the coverage's soft edge only: blended
         if part.any():
             w = a[part].astype(np.float32)[:, None] / 255.0

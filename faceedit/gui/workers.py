@@ -4,6 +4,7 @@ global QThreadPool and reports back through Qt signals (queued to the UI thread)
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -153,7 +154,7 @@ class Deferred:
     """``fn()`` run once at the end of the event-loop pass after :meth:`request` (every request made
     until then runs it once), and later while ``wait_while()`` is true, at most ``max_ms`` after the
     first request (polled every ``poll_ms``).  The editor defers the UI work that is not the
-    result the user waits for (the 3D view's redraw, the photo's fit overlays) while a result
+    result the user waits for (the 3D view's redraw, its texture projection) while a result
     dock computes: on the UI thread that work holds the interpreter lock and slows the worker
     down several times over (measured: a 40 ms-CPU frontalization took 60-70 ms wall beside an
     idle UI thread, 140-460 ms beside repaints)."""
@@ -172,8 +173,6 @@ class Deferred:
         self.timer.timeout.connect(self._due)
 
     def request(self) -> None:
-        import time
-
         if self.timer.isActive():
             return
         self._since = time.perf_counter()
@@ -186,15 +185,7 @@ class Deferred:
     def cancel(self) -> None:
         self.timer.stop()
 
-    def flush(self) -> None:
-        """Run it now if it is pending."""
-        if self.timer.isActive():
-            self.timer.stop()
-            self.fn()
-
     def _due(self) -> None:
-        import time
-
         waited = (time.perf_counter() - self._since) * 1000.0
         if self.wait_while is not None and waited < self.max_ms and self.wait_while():
             self.timer.start(self.poll_ms)

@@ -747,7 +747,6 @@ class WrinkleBrowser(QWidget):
         self.status.setText(f"{len(self._all_rows)} rows")
         self.rowsChanged.emit()
 
-    # -- the current face's matches ---------------------------------------------------------
     # -- "Wrinkles in the result": saved in the project (Session.view_options[OPTIONS_KEY]) ------
     def _save_in_result(self, on: bool) -> None:
         opts = self.session.view_options
@@ -762,6 +761,7 @@ class WrinkleBrowser(QWidget):
         if self.wrinkle_result is not None and self.result_box.isChecked() != on:
             self.result_box.setChecked(on)  # toggled: the Result dock's hook follows
 
+    # -- the current face's matches ---------------------------------------------------------
     def _on_session(self, kind, detail) -> None:
         if kind == VIEW:
             self._show_in_result()
