@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.session import METHODS
 
 STEPS = 1000  # slider resolution: weight = value / STEPS
@@ -248,3 +249,18 @@ class FacsPanel(QWidget):
     def set_enabled(self, on: bool) -> None:
         self.scroll.setEnabled(on)
         self.reset_button.setEnabled(on)
+
+
+def _make_facs_panel(window) -> FacsPanel:
+    """The window's FACS dock, wired to its controller (``window.facs_panel``)."""
+    panel = FacsPanel(window.model.expression_names)
+    ctrl = window.controller
+    panel.weightChanged.connect(ctrl.set_weight)
+    panel.weightReleased.connect(lambda name: ctrl.end_weight_drag())
+    panel.resetRequested.connect(ctrl.reset_weights)
+    panel.methodChanged.connect(ctrl.set_method)
+    window.facs_panel = panel
+    return panel
+
+
+register_panel(PanelSpec("facs", "Expression (FACS)", _make_facs_panel, Qt.RightDockWidgetArea, True, 10))

@@ -8,39 +8,32 @@ With no face model installed it shows a page that offers to import one.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QActionGroup, QFont, QKeySequence
+from PySide6.QtGui import QAction, QActionGroup, QKeySequence
 from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
-    QFormLayout,
-    QFrame,
-    QHBoxLayout,
     QLabel,
     QMainWindow,
     QProgressBar,
-    QPushButton,
-    QScrollArea,
     QSplitter,
     QStackedWidget,
     QToolButton,
-    QVBoxLayout,
-    QWidget,
 )
 
 from faceedit import __version__
 from faceedit.errors import FaceEditError
+from faceedit.gui import exports
 from faceedit.gui.dialogs import Dialogs
 from faceedit.gui import expression_dock as _expression_dock  # noqa: F401  (registers the Expression presets dock)
 from faceedit.gui import fit_check as _fit_check  # noqa: F401  (registers the Landmark check panel)
 from faceedit.gui import inspector as _inspector  # noqa: F401  (registers File > Open Evaluation Report)
 from faceedit.gui import pins_tool as _pins_tool  # noqa: F401  (registers Edit > Place Five Pins)
-from faceedit.gui.panels import PanelSpec, register_panel, registered_actions, registered_panels
+from faceedit.gui.model_install import ModelInstaller, NoModelPage, no_model_message
+from faceedit.gui.panels import registered_actions, registered_panels
 from faceedit.gui.recent import RecentFiles
 import faceedit.gui.result_view  # noqa: E402,F401  (registers the frontal result dock and File > Export > Frontal Image)
 import faceedit.gui.synthesis_view  # noqa: E402,F401  (registers the Result dock and File > Export > Result Image)
@@ -61,8 +54,6 @@ IMAGE_FILTER = "Photos (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.webp *.pgm *.ppm
 PROJECT_FILTER = f"FaceEdit projects (*{PROJECT_SUFFIX})"
 OPEN_FILTER = f"Photos and projects (*.jpg *.jpeg *.png *.bmp *.tif *.tiff *.webp *.pgm *.ppm *{PROJECT_SUFFIX});;" \
               f"{IMAGE_FILTER};;{PROJECT_FILTER};;All files (*)"
-MESH_FILTERS = {"Wavefront OBJ with texture (*.obj)": ".obj", "PLY with vertex colours (*.ply)": ".ply",
-                "glTF binary (*.glb)": ".glb"}
 
 
 def documents_dir() -> Path:
@@ -83,155 +74,9 @@ def _is_demo_photo(path: Path) -> bool:
         return False
 
 
-def no_model_message(error: BaseException | None) -> str:
-    """What the no-model page says is missing, for a GUI user: where FaceEdit looks for the model
-    when none is installed (the error's own text tells a terminal user what to type), else the
-    error (e.g. a damaged model file)."""
-    from faceedit.errors import ModelNotInstalledError
-    from faceedit.paths import compiled_model_path
-
-    if error is None or isinstance(error, ModelNotInstalledError):
-        return f"No face model was found at {compiled_model_path()}."
-    return str(error)
-
-
-# -- built-in panels ----------------------------------------------------------------------------
-def _make_facs_panel(window: MainWindow) -> QWidget:
-    from faceedit.gui.facs_panel import FacsPanel
-
-    panel = FacsPanel(window.model.expression_names)
-    ctrl = window.controller
-    panel.weightChanged.connect(ctrl.set_weight)
-    panel.weightReleased.connect(lambda name: ctrl.end_weight_drag())
-    panel.resetRequested.connect(ctrl.reset_weights)
-    panel.methodChanged.connect(ctrl.set_method)
-    window.facs_panel = panel
-    return panel
-
-
-class FitInfoPanel(QWidget):
-    """A summary of the current fit (method, energy, residuals, pose, timing)."""
-
-    def __init__(self, window: MainWindow) -> None:
-        super().__init__()
-        self.setObjectName("fit-info")
-        form = QFormLayout(self)
-        self.fields = {}
-        for key, text in (("method", "Method"), ("energy", "Energy"), ("residual", "Mean residual"),
-                          ("pose", "Yaw / pitch / roll"), ("scale", "Scale"), ("rounds", "Rounds"),
-                          ("time", "Fit time")):
-            lab = QLabel("–")
-            lab.setTextInteractionFlags(Qt.TextSelectableByMouse)
-            form.addRow(text, lab)
-            self.fields[key] = lab
-        self.session = window.controller.session
-        self.session.changed.connect(self._on_session)
-        window.teardown_hooks.append(lambda: self.session.changed.disconnect(self._on_session))
-
-    def _on_session(self, kind, detail) -> None:
-        if kind == FIT:
-            self.show_fit(self.session.fit)
-
-    def show_fit(self, fit) -> None:
-        if fit is None:
-            for lab in self.fields.values():
-                lab.setText("–")
-            return
-        p = fit.pose
-        self.fields["method"].setText(fit.method)
-        self.fields["energy"].setText(f"{fit.energy:.4g}")
-        self.fields["residual"].setText(f"{float(np.mean(fit.residuals)):.2f} px (max {float(np.max(fit.residuals)):.1f})")
-        self.fields["pose"].setText(f"{p.yaw:.1f}° / {p.pitch:.1f}° / {p.roll:.1f}°")
-        self.fields["scale"].setText(f"{p.scale:.2f} px/cm")
-        self.fields["rounds"].setText(str(max(0, len(fit.rounds) - 1)))
-        self.fields["time"].setText(f"{fit.fit_ms:.0f} ms")
-
-
-register_panel(PanelSpec("facs", "Expression (FACS)", _make_facs_panel, Qt.RightDockWidgetArea, True, 10))
-register_panel(PanelSpec("fit", "Fit", FitInfoPanel, Qt.RightDockWidgetArea, True, 20))
+from faceedit.gui import facs_panel as _facs_panel  # noqa: E402,F401  (registers the FACS sliders)
+import faceedit.gui.fit_info  # noqa: E402,F401  (registers the fit summary)
 import faceedit.gui.legend  # noqa: E402, F401 - registers the overlay legend panel
-
-
-def _centred(widget: QWidget) -> QHBoxLayout:
-    """``widget`` centred between two stretches (a wrapped label keeps its height for its width)."""
-    row = QHBoxLayout()
-    row.addStretch(1)
-    row.addWidget(widget, 100)
-    row.addStretch(1)
-    return row
-
-
-class NoModelPage(QScrollArea):
-    """Shown when no face model is installed: what is missing, and the two ways to get it as
-    buttons (import a downloaded copy, or let FaceEdit download it); the command line only as a
-    hint.  The page wraps its text and scrolls, so nothing is cut at any window size."""
-
-    def __init__(self, window: MainWindow, message: str) -> None:
-        super().__init__()
-        self.setObjectName("no-model-page")
-        self.setWidgetResizable(True)
-        self.setFrameShape(QFrame.NoFrame)
-        body = QWidget()
-        lay = QVBoxLayout(body)
-        lay.setContentsMargins(24, 24, 24, 24)
-        lay.addStretch(1)
-        self.title = QLabel("<h2>No face model installed</h2>")
-        self.title.setAlignment(Qt.AlignCenter)
-        self.title.setWordWrap(True)
-        self.text = QLabel(
-            f"{message}<br><br>FaceEdit needs the ICT-FaceKit face model (MIT licence, "
-            "<a href='https://github.com/ICT-VGL/ICT-FaceKit'>github.com/ICT-VGL/ICT-FaceKit</a>). "
-            "Download it here (about 60 MB), or import a copy you downloaded: the .zip, a .tar.xz, "
-            "or a folder holding FaceXModel/.")
-        self.text.setObjectName("no-model-text")
-        self.text.setWordWrap(True)
-        self.text.setOpenExternalLinks(True)
-        self.text.setAlignment(Qt.AlignCenter)
-        self.text.setTextInteractionFlags(Qt.TextBrowserInteraction)
-        self.text.setMaximumWidth(640)
-        self.download_button = QPushButton("Download Face Model")
-        self.download_button.setObjectName("download-model")
-        self.download_button.setToolTip("Download the ICT-FaceKit model from GitHub and install it "
-                                        "(progress in the status bar; Cancel stops it)")
-        self.download_button.clicked.connect(window.download_model)
-        self.button = QPushButton("Import Face Model…")
-        self.button.setObjectName("import-model")
-        self.button.setToolTip("Install the model from a downloaded .zip or .tar.xz")
-        self.button.clicked.connect(window.import_model_dialog)
-        self.folder_button = QPushButton("Import Face Model Folder…")
-        self.folder_button.setToolTip("Install the model from a folder holding FaceXModel/")
-        self.folder_button.clicked.connect(lambda: window.import_model_dialog(folder=True))
-        for b in (self.download_button, self.button):
-            b.setDefault(True)
-            b.setMinimumHeight(34)
-        self.hint = QLabel("From a terminal: <code>faceedit model install</code> (download) or "
-                           "<code>faceedit model install PATH</code> (a downloaded copy).")
-        self.hint.setObjectName("no-model-cli-hint")
-        self.hint.setWordWrap(True)
-        self.hint.setAlignment(Qt.AlignCenter)
-        self.hint.setTextInteractionFlags(Qt.TextSelectableByMouse)
-        self.hint.setMaximumWidth(640)
-        small = QFont(self.hint.font())
-        small.setPointSizeF(max(7.0, small.pointSizeF() * 0.9))
-        self.hint.setFont(small)
-        buttons = QHBoxLayout()
-        buttons.addStretch(1)
-        buttons.addWidget(self.download_button)
-        buttons.addWidget(self.button)
-        buttons.addStretch(1)
-        lay.addWidget(self.title)
-        lay.addLayout(_centred(self.text))  # (not addWidget(..., AlignHCenter): that breaks the wrapping)
-        lay.addSpacing(8)
-        lay.addLayout(buttons)
-        lay.addWidget(self.folder_button, 0, Qt.AlignHCenter)
-        lay.addSpacing(16)
-        lay.addLayout(_centred(self.hint))
-        lay.addStretch(2)
-        self.setWidget(body)
-
-    def set_busy(self, busy: bool) -> None:
-        for b in (self.download_button, self.button, self.folder_button):
-            b.setEnabled(not busy)
 
 
 #: work shorter than this shows no progress bar (the status text and Cancel still show at once)
@@ -269,7 +114,7 @@ class MainWindow(QMainWindow):
         #: theirs): while one is true, the 3D view's redraw and its texture projection wait
         self.foreground_work: list = []
         self._torn_down = False
-        self._install_task = None
+        self.installer = ModelInstaller(self)
         self.stack = QStackedWidget()
         self.setCentralWidget(self.stack)
         self._build_status_bar()
@@ -344,9 +189,8 @@ class MainWindow(QMainWindow):
         for spec in registered_actions("File"):  # feature modules (gui/panels.register_action)
             add(f, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
         ex = f.addMenu("&Export")
-        add(ex, "export_mesh", "&Mesh (OBJ, PLY, GLB)…", self.export_mesh_dialog, "Ctrl+E")
-        add(ex, "export_landmarks", "&Landmarks (.pts)…", self.export_landmarks_dialog)
-        add(ex, "export_overlay", "&Overlay Image…", self.export_overlay_dialog)
+        for spec in registered_actions("Export"):  # gui/exports.py, then the result docks add theirs
+            add(ex, spec.id, spec.text, lambda *_, spec=spec: spec.slot(self), spec.shortcut)
         f.addSeparator()
         add(f, "import_model", "Import Face &Model…", self.import_model_dialog)
         f.addSeparator()
@@ -713,7 +557,7 @@ class MainWindow(QMainWindow):
         return ok
 
     def open_dialog(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Open a photo or project", str(self._last_dir()), OPEN_FILTER)
+        path, _ = QFileDialog.getOpenFileName(self, "Open a photo or project", str(self.last_dir()), OPEN_FILTER)
         if path:
             self.open_path(path)
 
@@ -741,7 +585,7 @@ class MainWindow(QMainWindow):
             self.recent_menu.addSeparator()
             self.recent_menu.addAction("Clear List", self.recent.clear)
 
-    def _last_dir(self) -> Path:
+    def last_dir(self) -> Path:
         paths = self.recent.paths()
         return paths[0].parent if paths else Path.home()
 
@@ -764,7 +608,7 @@ class MainWindow(QMainWindow):
             return Path(ctrl.project_path)
         image = ctrl.session.image_path
         if image is None:
-            return self._last_dir() / f"face{PROJECT_SUFFIX}"
+            return self.last_dir() / f"face{PROJECT_SUFFIX}"
         image = Path(image)
         if _is_demo_photo(image):
             return documents_dir() / f"faceedit-demo{PROJECT_SUFFIX}"
@@ -781,92 +625,10 @@ class MainWindow(QMainWindow):
         return True
 
     def import_landmarks_dialog(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Import landmarks", str(self._last_dir()),
+        path, _ = QFileDialog.getOpenFileName(self, "Import landmarks", str(self.last_dir()),
                                               "Landmark files (*.pts *.json);;All files (*)")
         if path:
             self.controller.import_landmarks(path)
-
-    # exports
-    def export_mesh_dialog(self) -> None:
-        s = self.controller.session
-        stem = Path(s.image_path).stem if s.image_path else "face"
-        path, chosen = QFileDialog.getSaveFileName(self, "Export mesh", str(self._last_dir() / f"{stem}.obj"),
-                                                   ";;".join(MESH_FILTERS))
-        if path:
-            if not Path(path).suffix and chosen in MESH_FILTERS:
-                path += MESH_FILTERS[chosen]
-            self.export_mesh_to(path)
-
-    def export_mesh(self):
-        """The mesh as shown -> ExportMesh (``faceedit.fit.export.fitted_mesh``: the skin textured,
-        the eyes and mouth interior coloured — always, also when the 3D view hides them, so an
-        opened mouth in a viewer is never a hole — the expression shapes as the GLB's morph targets)."""
-        from faceedit.fit.export import fitted_mesh
-
-        s = self.controller.session
-        tex = self.controller.texture
-        texture = None if tex is None else (tex.texture, tex.interior_colors)
-        return fitted_mesh(self.model, s.fit, texture=texture, expression=s.expression())
-
-    def export_mesh_to(self, path: str | Path) -> list[Path]:
-        from faceedit.io.meshes import save_mesh
-
-        try:
-            written = save_mesh(path, self.export_mesh())
-        except (FaceEditError, OSError) as exc:
-            self.dialogs.exception(exc, "export the mesh")
-            return []
-        self.status_label.setText("Exported " + ", ".join(p.name for p in written))
-        return written
-
-    def export_landmarks_dialog(self) -> None:
-        s = self.controller.session
-        stem = Path(s.image_path).stem if s.image_path else "face"
-        path, _ = QFileDialog.getSaveFileName(self, "Export landmarks", str(self._last_dir() / f"{stem}.pts"),
-                                              "300-W landmarks (*.pts);;FaceEdit landmarks (*.json)")
-        if path:
-            self.export_landmarks_to(path)
-
-    def export_landmarks_to(self, path: str | Path) -> Path | None:
-        from faceedit.io.landmark_files import write_landmarks
-
-        s = self.controller.session
-        try:
-            h, w = s.image.shape[:2]
-            out = write_landmarks(path, s.landmarks, image_path=s.image_path, image_size=(w, h),
-                                  source="faceedit editor")
-        except (FaceEditError, OSError) as exc:
-            self.dialogs.exception(exc, "export the landmarks")
-            return None
-        self.status_label.setText(f"Exported {out}")
-        return out
-
-    def export_overlay_dialog(self) -> None:
-        s = self.controller.session
-        stem = Path(s.image_path).stem if s.image_path else "face"
-        path, _ = QFileDialog.getSaveFileName(self, "Export overlay image", str(self._last_dir() / f"{stem}_overlay.png"),
-                                              "PNG image (*.png);;JPEG image (*.jpg)")
-        if path:
-            self.export_overlay_to(path)
-
-    def export_overlay_to(self, path: str | Path) -> Path | None:
-        """The photo with the visible overlays, at the photo's resolution (atomic write)."""
-        path = Path(path)
-        if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
-            path = path.with_suffix(".png")
-        img = self.photo_view.render_overlay_image()
-        try:
-            fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=path.suffix, dir=path.parent)
-            os.close(fd)
-            if not img.save(tmp, "JPG" if path.suffix.lower() in (".jpg", ".jpeg") else "PNG"):
-                raise OSError(f"cannot encode {path.name}")
-            os.replace(tmp, path)
-        except OSError as exc:
-            Path(tmp).unlink(missing_ok=True) if "tmp" in locals() else None
-            self.dialogs.exception(exc, "export the overlay image")
-            return None
-        self.status_label.setText(f"Exported {path}")
-        return path
 
     # landmarks
     def toggle_lock_selected(self) -> None:
@@ -901,95 +663,31 @@ class MainWindow(QMainWindow):
         if self.controller is not None and self.controller.busy:
             self.controller.cancel()
             self.status_label.setText("Cancelled.")
-        if self._install_task is not None:
-            self._install_task.cancel()
+        self.installer.cancel()
 
-    # model import
+    # exports (gui/exports.py) and model import (gui/model_install.py)
+    def export_mesh(self):
+        return exports.export_mesh(self)
+
+    def export_mesh_to(self, path: str | Path) -> list[Path]:
+        return exports.export_mesh_to(self, path)
+
+    def export_landmarks_to(self, path: str | Path) -> Path | None:
+        return exports.export_landmarks_to(self, path)
+
+    def export_overlay_to(self, path: str | Path) -> Path | None:
+        return exports.export_overlay_to(self, path)
+
     def import_model_dialog(self, folder: bool = False) -> None:
-        if folder:
-            path = QFileDialog.getExistingDirectory(self, "Choose the ICT-FaceKit folder (holding FaceXModel/)")
-        else:
-            path, _ = QFileDialog.getOpenFileName(self, "Import the ICT-FaceKit face model", str(Path.home()),
-                                                  "Model archives (*.zip *.tar *.tar.gz *.tgz *.tar.xz *.tar.bz2);;All files (*)")
-        if path:
-            self.import_model(path)
+        self.installer.ask(folder)
 
     def import_model(self, source: str | Path) -> None:
         """Install the model from ``source`` in the background (faceedit.model.install)."""
-        self._install_model(Path(source))
+        self.installer.install(Path(source))
 
     def download_model(self) -> None:
-        """Download the model upstream and install it, in the background with progress and cancel
-        (``faceedit.model.install.install_model()`` with no source)."""
-        self._install_model(None)
-
-    def _install_model(self, source: Path | None) -> None:
-        from faceedit.gui.workers import Task, TaskRunner
-
-        if self._install_task is not None:
-            return
-        what = "download" if source is None else "import"
-
-        def work(report, should_cancel):
-            from faceedit.errors import Cancelled
-            from faceedit.model.install import install_model
-
-            def progress(done, total, name):
-                if should_cancel():
-                    raise Cancelled(f"model {what} cancelled")
-                report(f"Importing the face model: {name}", done / total if total else -1.0)
-
-            def download_progress(done, total, name):
-                if should_cancel():
-                    raise Cancelled("model download cancelled")
-                size = f"{done / 1e6:.1f} of {total / 1e6:.0f} MB" if total else f"{done / 1e6:.1f} MB"
-                report(f"Downloading the face model: {size}", done / total if total else -1.0)
-
-            from faceedit.precompute import build_caches
-
-            return install_model(source, progress=progress, download_progress=download_progress,
-                                 caches=build_caches)
-
-        def done(result):
-            self._install_task = None
-            self._on_busy_install(False)
-            if result.warnings:
-                self.dialogs.warning("Face model imported with warnings", "\n".join(result.warnings))
-            if self.controller is None:
-                self.set_model(result.model)
-                self.status_label.setText(f"Face model installed at {result.path}. Open a photo to start.")
-            else:
-                self.status_label.setText(f"Face model installed at {result.path}.")
-                self.dialogs.info("Face model imported",
-                                  f"The face model was installed at {result.path}. It is used the next time FaceEdit starts.")
-
-        def failed(exc):
-            from faceedit.errors import Cancelled
-
-            self._install_task = None
-            self._on_busy_install(False)
-            action = "download the face model" if source is None else "import the face model"
-            if isinstance(exc, Cancelled):
-                self.status_label.setText(f"Face model {what} cancelled.")
-                return
-            self.status_label.setText(f"Could not {action}: the {what} failed.")
-            self.dialogs.exception(exc, action)
-
-        self._runner = getattr(self, "_runner", None) or TaskRunner()
-        self._install_task = Task(work, f"model {what}")
-        self._on_busy_install(True)
-        self.status_label.setText("Downloading the face model…" if source is None else
-                                  f"Importing the face model from {source.name}…")
-        self._runner.start(self._install_task, done, failed, self._on_progress)
-
-    def _on_busy_install(self, busy: bool) -> None:
-        self.progress_bar.setVisible(busy)
-        self.cancel_button.setVisible(busy)
-        self.cancel_button.setEnabled(busy)
-        if busy:
-            self.progress_bar.setRange(0, 0)
-        if hasattr(self, "no_model_page"):
-            self.no_model_page.set_busy(busy)
+        """Download the model upstream and install it, in the background with progress and cancel."""
+        self.installer.install(None)
 
     def about_text(self) -> str:
         """What About says: the version, what FaceEdit does, and this start's steps and times."""
@@ -1007,11 +705,9 @@ class MainWindow(QMainWindow):
         """A picture of the whole window -> (H, W, 3) uint8; the 3D view is pasted from its own
         render (an OpenGL view is not always part of a widget grab)."""
         from PySide6.QtCore import QPoint
-        from PySide6.QtGui import QImage
 
-        img = self.grab().toImage().convertToFormat(QImage.Format_RGB888)
-        w, h = img.width(), img.height()
-        arr = np.array(img.constBits(), np.uint8).reshape(h, img.bytesPerLine())[:, : 3 * w].reshape(h, w, 3).copy()
+        arr = exports.qimage_rgb(self.grab().toImage())
+        h, w = arr.shape[:2]
         if self.mesh_view is not None and self.mesh_view.isVisible():
             shot = self.mesh_view.screenshot()
             dpr = self.devicePixelRatioF()
@@ -1073,8 +769,7 @@ class MainWindow(QMainWindow):
                     pass
         for hook in self.teardown_hooks:
             hook()
-        if self._install_task is not None:
-            self._install_task.cancel()
+        self.installer.cancel()
         if self.mesh_view is not None:
             self.mesh_view.close_plotter()
 

@@ -114,7 +114,7 @@ def test_bad_model_archives_imported_in_the_editor_leave_the_installed_model_byt
                                   "identity_wrong_vertex_count", "truncated_tar_xz"))
     for k, archive in enumerate(archives, start=1):
         win.import_model(archive)
-        qtbot.waitUntil(lambda: win._install_task is None, timeout=60000)
+        qtbot.waitUntil(lambda: not win.installer.busy, timeout=60000)
         assert len(_errors(rec)) == k, rec.seen
         assert archive.name in _errors(rec)[-1][2]
     assert "refused" in _errors(rec)[0][2] and "link" in _errors(rec)[1][2]

@@ -171,7 +171,7 @@ def test_window_without_model_offers_to_import_one(qtbot, tmp_path, _config_home
     with zipfile.ZipFile(bogus, "w") as z:
         z.writestr("readme.txt", "no model here")
     win.import_model(bogus)
-    qtbot.waitUntil(lambda: win._install_task is None, timeout=30000)
+    qtbot.waitUntil(lambda: not win.installer.busy, timeout=30000)
     kind, _, text = rec.seen[-1]
     assert kind == "error" and "import the face model" in text.lower()
     assert "FaceXModel" in text or "ICT" in text
@@ -195,7 +195,7 @@ def test_window_without_model_imports_the_real_model(qtbot, tmp_path, monkeypatc
     win.show()
     assert win.stack.currentWidget() is win.no_model_page
     win.import_model(MODEL_ARCHIVE)
-    qtbot.waitUntil(lambda: win._install_task is None, timeout=120000)
+    qtbot.waitUntil(lambda: not win.installer.busy, timeout=120000)
     assert not [s for s in rec.seen if s[0] == "error"], rec.seen
     assert target.exists()
     assert win.controller is not None and win.controller.model.n_vertices == 26719

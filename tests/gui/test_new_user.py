@@ -469,7 +469,7 @@ def test_download_button_runs_the_install_with_progress_and_cancel(qtbot, tmp_pa
         assert not page.download_button.isEnabled() and win.cancel_button.isVisible()
         assert win.progress_bar.maximum() == 100 and 0 < win.progress_bar.value() < 100
         win.cancel_button.click()
-        qtbot.waitUntil(lambda: win._install_task is None, timeout=20000)
+        qtbot.waitUntil(lambda: not win.installer.busy, timeout=20000)
         assert "cancelled" in win.status_label.text().lower()
         assert not rec.kinds("error") and page.download_button.isEnabled()
         assert not win.progress_bar.isVisible()
@@ -485,7 +485,7 @@ def test_download_button_runs_the_install_with_progress_and_cancel(qtbot, tmp_pa
     try:
         _point_download_at(monkeypatch, bad.url)
         page.download_button.click()
-        qtbot.waitUntil(lambda: win._install_task is None, timeout=20000)
+        qtbot.waitUntil(lambda: not win.installer.busy, timeout=20000)
         kind, title, text = rec.seen[-1]
         assert kind == "error" and "download the face model" in text and "FaceXModel" in text
         assert "failed" in win.status_label.text() and "Downloading" not in win.status_label.text()
@@ -509,7 +509,7 @@ def test_failed_model_import_says_so_in_the_status_bar(qtbot, tmp_path, monkeypa
     win.progress_bar.valueChanged.connect(lambda v: seen_status.append(win.status_label.text()))
     win.import_model(src)
     assert "Importing the face model" in win.status_label.text()
-    qtbot.waitUntil(lambda: win._install_task is None, timeout=30000)
+    qtbot.waitUntil(lambda: not win.installer.busy, timeout=30000)
     assert rec.kinds("error")
     status = win.status_label.text()
     assert "Could not import the face model" in status and "failed" in status
