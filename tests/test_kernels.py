@@ -78,12 +78,16 @@ def test_rasterizer_kernel_refuses_triangles_outside_the_points():
         rasterize_fast(pts, np.array([[0, 1, 2]]), (8, 8), np.zeros(2))
 
 
-def test_texture_fill_and_frontal_image_match_the_numpy_code(model, fits, numpy_only):
+def test_texture_fill_and_frontal_image_match_the_numpy_code(model, fits, numpy_only, monkeypatch):
+    from faceedit.render import fill
     from faceedit.render.fill import symmetric_fill
     from faceedit.render.frontalize import frontal_parts, frontalize
     from faceedit.render.texture import texture_with_confidence
 
     _require_kernels()
+    # the numpy code solves the Poisson correction exactly; the compiled default (the cascade) is
+    # compared with that exact solve in tests/test_poisson_solver.py: here both solve it directly
+    monkeypatch.setattr(fill, "POISSON_SOLVER", "direct")
     parts = frontal_parts(model, 384)
     for rgb, fit in fits:
         v = model.vertices(fit.identity, fit.expression)

@@ -607,28 +607,33 @@ static PyObject *block_mean_masked(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* upsample_fill(small f32 (sh*sw*c), sh, sw, c, f, mask bool (h*w), h, w, image u8 (h*w*c)) -> None
+/* upsample_fill(small f32 (sh*sw*c), sh, sw, c, f, mask bool (h*w), h, w, image u8 (h*w*c)
+ *               [, float_copy f32 (h*w*c) | None]) -> None
  * texture._fill_from_visible's last step: where mask is False, image = the small grid upsampled f
- * times (bilinear as cv2.resize INTER_LINEAR), clipped to 0..255 and truncated to bytes. */
+ * times (bilinear as cv2.resize INTER_LINEAR), clipped to 0..255 and truncated to bytes; the same
+ * bytes also written (as floats) into float_copy when given. */
 static PyObject *upsample_fill(PyObject *self, PyObject *args) {
-    PyObject *o_s, *o_m, *o_im;
+    PyObject *o_s, *o_m, *o_im, *o_fl = Py_None;
     Py_ssize_t sh, sw, c, f, h, w;
-    if (!PyArg_ParseTuple(args, "OnnnnOnnO", &o_s, &sh, &sw, &c, &f, &o_m, &h, &w, &o_im)) return NULL;
+    if (!PyArg_ParseTuple(args, "OnnnnOnnO|O", &o_s, &sh, &sw, &c, &f, &o_m, &h, &w, &o_im, &o_fl)) return NULL;
     if (f < 1 || sh < 1 || sw < 1 || c < 1 || c > 16 || h > sh * f || w > sw * f || h <= 0 || w <= 0) {
         PyErr_SetString(PyExc_ValueError, "upsample_fill: bad sizes");
         return NULL;
     }
-    Py_buffer sm, m, im;
-    sm.obj = m.obj = im.obj = NULL;
+    Py_buffer sm, m, im, fl;
+    sm.obj = m.obj = im.obj = fl.obj = NULL;
+    fl.buf = NULL;
     int ok = get_buffer(o_s, &sm, 0, 4, sh * sw * c, "small", 0) == 0 && get_buffer(o_m, &m, 0, 1, h * w, "mask", 0) == 0 &&
-             get_buffer(o_im, &im, 1, 1, h * w * c, "image", 0) == 0;
+             get_buffer(o_im, &im, 1, 1, h * w * c, "image", 0) == 0 &&
+             get_buffer(o_fl, &fl, 1, 4, h * w * c, "float_copy", 1) == 0;
     if (!ok) {
-        release(&sm); release(&m); release(&im);
+        release(&sm); release(&m); release(&im); release(&fl);
         return NULL;
     }
     const float *S = sm.buf;
     const unsigned char *MK = m.buf;
     unsigned char *I = im.buf;
+    float *FL = fl.buf;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t y = 0; y < h; y++) {
         Py_ssize_t sy;
@@ -645,12 +650,14 @@ static PyObject *upsample_fill(PyObject *self, PyObject *args) {
             for (Py_ssize_t k = 0; k < c; k++) {
                 float v = (1.0f - ay) * ((1.0f - ax) * S[(sy * sw + sx) * c + k] + ax * S[(sy * sw + sx1) * c + k]) +
                           ay * ((1.0f - ax) * S[(sy1 * sw + sx) * c + k] + ax * S[(sy1 * sw + sx1) * c + k]);
-                I[p * c + k] = (unsigned char)(v < 0.0f ? 0.0f : (v > 255.0f ? 255.0f : v));
+                unsigned char byte = (unsigned char)(v < 0.0f ? 0.0f : (v > 255.0f ? 255.0f : v));
+                I[p * c + k] = byte;
+                if (FL != NULL) FL[p * c + k] = (float)byte;
             }
         }
     }
     Py_END_ALLOW_THREADS
-    release(&sm); release(&m); release(&im);
+    release(&sm); release(&m); release(&im); release(&fl);
     Py_RETURN_NONE;
 }
 
@@ -832,7 +839,153 @@ static PyObject *laplacian_system(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(nnz);
 }
 
+
+/* harmonic_sor(values f32 (h*w*c) in/out, kind u8 (h*w), h, w, c, screen, omega, tol, max_sweeps) -> sweeps
+ * An iterative solve of poisson.harmonic_correction's system on a small grid: kind 0 = outside the
+ * domain (a Neumann border: left out), 1 = known (values fixed: the boundary), 2 = unknown (values:
+ * the initial guess in, the solution out).  Red-black successive over-relaxation: an unknown
+ * becomes (1 - omega) * itself + omega * (the sum of its in-domain 4-neighbours' values) /
+ * (their number + screen), the cells with (x + y) even first, then the odd ones (each half uses
+ * only the other's values, so the order within a half does not matter); sweeps until the largest
+ * change of a sweep is below tol (grey levels) or max_sweeps.  Returns the sweeps made. */
+static PyObject *harmonic_sor(PyObject *self, PyObject *args) {
+    PyObject *o_v, *o_k;
+    Py_ssize_t h, w, c, max_sweeps;
+    double screen, omega_d, tol_d;
+    if (!PyArg_ParseTuple(args, "OOnnndddn", &o_v, &o_k, &h, &w, &c, &screen, &omega_d, &tol_d, &max_sweeps))
+        return NULL;
+    if (h <= 0 || w <= 0 || c <= 0 || c > 16 || !(omega_d > 0.0 && omega_d < 2.0)) {
+        PyErr_SetString(PyExc_ValueError, "harmonic_sor: bad sizes or relaxation factor");
+        return NULL;
+    }
+    Py_buffer vb, kb;
+    vb.obj = kb.obj = NULL;
+    Py_ssize_t n = h * w;
+    if (get_buffer(o_v, &vb, 1, 4, n * c, "values", 0) < 0) return NULL;
+    if (get_buffer(o_k, &kb, 0, 1, n, "kind", 0) < 0) { release(&vb); return NULL; }
+    float *V = vb.buf;
+    const unsigned char *K = kb.buf;
+    Py_ssize_t nu = 0;
+    for (Py_ssize_t p = 0; p < n; p++) nu += K[p] == 2;
+    /* the unknowns, even cells first: their index and 4 neighbours (-1: not in the domain) */
+    int32_t *cell = PyMem_RawMalloc((size_t)(nu > 0 ? nu : 1) * 5 * sizeof(int32_t));
+    float *inv = PyMem_RawMalloc((size_t)(nu > 0 ? nu : 1) * sizeof(float));
+    if (cell == NULL || inv == NULL) {
+        PyMem_RawFree(cell); PyMem_RawFree(inv);
+        release(&vb); release(&kb);
+        return PyErr_NoMemory();
+    }
+    Py_ssize_t sweeps = 0, n_even = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t k = 0;
+    for (int parity = 0; parity < 2; parity++) {
+        for (Py_ssize_t y = 0; y < h; y++) {
+            for (Py_ssize_t x = (y + parity) & 1; x < w; x += 2) {
+                Py_ssize_t p = y * w + x;
+                if (K[p] != 2) continue;
+                int32_t *e = cell + 5 * k;
+                e[0] = (int32_t)p;
+                int nb = 0;
+                Py_ssize_t q[4] = {x + 1 < w ? p + 1 : -1, x > 0 ? p - 1 : -1, y + 1 < h ? p + w : -1, y > 0 ? p - w : -1};
+                for (int d = 0; d < 4; d++) {
+                    int in = q[d] >= 0 && K[q[d]] != 0;
+                    e[1 + d] = in ? (int32_t)q[d] : -1;
+                    nb += in;
+                }
+                inv[k] = (float)(1.0 / ((double)nb + screen));
+                k++;
+            }
+        }
+        if (parity == 0) n_even = k;
+    }
+    (void)n_even;
+    const float omega = (float)omega_d, tol = (float)tol_d;
+    while (sweeps < max_sweeps && c == 3) {  /* the colour case, unrolled */
+        float change = 0.0f;
+        for (Py_ssize_t i = 0; i < nu; i++) {
+            const int32_t *e = cell + 5 * i;
+            float *vp = V + (Py_ssize_t)e[0] * 3;
+            float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
+            for (int d = 0; d < 4; d++) {
+                if (e[1 + d] < 0) continue;
+                const float *q = V + (Py_ssize_t)e[1 + d] * 3;
+                s0 += q[0]; s1 += q[1]; s2 += q[2];
+            }
+            float d0 = omega * (s0 * inv[i] - vp[0]), d1 = omega * (s1 * inv[i] - vp[1]), d2 = omega * (s2 * inv[i] - vp[2]);
+            vp[0] += d0; vp[1] += d1; vp[2] += d2;
+            float a = fmaxf(fmaxf(fabsf(d0), fabsf(d1)), fabsf(d2));
+            if (a > change) change = a;
+        }
+        sweeps++;
+        if (!(change >= tol)) break;
+    }
+    while (sweeps < max_sweeps && c != 3) {
+        float change = 0.0f;
+        for (Py_ssize_t i = 0; i < nu; i++) {
+            const int32_t *e = cell + 5 * i;
+            float *vp = V + (Py_ssize_t)e[0] * c;
+            for (Py_ssize_t ch = 0; ch < c; ch++) {
+                float sum = 0.0f;
+                for (int d = 0; d < 4; d++)
+                    if (e[1 + d] >= 0) sum += V[(Py_ssize_t)e[1 + d] * c + ch];
+                float delta = omega * (sum * inv[i] - vp[ch]);
+                vp[ch] += delta;
+                float a = fabsf(delta);
+                if (a > change) change = a;
+            }
+        }
+        sweeps++;
+        if (!(change >= tol)) break;
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(cell);
+    PyMem_RawFree(inv);
+    release(&vb); release(&kb);
+    return PyLong_FromSsize_t(sweeps);
+}
+
+
+/* texture_bytes(values f32 (n*c), covered bool (n), outside u8 (n*c), n, c, image u8 (n*c) out) -> None
+ * fill._blend_filled's last step: on covered texels clip(values + 0.5, 0, 255) truncated to a byte
+ * (as numpy's clip then astype; NaN -> 0), elsewhere the byte of outside. */
+static PyObject *texture_bytes(PyObject *self, PyObject *args) {
+    PyObject *o_v, *o_c, *o_o, *o_i;
+    Py_ssize_t n, c;
+    if (!PyArg_ParseTuple(args, "OOOnnO", &o_v, &o_c, &o_o, &n, &c, &o_i)) return NULL;
+    if (n < 0 || c <= 0) {
+        PyErr_SetString(PyExc_ValueError, "texture_bytes: bad sizes");
+        return NULL;
+    }
+    Py_buffer vb, cb, ob, ib;
+    vb.obj = cb.obj = ob.obj = ib.obj = NULL;
+    int ok = get_buffer(o_v, &vb, 0, 4, n * c, "values", 0) == 0 && get_buffer(o_c, &cb, 0, 1, n, "covered", 0) == 0 &&
+             get_buffer(o_o, &ob, 0, 1, n * c, "outside", 0) == 0 && get_buffer(o_i, &ib, 1, 1, n * c, "image", 0) == 0;
+    if (!ok) {
+        release(&vb); release(&cb); release(&ob); release(&ib);
+        return NULL;
+    }
+    const float *V = vb.buf;
+    const unsigned char *CV = cb.buf, *OU = ob.buf;
+    unsigned char *I = ib.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < n; p++) {
+        if (!CV[p]) {
+            for (Py_ssize_t k = 0; k < c; k++) I[p * c + k] = OU[p * c + k];
+            continue;
+        }
+        for (Py_ssize_t k = 0; k < c; k++) {
+            float v = V[p * c + k] + 0.5f;
+            I[p * c + k] = !(v >= 0.0f) ? 0 : (v >= 255.0f ? 255 : (unsigned char)v);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(&vb); release(&cb); release(&ob); release(&ib);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"texture_bytes", texture_bytes, METH_VARARGS, "Blended colours to bytes on covered texels (fill)."},
+    {"harmonic_sor", harmonic_sor, METH_VARARGS, "Red-black SOR of the harmonic correction on a small grid."},
     {"laplacian_system", laplacian_system, METH_VARARGS, "The sparse system of poisson.harmonic_correction."},
     {"facing_cosine", facing_cosine, METH_VARARGS, "Cosine between triangle normals and a view direction."},
     {"texel_coefficients", texel_coefficients, METH_VARARGS, "Per-triangle affine map image px -> texture px."},

@@ -22,6 +22,10 @@ PHOTO, MIRROR, SMOOTH = 0, 1, 2  # FilledTexture.source codes
 KEEP = 0.5     # own confidence at or above which a texel keeps its photo colour
 MARGIN = 0.1   # the mirror must be this much more confident to replace a texel
 POISSON_CELLS = 128  # the Poisson correction is solved on a grid about this many cells high
+#: how that grid's correction is solved (faceedit.render.poisson.poisson_blend's ``solver``): "cascade"
+#: (coarse-to-fine SOR, ~2x faster than the sparse LU and within a fraction of a grey level of it
+#: where the filled texels meet the seen ones; tests/test_poisson_solver.py) or "direct"
+POISSON_SOLVER = "cascade"
 
 
 @dataclass
@@ -91,12 +95,14 @@ def sample_mirror(image: np.ndarray, weight: np.ndarray, mirror: np.ndarray) -> 
 
 
 def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: float = MARGIN,
-                   blend: bool = True, factor: int | None = None) -> FilledTexture:
+                   blend: bool = True, factor: int | None = None, solver: str | None = None) -> FilledTexture:
     """Fill ``texture`` (ProjectedTexture with ``confidence``) from the mirror side.
 
     ``mirror`` (H,W,2) the mirror texel of each texel (atlas px, -1 where none).  ``blend``:
     Poisson-blend the mirror colours into the seen ones (False: paste them, for comparison).
     ``factor``: coarsening of the Poisson correction (default: texture height / ``POISSON_CELLS``).
+    ``solver``: how that correction is solved (default :data:`POISSON_SOLVER`; "direct": the exact
+    sparse LU).
     """
     from faceedit.render.texture import _fill_from_visible
 
@@ -116,10 +122,9 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
         any_region, any_seen = k.fill_prepare(np.ascontiguousarray(texture.image, np.uint8), conf,
                                               np.ascontiguousarray(covered, bool), np.ascontiguousarray(mirror, np.float32),
                                               h, w, float(keep), float(margin), img, guide, guide8, source, region, have)
-        _fill_from_visible(guide8, have)
-        np.copyto(guide, guide8, where=~have[:, :, None])
+        _fill_from_visible(guide8, have, float_copy=guide)  # the guidance's floats get the same fill
         return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
-                             blend and any_region and any_seen, factor)
+                             blend and any_region and any_seen, factor, solver)
     img = texture.image.astype(np.float32)
     mcol, mconf = sample_mirror(img, conf, mirror)
     use_mirror = covered & (conf < keep) & (mconf > conf + margin)
@@ -140,19 +145,25 @@ def symmetric_fill(texture, mirror: np.ndarray, keep: float = KEEP, margin: floa
     np.copyto(guide, guide8, where=~(has_mirror | (covered & (conf > 0)))[:, :, None])
     region = use_mirror | smooth
     return _blend_filled(img, guide, guide8, region, covered, source, conf, texture.layout,
-                         blend and region.any() and seen.any(), factor)
+                         blend and region.any() and seen.any(), factor, solver)
 
 
-def _blend_filled(img, guide, guide8, region, covered, source, conf, layout, blend: bool, factor) -> FilledTexture:
+def _blend_filled(img, guide, guide8, region, covered, source, conf, layout, blend: bool, factor,
+                  solver: str | None = None) -> FilledTexture:
     """The second half of :func:`symmetric_fill`: the guidance Poisson-blended into the photo's
     colours on ``region`` (or pasted when not ``blend``), the guidance bytes outside the charts."""
     if blend:
         f = factor if factor is not None else max(1, covered.shape[0] // POISSON_CELLS)
-        out = poisson_blend(img, guide, region, covered, f)
+        out = poisson_blend(img, guide, region, covered, f, solver=solver or POISSON_SOLVER)
     else:
         out = np.where(region[:, :, None], guide, img)
-    image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
-    np.copyto(image, guide8, where=~covered[:, :, None])
+    k = native()
+    if k is not None and out.ndim == 3 and out.dtype == np.float32 and out.flags.c_contiguous and guide8.flags.c_contiguous:
+        image = np.empty(guide8.shape, np.uint8)  # the same bytes in one compiled pass
+        k.texture_bytes(out, np.ascontiguousarray(covered, bool), guide8, covered.size, out.shape[2], image)
+    else:
+        image = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+        np.copyto(image, guide8, where=~covered[:, :, None])
     return FilledTexture(image=image, source=source, confidence=conf, covered=covered, layout=layout)
 
 

@@ -468,15 +468,18 @@ def project_texture(photo: np.ndarray, vertices: np.ndarray, pose, layout: Textu
     return tex
 
 
-def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) -> None:
+def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4, float_copy: np.ndarray | None = None) -> None:
     """Fill texels not in ``visible`` in place with the colour of the nearest visible texel
-    (computed on a ``factor``-times smaller grid, then scaled up)."""
+    (computed on a ``factor``-times smaller grid, then scaled up).  ``float_copy`` (H,W,C) float32:
+    those texels' new bytes are written into it too (as floats)."""
     import cv2
     from scipy import ndimage
 
     if visible.all() or not visible.any():
         if not visible.any():
             image[...] = 128
+            if float_copy is not None:
+                float_copy[...] = 128
         return
     h, w = visible.shape
     sh, sw = max(1, h // factor), max(1, w // factor)
@@ -499,11 +502,18 @@ def _fill_from_visible(image: np.ndarray, visible: np.ndarray, factor: int = 4) 
     if not small_vis.all():
         idx = ndimage.distance_transform_edt(~small_vis, return_distances=False, return_indices=True)
         small = small[idx[0], idx[1]]
+    fast_copy = float_copy is None or (float_copy.dtype == np.float32 and float_copy.flags.c_contiguous
+                                       and float_copy.shape == image.shape)
+    if fast and fast_copy:
+        k.upsample_fill(np.ascontiguousarray(small, np.float32), sh, sw, image.shape[2], factor, vis, h, w, image, float_copy)
+        return
     if fast:
         k.upsample_fill(np.ascontiguousarray(small, np.float32), sh, sw, image.shape[2], factor, vis, h, w, image)
-        return
-    big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    np.copyto(image, np.clip(big, 0, 255).astype(np.uint8), where=~visible[:, :, None])
+    else:
+        big = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+        np.copyto(image, np.clip(big, 0, 255).astype(np.uint8), where=~visible[:, :, None])
+    if float_copy is not None:
+        np.copyto(float_copy, image, where=~visible[:, :, None])
 
 
 def unweld_uv(triangles: np.ndarray, triangle_uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
