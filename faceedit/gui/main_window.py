@@ -241,7 +241,7 @@ PROGRESS_DELAY_MS = 250
 class MainWindow(QMainWindow):
     """``model``: a FaceModel, or None with ``model_error`` saying why there is none.
 
-    ``overlaysUpdated`` fires when the photo overlays show a new fit (repainted),
+    ``overlaysUpdated`` fires when the photo overlays show a new fit (after their paint),
     ``meshUpdated`` when the 3D view has drawn (a new shape, expression or texture; the redraw
     waits for the result docks, ``MeshView.update_later``).
     """
@@ -540,7 +540,7 @@ class MainWindow(QMainWindow):
         from faceedit.fit import project
 
         fit = self.controller.session.fit
-        return project(self.live_mesh.vertices[np.asarray(ids, np.int64)], fit.pose)
+        return project(self.live_mesh.points(ids), fit.pose)
 
     def _show_fit(self) -> None:
         s = self.controller.session
@@ -550,16 +550,19 @@ class MainWindow(QMainWindow):
             self.photo_view.set_wireframe_source(None)
             return
         self.live_mesh.set_weights(fit.identity, s.expression())
-        # the photo overlays first (what the user is looking at after a drop), drawn now, then the
-        # result docks start their worker (they hear of the fit after this window) and the 3D view
-        # redraws when their image is shown (MeshView.update_later): work on the UI thread while
-        # their worker runs holds the interpreter lock and slows it down several times over
+        # the photo overlays are set now and painted in the next event-loop pass, beside the result
+        # docks' worker (they hear of the fit after this window: a synchronous repaint here delayed
+        # their start by its whole time; the paint is C++ only, the landmark handles being cached,
+        # so it hardly competes for the interpreter lock); the 3D view redraws when their image is
+        # shown (MeshView.update_later): Python work on the UI thread while their worker runs slows
+        # it down several times over
         self.photo_view.set_fit(fit, self._project_fitted)
         self._update_wireframe()
-        self.photo_view.view.viewport().repaint()
-        self.overlaysUpdated.emit()
+        self.photo_view.update_soon(self.overlaysUpdated.emit)
         self.mesh_view.set_landmark_vertices(fit.landmark_vertices)
-        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
+        # the whole mesh (evaluated lazily by live_mesh) is set when the 3D view redraws, after the
+        # result docks' image
+        self.mesh_view.set_vertices_later(lambda: self.live_mesh.vertices)
         if not getattr(self, "_camera_set", False):
             self._camera_set = True
             self.mesh_view.reset_camera_frontal(render=False)

@@ -101,6 +101,8 @@ def _interactor_class():
                 if view is not None and view._paint_reuses_frame():
                     view._show_last_frame()
                     return
+                if view is not None:
+                    view._apply_due()
                 super().paintEvent(ev)
                 if view is not None:
                     view._drawn()
@@ -130,6 +132,7 @@ class MeshView(QWidget):
         self.built = False
         self.renders = 0
         self._vertices = np.asarray(model.neutral, np.float32)
+        self._vertices_due = None  # set_vertices_later's pending getter
         self._lm_ids = np.asarray(model.landmark_vertices, np.int64).copy()
         self._face_ids = np.flatnonzero(model.vertex_masks["face"])
         self._texture_image = None
@@ -308,8 +311,26 @@ class MeshView(QWidget):
         self.set_interior_visible(f["interior"], render=False)
 
     # -- data ----------------------------------------------------------------------------
+    def set_vertices_later(self, get_vertices) -> None:
+        """``set_vertices(get_vertices(), render=False)`` made at the next redraw (``update_later``'s:
+        after the result docks' image) instead of now (a new fit: the mesh evaluation and its normals,
+        ~10 ms on the UI thread, would delay the frontal worker's start); at once while the view is
+        not built.  A :meth:`set_vertices` before then replaces it."""
+        if not self.built:
+            self.set_vertices(get_vertices(), render=False)
+            return
+        self._vertices_due = get_vertices
+        self._stale = True
+
+    def _apply_due(self) -> None:
+        """Make a pending :meth:`set_vertices_later` (before anything draws or reads the points)."""
+        get, self._vertices_due = self._vertices_due, None
+        if get is not None:
+            self.set_vertices(get(), render=False)
+
     def set_vertices(self, vertices: np.ndarray, render: bool = True) -> None:
         """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed)."""
+        self._vertices_due = None
         v = np.asarray(vertices, np.float32)
         self._stale = True
         if not self.built:
@@ -419,6 +440,7 @@ class MeshView(QWidget):
 
     # -- camera -----------------------------------------------------------------------------
     def _frame(self) -> tuple[np.ndarray, float]:
+        self._apply_due()
         pts = self._vertices[self._face_ids]
         lo, hi = pts.min(0), pts.max(0)
         return (lo + hi) / 2.0, float(np.linalg.norm(hi - lo))
@@ -454,6 +476,7 @@ class MeshView(QWidget):
         if not self.built:
             return
         self._later.cancel()
+        self._apply_due()
         self.renders += 1
         self.plotter._render()
         self._drawn()

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtCore import QEvent, QObject, QPointF, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
     QBrush,
@@ -210,6 +210,10 @@ class LandmarkHandle(QGraphicsEllipseItem):
         self.setFlag(QGraphicsItem.ItemIsSelectable, True)
         self.setFlag(QGraphicsItem.ItemSendsGeometryChanges, True)
         self.setZValue(20)
+        # a repaint of the photo (after every fit) blits each handle's cached pixmap instead of calling
+        # paint() in Python 68 times, which held the interpreter lock the frontal worker needs
+        # (moving a handle keeps its cache: it is not scaled or rotated on screen)
+        self.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.setCursor(Qt.PointingHandCursor)
         self.setToolTip(f"Landmark {index}" + (" (contour)" if self.contour else ""))
         self._style()
@@ -306,6 +310,27 @@ class FaceBoxItem(QGraphicsRectItem):
     def mouseReleaseEvent(self, event) -> None:
         if event.button() == Qt.LeftButton and not self.chosen and self.rect().contains(event.pos()):
             self.owner.faceClicked.emit(self.index)
+
+
+class _AfterPaint(QObject):
+    """Runs ``then()`` once, right after ``widget``'s next paint (an event filter that removes itself)."""
+
+    def __init__(self, widget: QWidget, then: Callable[[], None]) -> None:
+        super().__init__(widget)
+        self._then = then
+        widget.installEventFilter(self)
+
+    def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
+        if event.type() == QEvent.Paint:
+            obj.removeEventFilter(self)
+            QTimer.singleShot(0, self._fire)  # after this paint event has been handled
+        return False
+
+    def _fire(self) -> None:
+        then, self._then = self._then, None
+        self.deleteLater()
+        if then is not None:
+            then()
 
 
 class PhotoGraphicsView(QGraphicsView):
@@ -552,6 +577,15 @@ class PhotoView(QWidget):
     def set_locks(self, locked: np.ndarray) -> None:
         for i, h in enumerate(self.handles):
             h.set_locked(bool(locked[i]))
+
+    def update_soon(self, then: Callable[[], None] | None = None) -> None:
+        """Repaint the photo and its overlays in the next event-loop pass (not now: a result dock's
+        worker starts first and runs beside the paint, which is C++ only, the handles being cached),
+        then call ``then()``."""
+        vp = self.view.viewport()
+        if then is not None:
+            _AfterPaint(vp, then)
+        vp.update()
 
     def set_fit(self, fit, project: Callable[[np.ndarray], np.ndarray] | None) -> None:
         """Show a FitResult's overlays; ``project(vertex_ids (k,)) -> (k,2) px`` projects model
