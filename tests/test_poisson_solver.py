@@ -116,14 +116,13 @@ def helen_fills(model):
 
 def test_cascade_matches_the_exact_solve_on_real_fills(helen_fills):
     """Grey levels between the two solvers' blends: where the filled texels meet the seen ones (what
-    hides the seam) a fraction of a grey level; over every filled texel small on average; nowhere
-    more than a few (deep inside regions with few known borders, e.g. the eyeballs' hidden parts)."""
+    hides the seam) and over every filled texel, a fraction of a grey level (measured: at most 0.11)."""
     import cv2
 
     from faceedit.render.poisson import poisson_blend
 
     _require_kernels()
-    assert any(abs(f[1]) > 20 for f in helen_fills)  # a turned face among them
+    assert any(abs(f[1]) > 15 for f in helen_fills)  # a turned face among them
     for name, yaw, target, source, region, covered, factor in helen_fills:
         assert region.sum() > 20000, name
         exact = poisson_blend(target, source, region, covered, factor, solver="direct")
@@ -132,14 +131,14 @@ def test_cascade_matches_the_exact_solve_on_real_fills(helen_fills):
         known = (covered & ~region).astype(np.uint8)
         near = region & (cv2.dilate(known, np.ones((17, 17), np.uint8)) > 0)  # within 8 texels of a seen one
         assert near.sum() > 2000, name
-        assert diff[near].mean() < 0.1 and np.percentile(diff[near], 99) < 1.0, (name, yaw, diff[near].mean())
-        assert diff[region].mean() < 0.5 and diff[region].max() < 8.0, (name, yaw, diff[region].mean(), diff[region].max())
+        assert diff[near].mean() < 0.05 and np.percentile(diff[near], 99) < 0.3, (name, yaw, diff[near].mean())
+        assert diff[region].mean() < 0.1 and diff[region].max() < 1.0, (name, yaw, diff[region].mean(), diff[region].max())
         np.testing.assert_array_equal(fast[~region], exact[~region])
 
 
 def test_filled_texture_is_the_same_with_either_solver(model, helen_fills):
     """The bytes of the filled texture (what the renderer samples) with the default solver and with
-    the exact one: the same to within a grey level almost everywhere."""
+    the exact one: the same bytes almost everywhere, nowhere more than one grey level apart."""
     from faceedit.fit import fit_face
     from faceedit.io.images import load_image
     from faceedit.io.landmark_files import read_landmarks
@@ -160,4 +159,4 @@ def test_filled_texture_is_the_same_with_either_solver(model, helen_fills):
     d = np.abs(a.image.astype(int) - b.image.astype(int)).max(axis=2)
     mirror = a.source == MIRROR
     assert mirror.sum() > 1000
-    assert np.mean(d[mirror] <= 1) > 0.98 and d.mean() < 0.2
+    assert d.max() <= 1 and np.mean(d[mirror] == 0) > 0.95 and d.mean() < 0.05

@@ -105,9 +105,15 @@ def _coarse_problem(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray):
 #: the iterative solver of the coarse correction (``poisson_blend(solver="cascade")``, the symmetric
 #: fill's with the compiled kernels): the grid twice coarser solved directly, upsampled, then SOR sweeps
 COARSEST_UNKNOWNS = 600  # a grid with at most this many unknowns is solved directly
-SOR_OMEGA = 1.9      # over-relaxation of the sweeps (red-black; chosen on the fixtures, see the test)
 SOR_TOL = 0.005      # grey levels: the sweeps stop when no value changes more than this in one
-SOR_MAX_SWEEPS = 150
+SOR_MAX_SWEEPS = 120
+
+
+def sor_omega(shape: tuple[int, int]) -> float:
+    """The over-relaxation of the sweeps on a grid of ``shape`` cells: the optimum of red-black SOR for
+    the Laplacian on a square of that side (2 / (1 + sin(pi / n)), n the longer side; 1.95 for 128)."""
+    n = max(2, int(max(shape)))
+    return float(2.0 / (1.0 + np.sin(np.pi / n)))
 
 
 def _half_means(a: np.ndarray) -> np.ndarray:
@@ -173,7 +179,7 @@ def _cascade(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray, stats: list | Non
     values = np.where(unknown[:, :, None], _upsample2(hc, wc, (sh, sw)), d)
     values = np.ascontiguousarray(values * solved[:, :, None], np.float32)
     kind = known.astype(np.uint8) + 2 * unknown.astype(np.uint8)
-    sweeps = native().harmonic_sor(values, kind, sh, sw, values.shape[2], _SCREEN, SOR_OMEGA, SOR_TOL, SOR_MAX_SWEEPS)
+    sweeps = native().harmonic_sor(values, kind, sh, sw, values.shape[2], _SCREEN, sor_omega(kf.shape), SOR_TOL, SOR_MAX_SWEEPS)
     if stats is not None:
         stats.append((n, sweeps))
     return values, solved.astype(np.float32)
