@@ -469,7 +469,15 @@ static PyObject *poisson_upsample(PyObject *self, PyObject *args) {
     const float *HS = hb.buf, *WG = wb.buf, *S = sb.buf;
     const unsigned char *R = rb.buf;
     float *O = ob.buf;
+    Py_ssize_t *csx = PyMem_RawMalloc((size_t)(bw > 0 ? bw : 1) * sizeof(Py_ssize_t));
+    float *cax = PyMem_RawMalloc((size_t)(bw > 0 ? bw : 1) * sizeof(float));
+    if (csx == NULL || cax == NULL) {
+        PyMem_RawFree(csx); PyMem_RawFree(cax);
+        release(&hb); release(&wb); release(&sb); release(&rb); release(&ob);
+        return PyErr_NoMemory();
+    }
     Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t lx = 0; lx < bw; lx++) linear_src(lx, f, sw, &csx[lx], &cax[lx]);  /* per column, once */
     for (Py_ssize_t ly = 0; ly < bh; ly++) {
         Py_ssize_t sy;
         float ay;
@@ -478,9 +486,8 @@ static PyObject *poisson_upsample(PyObject *self, PyObject *args) {
         for (Py_ssize_t lx = 0; lx < bw; lx++) {
             Py_ssize_t p = (y0 + ly) * W + (x0 + lx);
             if (!R[p]) continue;
-            Py_ssize_t sx;
-            float ax;
-            linear_src(lx, f, sw, &sx, &ax);
+            Py_ssize_t sx = csx[lx];
+            float ax = cax[lx];
             Py_ssize_t sx1 = sx + 1 < sw ? sx + 1 : sx;
             Py_ssize_t q00 = sy * sw + sx, q01 = sy * sw + sx1, q10 = sy1 * sw + sx, q11 = sy1 * sw + sx1;
             float w00 = WG[q00], w01 = WG[q01], w10 = WG[q10], w11 = WG[q11];
@@ -494,6 +501,8 @@ static PyObject *poisson_upsample(PyObject *self, PyObject *args) {
         }
     }
     Py_END_ALLOW_THREADS
+    PyMem_RawFree(csx);
+    PyMem_RawFree(cax);
     release(&hb); release(&wb); release(&sb); release(&rb); release(&ob);
     Py_RETURN_NONE;
 }
@@ -634,7 +643,15 @@ static PyObject *upsample_fill(PyObject *self, PyObject *args) {
     const unsigned char *MK = m.buf;
     unsigned char *I = im.buf;
     float *FL = fl.buf;
+    Py_ssize_t *csx = PyMem_RawMalloc((size_t)w * sizeof(Py_ssize_t));
+    float *cax = PyMem_RawMalloc((size_t)w * sizeof(float));
+    if (csx == NULL || cax == NULL) {
+        PyMem_RawFree(csx); PyMem_RawFree(cax);
+        release(&sm); release(&m); release(&im); release(&fl);
+        return PyErr_NoMemory();
+    }
     Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t x = 0; x < w; x++) linear_src(x, f, sw, &csx[x], &cax[x]);  /* per column, once */
     for (Py_ssize_t y = 0; y < h; y++) {
         Py_ssize_t sy;
         float ay;
@@ -643,9 +660,8 @@ static PyObject *upsample_fill(PyObject *self, PyObject *args) {
         for (Py_ssize_t x = 0; x < w; x++) {
             Py_ssize_t p = y * w + x;
             if (MK[p]) continue;
-            Py_ssize_t sx;
-            float ax;
-            linear_src(x, f, sw, &sx, &ax);
+            Py_ssize_t sx = csx[x];
+            float ax = cax[x];
             Py_ssize_t sx1 = sx + 1 < sw ? sx + 1 : sx;
             for (Py_ssize_t k = 0; k < c; k++) {
                 float v = (1.0f - ay) * ((1.0f - ax) * S[(sy * sw + sx) * c + k] + ax * S[(sy * sw + sx1) * c + k]) +
@@ -657,6 +673,8 @@ static PyObject *upsample_fill(PyObject *self, PyObject *args) {
         }
     }
     Py_END_ALLOW_THREADS
+    PyMem_RawFree(csx);
+    PyMem_RawFree(cax);
     release(&sm); release(&m); release(&im); release(&fl);
     Py_RETURN_NONE;
 }
