@@ -157,7 +157,8 @@ def _isolated(unknown: np.ndarray, known: np.ndarray) -> np.ndarray:
     return ~touching[labels] & unknown
 
 
-def _cascade(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray, stats: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _cascade(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray, stats: list | None = None,
+             finest: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The coarse correction solved coarse-to-fine: the same problem on a grid twice coarser (its
     block means, :func:`_half_means`; a quarter of the unknowns) solved first (recursively; directly
     at :data:`COARSEST_UNKNOWNS` or fewer), upsampled as the initial guess (bilinear over the solved
@@ -167,14 +168,15 @@ def _cascade(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray, stats: list | Non
     :func:`harmonic_correction` on this grid (tests/test_poisson_solver.py), ~2x faster
     -> (h (h,w,C) float32, weight (h,w) float32: 1 on solved cells)."""
     d, known, unknown = _coarse_problem(kf, rf, dsum)
-    unknown &= ~_isolated(unknown, known)
+    if finest:  # (on the coarser levels, which only make the initial guess, they may stay as they are)
+        unknown &= ~_isolated(unknown, known)
     solved = known | unknown
     n = int(np.count_nonzero(unknown))
     if n <= COARSEST_UNKNOWNS or min(kf.shape) < 8:
         if stats is not None:
             stats.append((n, "direct"))
         return harmonic_correction(d, known, unknown, solved), solved.astype(np.float32)
-    hc, wc = _cascade(_half_means(kf), _half_means(rf), _half_means(dsum), stats)
+    hc, wc = _cascade(_half_means(kf), _half_means(rf), _half_means(dsum), stats, finest=False)
     sh, sw = kf.shape
     values = np.where(unknown[:, :, None], _upsample2(hc, wc, (sh, sw)), d)
     values = np.ascontiguousarray(values * solved[:, :, None], np.float32)
