@@ -3,6 +3,7 @@
     FACEEDIT_MODEL=build/test-model/ict-facekit.npz .venv/bin/python benchmarks/bench_frontalize.py speed [--limit N]
     ... bench_frontalize.py raster      # painter's loop vs vectorized rasterizer vs VTK off-screen
     ... bench_frontalize.py poisson     # poisson_blend (exact and coarse) vs cv2.seamlessClone
+    ... bench_frontalize.py fill        # symmetric_fill alone: the Poisson solvers (LU, cascade), wall and CPU
     ... bench_frontalize.py psnr        # synthetic round trip at yaw 30 and 45, with and without fill
     xvfb-run -a -s "-screen 0 1600x1000x24" ... bench_frontalize.py editor   # the result view's latency
 
@@ -177,6 +178,46 @@ def cmd_poisson(args) -> int:
     return 0
 
 
+def cmd_fill(args) -> int:
+    """symmetric_fill alone (the frontal atlas of a 512 px output) on the fixtures after a fit: wall and
+    CPU ms per solver of the Poisson correction, and the cascade's distance to the exact LU (grey levels
+    of the filled bytes).  On a tree without the ``solver`` keyword: its one solver."""
+    import inspect
+
+    from faceedit.fit import fit_face, prepare
+    from faceedit.model import load_model
+    from faceedit.render.fill import symmetric_fill
+    from faceedit.render.frontalize import FILL_KEEP, canonical_face_px, frontal_parts, skin_tile_for
+    from faceedit.render.texture import texture_with_confidence
+
+    model = load_model()
+    prepare(model)
+    parts = frontal_parts(model, skin_tile_for(canonical_face_px(512)))
+    atlas = parts.atlas
+    solvers = ("direct", "cascade") if "solver" in inspect.signature(symmetric_fill).parameters else (None,)
+    walls: dict = {k: [] for k in solvers}
+    cpus: dict = {k: [] for k in solvers}
+    for path, rgb, lm in _photos(args.limit):
+        fit = fit_face(model, lm)
+        tex = texture_with_confidence(rgb, model.vertices(fit.identity, fit.expression), fit.pose, atlas,
+                                      occluders=parts.occluders)
+        out, cells = {}, []
+        for solver in solvers:
+            opts = {} if solver is None else {"solver": solver}
+            symmetric_fill(tex, atlas.mirror, keep=FILL_KEEP, **opts)  # warm
+            out[solver], wall, cpu = _timed(lambda: symmetric_fill(tex, atlas.mirror, keep=FILL_KEEP, **opts), args.repeats)
+            walls[solver] += wall
+            cpus[solver] += cpu
+            cells.append(f"{solver or 'fill'} {statistics.median(wall):5.1f} ms wall / {statistics.median(cpu):5.1f} cpu")
+        if len(solvers) == 2:
+            d = np.abs(out["cascade"].image.astype(int) - out["direct"].image.astype(int))
+            cells.append(f"|cascade - direct| max {d.max()} mean {d.mean():.4f} grey levels")
+        print(f"{path.name:28s} yaw {fit.pose.yaw:+6.1f}  " + "; ".join(cells))
+    print("median: " + "; ".join(f"{k or 'fill'} {statistics.median(walls[k]):.1f} ms wall, {statistics.median(cpus[k]):.1f} ms cpu"
+                                 for k in solvers) + f"; load average {os.getloadavg()[0]:.1f}")
+    return 0
+
+
 def cmd_psnr(args) -> int:
     from faceedit.evaluation.frontal_synthetic import METHODS, known_texture, round_trip, symmetrized
     from faceedit.fit import fit_face
@@ -288,10 +329,13 @@ def main(argv=None) -> int:
     for name in ("raster", "poisson", "editor"):
         p = sub.add_parser(name)
         p.add_argument("--repeats", type=int, default=5)
+    f = sub.add_parser("fill")
+    f.add_argument("--limit", type=int, default=4)
+    f.add_argument("--repeats", type=int, default=5)
     p = sub.add_parser("psnr")
     p.add_argument("--size", type=int, default=256)
     args = ap.parse_args(argv)
-    return {"speed": cmd_speed, "raster": cmd_raster, "poisson": cmd_poisson, "psnr": cmd_psnr,
+    return {"speed": cmd_speed, "raster": cmd_raster, "poisson": cmd_poisson, "psnr": cmd_psnr, "fill": cmd_fill,
             "editor": cmd_editor}[args.cmd](args)
 
 
