@@ -174,15 +174,17 @@ def check_inputs(photo: np.ndarray, model, fit, size: int, background: str) -> l
     return warnings
 
 
-def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool):
-    """The frontal :class:`~faceedit.fit.Pose` (rotation identity) for the mesh ``vertices``
+def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool, rotation: np.ndarray | None = None):
+    """The frontal :class:`~faceedit.fit.Pose` (rotation identity, or ``rotation`` (3,3) when
+    given, e.g. the fit's pitch alone) for the mesh ``vertices``
     (N,3) cm: canonical — eye centres at ``EYE_Y * size`` height, ``EYE_DISTANCE * size``
     apart, centred in a size x size image; otherwise the fit's scale with the eyes' midpoint
     where the fit put it in the photo."""
     from faceedit.fit import Pose
 
+    rot = np.eye(3) if rotation is None else np.asarray(rotation, np.float64)
     lmv = np.asarray(fit.landmark_vertices, np.int64)
-    eyes = np.stack([vertices[lmv[RIGHT_EYE]].mean(0), vertices[lmv[LEFT_EYE]].mean(0)])  # 2,3 cm
+    eyes = np.stack([vertices[lmv[RIGHT_EYE]].mean(0), vertices[lmv[LEFT_EYE]].mean(0)]) @ rot.T  # 2,3 cm
     mid = eyes.mean(0)
     if canonical:
         dist = float(np.linalg.norm(eyes[1, :2] - eyes[0, :2]))
@@ -192,7 +194,7 @@ def frontal_pose(model, vertices: np.ndarray, fit, size: int, canonical: bool):
         scale = float(fit.pose.scale)
         target = np.asarray(fit.landmarks_2d, np.float64)[list(range(36, 48))].mean(0)
     translation = target - scale * np.array([mid[0], -mid[1]])
-    return Pose(scale=scale, rotation=np.eye(3), translation=translation)
+    return Pose(scale=scale, rotation=rot, translation=translation)
 
 
 def hidden_interior(parts: FrontalParts, xy: np.ndarray, landmark_vertices: np.ndarray, margin: float = 0.25) -> np.ndarray:
@@ -288,7 +290,9 @@ def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | N
 def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: int = 512,
                background: str = "none", canonical: bool = True, expression: np.ndarray | None = None,
                fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
-               parallel: bool = True, sample_photo: bool | None = None, fill_keep: float = FILL_KEEP) -> FrontalResult:
+               parallel: bool = True, sample_photo: bool | None = None, fill_keep: float = FILL_KEEP,
+               fill_margin: float | None = None, identity_weight: float = 1.0,
+               keep_pitch: bool = False) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -309,7 +313,11 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     ``plain`` one (an earlier call's), False for a caller's own texture (e.g. one with wrinkles
     painted on it: its colours are what must show).  ``fill_keep``: the fill's ``keep`` (a texel the
     photo saw at a lower confidence takes its mirror's colour when that was seen better;
-    ``faceedit.render.fill.symmetric_fill``).
+    ``faceedit.render.fill.symmetric_fill``); ``fill_margin``: its ``margin`` (None: the fill's).
+    ``identity_weight``: the drawn geometry's identity weights are the fit's times this (1: the
+    fitted shape; 0: the model's mean shape, as Hassner et al. 2015's generic shape; the texture
+    and the photo's colours still follow the fitted shape, so only the depth drawn changes).
+    ``keep_pitch``: the output keeps the fit's pitch (yaw and roll 0) instead of rotation identity.
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     (Its matrix products run on one BLAS thread: OpenBLAS's pool is slower for these sizes and much
     slower when the other core is busy; ``faceedit.fit._blas``.)
@@ -320,11 +328,13 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
         return _frontalize(photo, model, fit, neutral=neutral, size=size, background=background, canonical=canonical,
                            expression=expression, fill=fill, blend=blend, texture=texture,
                            should_cancel=should_cancel, parallel=parallel, sample_photo=sample_photo,
-                           fill_keep=fill_keep)
+                           fill_keep=fill_keep, fill_margin=fill_margin, identity_weight=identity_weight,
+                           keep_pitch=keep_pitch)
 
 
 def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expression, fill, blend, texture,
-                should_cancel, parallel, sample_photo, fill_keep) -> FrontalResult:
+                should_cancel, parallel, sample_photo, fill_keep, fill_margin=None, identity_weight=1.0,
+                keep_pitch=False) -> FrontalResult:
     """:func:`frontalize`'s steps."""
     from faceedit.errors import Cancelled
     from faceedit.fit._blas import single_threaded_blas
@@ -367,15 +377,24 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
             return _geometry()
 
     def _geometry():
+        ident = np.asarray(fit.identity, np.float64) * float(identity_weight)
         if neutral:
-            v_out = model.vertices(fit.identity, np.zeros(model.n_expression))
+            v_out = model.vertices(ident, np.zeros(model.n_expression))
         elif expression is not None:
-            v_out = model.vertices(fit.identity, np.asarray(expression, np.float64))
+            v_out = model.vertices(ident, np.asarray(expression, np.float64))
+        elif identity_weight != 1.0:
+            v_out = model.vertices(ident, fit.expression)
         else:
             v_out = v_fit
-        pose = frontal_pose(model, v_out, fit, size, canonical)
+        rot = None
+        if keep_pitch:
+            from faceedit.fit.camera import rotation_from_angles
+
+            rot = rotation_from_angles(0.0, float(fit.pose.pitch), 0.0)
+        pose = frontal_pose(model, v_out, fit, size, canonical, rotation=rot)
         xy, z = camera_points(v_out, pose)
-        toward = facing_cosine(np.asarray(v_out, np.float32), atlas.triangles, np.array([0, 0, 1], np.float32), normalize=False)
+        view = np.asarray(pose.rotation, np.float64)[2].astype(np.float32)
+        toward = facing_cosine(np.asarray(v_out, np.float32), atlas.triangles, view, normalize=False)
         cull = ~parts.draw | (toward <= 0) | hidden_interior(parts, xy, np.asarray(fit.landmark_vertices, np.int64))
         geom = render_geometry(xy, z, atlas.triangles, atlas.corner_px, shape, cull=cull)
         back = None
@@ -398,7 +417,8 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
         try:
             tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
             step("texture")
-            filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend) if fill else _unfilled(tex)
+            fkw = {} if fill_margin is None else {"margin": float(fill_margin)}
+            filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend, **fkw) if fill else _unfilled(tex)
             filled.plain = True
             step("fill")
         finally:
