@@ -53,6 +53,18 @@ VARIANTS = {
     "frontal_sp_keep015": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.15),
     "frontal_sp_keep03_paste": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect",
                                     keep=0.3, blend=False),
+    # frontid2: the frontal geometry's identity shrunk toward the model's mean (Hassner et al. 2015:
+    # a generic shape; "idw" = frontalize(identity_weight=)), the fit's pitch kept (frontalize(keep_pitch=)),
+    # the fill's margin (the mirror must be this much more confident; fill.MARGIN 0.1)
+    **{f"frontal_idw{int(round(100 * w)):02d}": dict(kind="frontal", sample_photo=True, size=512, background="photo",
+                                                    chip="detect", keep=0.3, identity_weight=w)
+       for w in (0.0, 0.25, 0.5, 0.75)},
+    "frontal_pitch": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                          keep_pitch=True),
+    "frontal_margin0": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                            margin=0.0),
+    "frontal_margin03": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                             margin=0.3),
     # step 1 undone: the atlas's eye part with ICT's inner iris spheres again (the smear)
     "frontal_old_eyes": dict(kind="frontal", sample_photo=False, size=512, background="photo", chip="detect",
                              old_eyes=True),
@@ -175,7 +187,9 @@ def embed(task):
                     _eyes(o.get("old_eyes", False))
                     res = frontalize(photo, model, fit, size=o["size"], background=o["background"],
                                      sample_photo=o["sample_photo"], parallel=False, blend=o.get("blend", True),
-                                     fill_keep=o.get("keep", F.KEEP))
+                                     fill_keep=o.get("keep", F.KEEP), fill_margin=o.get("margin"),
+                                     identity_weight=o.get("identity_weight", 1.0),
+                                     keep_pitch=o.get("keep_pitch", False))
                     img = frontal_rgb(res.image, 128)
                     if o["chip"] == "known":
                         v = model.vertices(fit.identity, fit.expression)
