@@ -292,7 +292,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
                fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
                parallel: bool = True, sample_photo: bool | None = None, fill_keep: float = FILL_KEEP,
                fill_margin: float | None = None, identity_weight: float = 1.0,
-               keep_pitch: bool = False) -> FrontalResult:
+               keep_pitch: bool = False, silhouette_cm: float = 0.0) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -318,6 +318,9 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     fitted shape; 0: the model's mean shape, as Hassner et al. 2015's generic shape; the texture
     and the photo's colours still follow the fitted shape, so only the depth drawn changes).
     ``keep_pitch``: the output keeps the fit's pitch (yaw and roll 0) instead of rotation identity.
+    ``silhouette_cm``: > 0: on the half turned away, the texture's confidence falls to 0 outside the
+    photo's detected jaw contour (``fit.target_landmarks``), over this many cm inside it
+    (:func:`faceedit.render.silhouette.silhouette_weight`); those texels are filled from the mirror.
     Raises FrontalizeError for a fit of another model, another image's fit, |yaw| > 75 degrees.
     (Its matrix products run on one BLAS thread: OpenBLAS's pool is slower for these sizes and much
     slower when the other core is busy; ``faceedit.fit._blas``.)
@@ -329,12 +332,12 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
                            expression=expression, fill=fill, blend=blend, texture=texture,
                            should_cancel=should_cancel, parallel=parallel, sample_photo=sample_photo,
                            fill_keep=fill_keep, fill_margin=fill_margin, identity_weight=identity_weight,
-                           keep_pitch=keep_pitch)
+                           keep_pitch=keep_pitch, silhouette_cm=silhouette_cm)
 
 
 def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expression, fill, blend, texture,
                 should_cancel, parallel, sample_photo, fill_keep, fill_margin=None, identity_weight=1.0,
-                keep_pitch=False) -> FrontalResult:
+                keep_pitch=False, silhouette_cm=0.0) -> FrontalResult:
     """:func:`frontalize`'s steps."""
     from faceedit.errors import Cancelled
     from faceedit.fit._blas import single_threaded_blas
@@ -416,6 +419,11 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
         worker = _Background(geometry) if parallel else None
         try:
             tex = texture_with_confidence(photo, v_fit, fit.pose, atlas, occluders=parts.occluders)
+            if silhouette_cm > 0:
+                from faceedit.render.silhouette import silhouette_weight
+
+                tex.confidence *= silhouette_weight(atlas, v_fit, fit.pose, fit.landmark_vertices, fit.target_landmarks,
+                                                    float(silhouette_cm) * float(fit.pose.scale))
             step("texture")
             fkw = {} if fill_margin is None else {"margin": float(fill_margin)}
             filled = symmetric_fill(tex, atlas.mirror, keep=fill_keep, blend=blend, **fkw) if fill else _unfilled(tex)
