@@ -65,6 +65,19 @@ VARIANTS = {
                             margin=0.0),
     "frontal_margin03": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
                              margin=0.3),
+    # the fit's pitch kept, combined with an identity weight above / below 1 or another fill keep
+    **{f"frontal_pitch_idw{int(round(100 * w)):03d}": dict(kind="frontal", sample_photo=True, size=512,
+                                                          background="photo", chip="detect", keep=0.3,
+                                                          keep_pitch=True, identity_weight=w)
+       for w in (0.75, 1.25, 1.5)},
+    **{f"frontal_pitch_keep{int(round(100 * k)):03d}": dict(kind="frontal", sample_photo=True, size=512,
+                                                           background="photo", chip="detect", keep=k,
+                                                           keep_pitch=True)
+       for k in (0.15, 0.5)},
+    # the far side's confidence limited by the photo's detected jaw contour (frontalize(silhouette_cm=))
+    **{f"frontal{p}_sil{int(round(10 * c)):02d}": dict(kind="frontal", sample_photo=True, size=512, background="photo",
+                                                     chip="detect", keep=0.3, keep_pitch=bool(p), silhouette_cm=c)
+       for c in (0.5, 1.0, 2.0) for p in ("", "_pitch")},
     # step 1 undone: the atlas's eye part with ICT's inner iris spheres again (the smear)
     "frontal_old_eyes": dict(kind="frontal", sample_photo=False, size=512, background="photo", chip="detect",
                              old_eyes=True),
@@ -189,7 +202,8 @@ def embed(task):
                                      sample_photo=o["sample_photo"], parallel=False, blend=o.get("blend", True),
                                      fill_keep=o.get("keep", F.KEEP), fill_margin=o.get("margin"),
                                      identity_weight=o.get("identity_weight", 1.0),
-                                     keep_pitch=o.get("keep_pitch", False))
+                                     keep_pitch=o.get("keep_pitch", False),
+                                     silhouette_cm=o.get("silhouette_cm", 0.0))
                     img = frontal_rgb(res.image, 128)
                     if o["chip"] == "known":
                         v = model.vertices(fit.identity, fit.expression)
