@@ -83,7 +83,7 @@ def silhouette_weight(layout, vertices: np.ndarray, pose, landmark_vertices: np.
     (c0, c1, c2), (b0, b1, b2) = texel_columns(layout)
     per_texel = wv[c0] * b0 + wv[c1] * b1 + wv[c2] * b2
     out = np.ones(layout.shape, np.float32)
-    out.reshape(-1)[layout.texel_index] = per_texel
+    out.reshape(-1)[layout.texel_index] = np.clip(per_texel, 0.0, 1.0)
     return out
 
 
