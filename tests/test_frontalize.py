@@ -40,7 +40,9 @@ def test_frontalize_turned_face_rgba_with_filled_hidden_half(model, turned):
     assert set(np.unique(alpha)) <= {0, 255}
     np.testing.assert_array_equal(alpha > 0, r.coverage)
     assert 0.25 < r.coverage_fraction < 0.8
-    assert np.allclose(r.pose.rotation, np.eye(3))
+    # yaw and roll 0, the fit's pitch kept (KEEP_PITCH)
+    yaw, pitch, roll = r.pose.angles
+    assert abs(yaw) < 1e-6 and abs(roll) < 1e-6 and pitch == pytest.approx(fit.pose.pitch, abs=1e-6)
     # eyes at the canonical places
     from faceedit.render.texture import camera_points
 

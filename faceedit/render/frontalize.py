@@ -1,7 +1,7 @@
-"""Frontalization (Hong et al. 2020, Sec. 2.1.2): the fitted face rendered with its rotation
-set to identity, the side the photo did not see filled from the mirror side and
-Poisson-blended, at a canonical place and size (eyes at fixed positions) or at the photo's own
-scale, on a transparent or a warped-photo background.
+"""Frontalization (Hong et al. 2020, Sec. 2.1.2): the fitted face rendered with its yaw and roll
+set to 0 (the fit's pitch kept, :data:`KEEP_PITCH`; or rotation identity), the side the photo
+did not see filled from the mirror side and Poisson-blended, at a canonical place and size (eyes
+at fixed positions) or at the photo's own scale, on a transparent or a warped-photo background.
 
 No Qt.  Steps, each its own function: :func:`faceedit.render.texture.texture_with_confidence`
 (photo -> atlas texture, visibility, confidence), :func:`faceedit.render.fill.symmetric_fill`
@@ -31,6 +31,10 @@ SKIN_TILE = 384       # default texture px of the face's UV tile (see skin_tile_
 #: "frontid"): 0.3 keeps more of what the photo saw at grazing angles
 FILL_KEEP = 0.3
 SAMPLE_PHOTO = True  # frontalize(sample_photo=): seen pixels straight from the photo (see frontalize)
+#: frontalize(keep_pitch=): the output keeps the fit's pitch (yaw and roll 0): chosen for identity on
+#: lfw-dev's even half (benchmarks/ablate_identity.py; docs/BENCHMARKS.md "frontid2": mean same-identity
+#: distance 0.4409 -> 0.4351 at |yaw| < 25, 0.4998 -> 0.4994 at 25+); a gallery photo is not at pitch 0 either
+KEEP_PITCH = True
 FEATHER_PX = 3.0      # the rendered face fades into the warped photo over this many px (background photo)
 
 LEFT_EYE = slice(42, 48)    # iBUG: the subject's left eye (image right)
@@ -292,7 +296,7 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
                fill: bool = True, blend: bool = True, texture=None, should_cancel=None,
                parallel: bool = True, sample_photo: bool | None = None, fill_keep: float = FILL_KEEP,
                fill_margin: float | None = None, identity_weight: float = 1.0,
-               keep_pitch: bool = False, silhouette_cm: float = 0.0) -> FrontalResult:
+               keep_pitch: bool = KEEP_PITCH, silhouette_cm: float = 0.0) -> FrontalResult:
     """Render the fitted face frontal.
 
     ``photo`` (H,W,3) uint8 the photo ``fit`` (a FitResult of ``model``) was made on.
@@ -317,7 +321,8 @@ def frontalize(photo: np.ndarray, model, fit, *, neutral: bool = False, size: in
     ``identity_weight``: the drawn geometry's identity weights are the fit's times this (1: the
     fitted shape; 0: the model's mean shape, as Hassner et al. 2015's generic shape; the texture
     and the photo's colours still follow the fitted shape, so only the depth drawn changes).
-    ``keep_pitch``: the output keeps the fit's pitch (yaw and roll 0) instead of rotation identity.
+    ``keep_pitch``: the output keeps the fit's pitch (yaw and roll 0; default :data:`KEEP_PITCH`);
+    False: rotation identity.
     ``silhouette_cm``: > 0: on the half turned away, the texture's confidence falls to 0 outside the
     photo's detected jaw contour (``fit.target_landmarks``), over this many cm inside it
     (:func:`faceedit.render.silhouette.silhouette_weight`); those texels are filled from the mirror.
@@ -481,7 +486,7 @@ def _unfilled(tex):
     return FilledTexture(image=tex.image, source=source, confidence=conf, covered=tex.covered, layout=tex.layout)
 
 
-__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "FILL_KEEP", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
+__all__ = ["BACKGROUNDS", "EYE_DISTANCE", "EYE_Y", "FILL_KEEP", "KEEP_PITCH", "MAX_YAW", "SAMPLE_PHOTO", "FrontalResult", "composite", "draw_photo",
            "photo_colours",
            "frontal_pose",
            "frontalize", "frontal_parts", "check_inputs", "skin_tile_for", "canonical_face_px"]

@@ -28,7 +28,8 @@ def test_result_view_shows_the_frontalized_face_and_follows_the_options(fitted_w
     assert "frontal" in win.docks and win.docks["frontal"].isVisible()
     r = _wait_result(qtbot, view)
     size = view.SIZE
-    assert r.image.shape == (size, size, 4) and np.allclose(r.pose.rotation, np.eye(3))
+    assert r.image.shape == (size, size, 4)
+    assert abs(r.pose.yaw) < 1e-6 and abs(r.pose.roll) < 1e-6  # frontal: yaw and roll 0 (the fit's pitch kept)
     px = _label_pixels(view)
     h, w = px.shape[:2]
     assert min(h, w) >= 200
