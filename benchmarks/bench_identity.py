@@ -1,7 +1,8 @@
 """Benchmark: ``faceedit eval-identity`` on lfw-dev (tuned on one half, reported on the other), london-set, yale.
 
     FACEEDIT_MODEL=build/test-model/ict-facekit.npz .venv/bin/python benchmarks/bench_identity.py \
-        [tune] [report] [london] [yale] [--shared ../shared] [--out /tmp/faceedit-bench-identity] [--workers 2]
+        [tune] [report] [london] [yale] [--shared ../shared] [--out /tmp/faceedit-bench-identity] [--workers 2] \
+        [--no-frontal-gallery]
 
 Never tune on what is reported: lfw-dev's identities are split by ``zlib.crc32(name) % 2``.
 
@@ -127,6 +128,8 @@ def main(argv=None) -> int:
     ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared")
     ap.add_argument("--out", type=Path, default=Path("/tmp/faceedit-bench-identity"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-frontal-gallery", action="store_true",
+                    help="report: only the gallery as it is (the paper's protocol, the target), not also frontalized")
     args = ap.parse_args(argv)
     args.shared = args.shared.expanduser().resolve()  # the manifests in OUT hold absolute paths
     out = args.out
@@ -160,7 +163,8 @@ def main(argv=None) -> int:
     if "report" in args.stages:
         m = write_manifest(out / "lfw-odd.csv", lfw_rows(args.shared, "odd", False))
         run("lfw-odd", m, out, settings, args.workers)
-        run("lfw-odd-frontal-gallery", m, out, replace(settings, frontal_gallery=True), args.workers)
+        if not args.no_frontal_gallery:
+            run("lfw-odd-frontal-gallery", m, out, replace(settings, frontal_gallery=True), args.workers)
         print(f"\nheadline variant (chosen on the even half): {tuned.get('headline', 'frontal (default)')}")
     if "london" in args.stages:
         run("london-set", write_manifest(out / "london.csv", london_rows(args.shared)), out, settings, args.workers)
