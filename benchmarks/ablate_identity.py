@@ -17,6 +17,10 @@ the photo's own detection (the round-trip loss with no pose change: the render's
 ``*_sp`` with ``sample_photo`` (seen pixels straight from the photo, one resampling); ``*_known5``
 the chip aligned on the known frontal positions of the 5 points (the mesh's landmark vertices
 projected) instead of detecting them; ``*_none`` background none (grey); ``*_256`` 256 px output.
+frontid2's: ``frontal_idwNN`` the drawn identity weights x NN/100 (``frontalize(identity_weight=)``; 0 = the
+mean shape, Hassner et al. 2015), ``frontal_pitch*`` the fit's pitch kept (``keep_pitch``),
+``*_margin*`` the fill's margin, ``*_silNN`` the far side limited by the photo's jaw contour over NN/10 cm
+(``silhouette_cm``).
 Never run this on the odd half: that half is reported once with the chosen setting.
 """
 
