@@ -2,7 +2,12 @@
 
     FACEEDIT_MODEL=build/test-model/ict-facekit.npz .venv/bin/python benchmarks/ab_keep_pitch.py   # from the repository root
 """
-import os, sys, time, csv, numpy as np
+import csv
+import os
+import time
+
+import numpy as np
+
 from faceedit.model import load_model
 from faceedit.io.images import load_image
 from faceedit.evaluation.identity import detect_box
