@@ -17,6 +17,10 @@ the photo's own detection (the round-trip loss with no pose change: the render's
 ``*_sp`` with ``sample_photo`` (seen pixels straight from the photo, one resampling); ``*_known5``
 the chip aligned on the known frontal positions of the 5 points (the mesh's landmark vertices
 projected) instead of detecting them; ``*_none`` background none (grey); ``*_256`` 256 px output.
+frontid2's: ``frontal_idwNN`` the drawn identity weights x NN/100 (``frontalize(identity_weight=)``; 0 = the
+mean shape, Hassner et al. 2015), ``frontal_pitch*`` the fit's pitch kept (``keep_pitch``),
+``*_margin*`` the fill's margin, ``*_silNN`` the far side limited by the photo's jaw contour over NN/10 cm
+(``silhouette_cm``).
 Never run this on the odd half: that half is reported once with the chosen setting.
 """
 
@@ -53,6 +57,31 @@ VARIANTS = {
     "frontal_sp_keep015": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.15),
     "frontal_sp_keep03_paste": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect",
                                     keep=0.3, blend=False),
+    # frontid2: the frontal geometry's identity shrunk toward the model's mean (Hassner et al. 2015:
+    # a generic shape; "idw" = frontalize(identity_weight=)), the fit's pitch kept (frontalize(keep_pitch=)),
+    # the fill's margin (the mirror must be this much more confident; fill.MARGIN 0.1)
+    **{f"frontal_idw{int(round(100 * w)):02d}": dict(kind="frontal", sample_photo=True, size=512, background="photo",
+                                                    chip="detect", keep=0.3, identity_weight=w)
+       for w in (0.0, 0.25, 0.5, 0.75)},
+    "frontal_pitch": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                          keep_pitch=True),
+    "frontal_margin0": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                            margin=0.0),
+    "frontal_margin03": dict(kind="frontal", sample_photo=True, size=512, background="photo", chip="detect", keep=0.3,
+                             margin=0.3),
+    # the fit's pitch kept, combined with an identity weight above / below 1 or another fill keep
+    **{f"frontal_pitch_idw{int(round(100 * w)):03d}": dict(kind="frontal", sample_photo=True, size=512,
+                                                          background="photo", chip="detect", keep=0.3,
+                                                          keep_pitch=True, identity_weight=w)
+       for w in (0.75, 1.25, 1.5)},
+    **{f"frontal_pitch_keep{int(round(100 * k)):03d}": dict(kind="frontal", sample_photo=True, size=512,
+                                                           background="photo", chip="detect", keep=k,
+                                                           keep_pitch=True)
+       for k in (0.15, 0.5)},
+    # the far side's confidence limited by the photo's detected jaw contour (frontalize(silhouette_cm=))
+    **{f"frontal{p}_sil{int(round(10 * c)):02d}": dict(kind="frontal", sample_photo=True, size=512, background="photo",
+                                                     chip="detect", keep=0.3, keep_pitch=bool(p), silhouette_cm=c)
+       for c in (0.5, 1.0, 2.0) for p in ("", "_pitch")},
     # step 1 undone: the atlas's eye part with ICT's inner iris spheres again (the smear)
     "frontal_old_eyes": dict(kind="frontal", sample_photo=False, size=512, background="photo", chip="detect",
                              old_eyes=True),
@@ -175,7 +204,10 @@ def embed(task):
                     _eyes(o.get("old_eyes", False))
                     res = frontalize(photo, model, fit, size=o["size"], background=o["background"],
                                      sample_photo=o["sample_photo"], parallel=False, blend=o.get("blend", True),
-                                     fill_keep=o.get("keep", F.KEEP))
+                                     fill_keep=o.get("keep", F.KEEP), fill_margin=o.get("margin"),
+                                     identity_weight=o.get("identity_weight", 1.0),
+                                     keep_pitch=o.get("keep_pitch", False),
+                                     silhouette_cm=o.get("silhouette_cm", 0.0))
                     img = frontal_rgb(res.image, 128)
                     if o["chip"] == "known":
                         v = model.vertices(fit.identity, fit.expression)
