@@ -41,6 +41,7 @@ MOVE_PX = 0.3          # a point that moves less than this (photo px) has not mo
 MARGIN = 0.03          # the changed region reaches this fraction of the face size beyond the moved pixels
 POISSON_CELLS = 32.0   # full quality: the Poisson correction is solved on a grid about this many cells across the face
 ANCHOR_CELLS = 40.0    # the image-plane mesh has about this many anchors across the face
+PREVIEW_ANCHOR_CELLS = 20.0  # ... and in the preview (its Delaunay triangulation was a third of the preview's time)
 LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
 UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
 PREVIEW_SCALE = 0.5    # the preview renders at this scale
@@ -103,6 +104,7 @@ class SynthesisCache:
     band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
+    preview_anchors: np.ndarray | None = None  # (K',) the preview's subset of them (:func:`coarse_anchors`)
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
@@ -194,9 +196,12 @@ def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) 
         return model.vertices(identity, expression)
     if not np.any(expression):
         return v_id
+    from faceedit.fit._blas import single_threaded_blas
+
     basis = model.expression_basis
     flat = basis.reshape(basis.shape[0], -1)
-    return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
+    with single_threaded_blas():  # OpenBLAS's thread pool made this 10x slower beside a busy core (and burnt both)
+        return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
 
 
 def _polygon_mask(shape: tuple[int, int], polygons: list[np.ndarray]) -> np.ndarray:
@@ -460,6 +465,16 @@ def warp_anchors(model, parts, vertices: np.ndarray, fit, xy: np.ndarray, face_p
     return np.unique(np.concatenate([parts.outline, vid[first]]))
 
 
+def coarse_anchors(anchors: np.ndarray, xy: np.ndarray, face_px: float, cells: float) -> np.ndarray:
+    """(K',) the subset of ``anchors`` (K,) vertex ids, at ``xy`` (N,2) px, that keeps about one per
+    ``face_px / cells`` px cell (the first in each, in the order of ``anchors``): a coarser image-plane
+    mesh for the preview."""
+    cell = max(4.0, face_px / cells)
+    keys = np.floor(xy[anchors] / cell).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
+    return anchors[np.sort(first)]
+
+
 def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
     """(F,) bool atlas triangles not drawn in the photo's pose: the head/neck (not re-rendered),
     triangles facing away, eyeball and mouth interior outside the eye and lip openings, and the lid
@@ -495,6 +510,19 @@ def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[
             int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
 
 
+def outside_box(xy: np.ndarray, triangles: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """(F,) bool triangles ``triangles`` (F,3) of the points ``xy`` (N,2) px that cannot cover a pixel
+    centre of ``box`` (x0, y0, x1, y1): all three corners beyond one of its sides (by a pixel, so the
+    test is conservative).  Leaving them out of a render of the box changes no pixel (the depth test
+    only ever compares triangles that cover a pixel) and saves their per-triangle work."""
+    x0, y0, x1, y1 = box
+    x, y = xy[:, 0], xy[:, 1]
+    code = ((x < x0 - 1).astype(np.uint8) | ((x > x1).astype(np.uint8) << 1)
+            | ((y < y0 - 1).astype(np.uint8) << 2) | ((y > y1).astype(np.uint8) << 3))
+    t = np.asarray(triangles)
+    return (code[t[:, 0]] & code[t[:, 1]] & code[t[:, 2]]) != 0
+
+
 def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, xy: np.ndarray, z: np.ndarray,
                       texture, box: tuple[int, int, int, int]):
     """The face with the new mesh ``vertices`` (projected ``xy``, ``z``) re-rendered in the photo's
@@ -503,7 +531,7 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
 
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
-    cull = _cull(cache, vertices, fit, xy)
+    cull = _cull(cache, vertices, fit, xy) | outside_box(xy, atlas.triangles, box)
     direct = cache.direct if DIRECT_SAMPLING else None
     source = None if direct is None else cache.xy_fit[atlas.triangles]
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
@@ -718,7 +746,7 @@ def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int
         return back, np.zeros((h, w), bool)
     import cv2
 
-    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / ANCHOR_CELLS
+    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / getattr(cache, "anchor_cells", ANCHOR_CELLS)
     free = np.ones((h, w), np.uint8)
     for p in (src[moving], dst[moving]):
         q = np.clip(np.rint(p).astype(np.int64), 0, [w - 1, h - 1])
@@ -771,7 +799,9 @@ class _BoxView:
         self.hidden = cache.hidden
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
-        self.anchors, self.lid = cache.anchors, cache.lid
+        if cache.preview_anchors is None:
+            cache.preview_anchors = coarse_anchors(cache.anchors, cache.xy_fit, cache.face_px, PREVIEW_ANCHOR_CELLS)
+        self.anchors, self.anchor_cells, self.lid = cache.preview_anchors, PREVIEW_ANCHOR_CELLS, cache.lid
         self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
 
     @property

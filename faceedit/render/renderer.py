@@ -115,14 +115,19 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     if k is not None:  # the same per-pixel triangle rows and texels, one compiled pass over the box
         coef = np.empty((sub.shape[0], 6))
         keep64 = np.ascontiguousarray(keep, np.int64)
-        k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
-                             keep64, coef)
+        xyc, subc = np.ascontiguousarray(xy), np.ascontiguousarray(sub)
+        k.texel_coefficients(xyc, subc, np.ascontiguousarray(corner_px, np.float64), keep64, coef)
         k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
-    else:
-        ys, xs = np.nonzero(cov)
-        tk = tri_k[ys, xs]
-        tri[ys, xs] = keep[tk]
-        texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+        r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+        if source_px is not None:  # the second map over the drawn triangles only (not all F rows, as retexel)
+            r.source = np.full((h, w, 2), -1.0, np.float32)
+            k.texel_coefficients(xyc, subc, np.ascontiguousarray(source_px, np.float64), keep64, coef)
+            k.texel_map(tri_k, w, *box, keep64, coef, np.empty((h, w), np.int32), r.source)
+        return r
+    ys, xs = np.nonzero(cov)
+    tk = tri_k[ys, xs]
+    tri[ys, xs] = keep[tk]
+    texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
     r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
     if source_px is not None:
         r.source = retexel(r, xy, tris, source_px)
