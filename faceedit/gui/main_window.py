@@ -573,8 +573,9 @@ class MainWindow(QMainWindow):
         if s.fit is None:
             return
         self.live_mesh.set_expression(s.expression())
-        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
-        self.mesh_view.update_later()  # coalesced; after the result docks' new image
+        # recorded only: the actors move at the redraw, coalesced, after the result docks' new image
+        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False, later=True)
+        self.mesh_view.update_later()
         if self.facs_panel is not None:
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
         if self.photo_view.overlay_visible("wireframe"):

@@ -101,6 +101,8 @@ def _interactor_class():
                 if view is not None and view._paint_reuses_frame():
                     view._show_last_frame()
                     return
+                if view is not None:
+                    view._flush_vertices()
                 super().paintEvent(ev)
                 if view is not None:
                     view._drawn()
@@ -130,6 +132,7 @@ class MeshView(QWidget):
         self.built = False
         self.renders = 0
         self._vertices = np.asarray(model.neutral, np.float32)
+        self._vertices_pending = False  # set_vertices(later=True) recorded vertices the actors do not have yet
         self._lm_ids = np.asarray(model.landmark_vertices, np.int64).copy()
         self._face_ids = np.flatnonzero(model.vertex_masks["face"])
         self._texture_image = None
@@ -308,13 +311,19 @@ class MeshView(QWidget):
         self.set_interior_visible(f["interior"], render=False)
 
     # -- data ----------------------------------------------------------------------------
-    def set_vertices(self, vertices: np.ndarray, render: bool = True) -> None:
-        """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed)."""
+    def set_vertices(self, vertices: np.ndarray, render: bool = True, later: bool = False) -> None:
+        """Move every actor to the mesh ``vertices`` (N,3) cm (in place; normals recomputed).
+        ``later``: only record them (the array, not a copy: changed in place after this call, the
+        actors take what it holds then); the actors move at the next redraw (:meth:`update_later`,
+        :meth:`render` or a paint), so a slider move does its 3D work (normals, ~8 ms) after the
+        result docks have started, not before."""
         v = np.asarray(vertices, np.float32)
         self._stale = True
-        if not self.built:
+        if not self.built or later:
             self._vertices = v
+            self._vertices_pending = self.built
             return
+        self._vertices_pending = False
         normals = self._normals(v)
         self.skin.points[:] = v[self._skin_vid]
         self.skin.point_data["Normals"][:] = normals[self._skin_vid]
@@ -328,6 +337,11 @@ class MeshView(QWidget):
         self._vertices = v
         if render:
             self.render()
+
+    def _flush_vertices(self) -> None:
+        """Apply vertices recorded by ``set_vertices(later=True)`` (before a redraw)."""
+        if self._vertices_pending and self.built:
+            self.set_vertices(self._vertices, render=False)
 
     def _update_interior(self, v: np.ndarray, normals: np.ndarray) -> None:
         self.interior.points[:] = v[self._int_vid]
@@ -454,6 +468,7 @@ class MeshView(QWidget):
         if not self.built:
             return
         self._later.cancel()
+        self._flush_vertices()
         self.renders += 1
         self.plotter._render()
         self._drawn()

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import QCoreApplication, QEvent, Qt, QTimer
 from PySide6.QtWidgets import QCheckBox, QComboBox, QSlider
 
 from faceedit.errors import Cancelled, FaceEditError
@@ -36,6 +36,7 @@ MODES = (("photo", "Photo pose"), ("frontal", "Frontal"))
 COMPARE = (("after", "After"), ("before", "Before"), ("split", "Split"))
 DEFAULTS = {"mode": "photo", "compare": "after", "split": 0.5, "zoom": True}
 OPTIONS_KEY = "synthesis"  # this view's entry in Session.view_options
+_SEND = QEvent.Type(QEvent.registerEventType())  # the posted "send the request" of SynthesisView.request
 
 
 def view_options(saved) -> dict:
@@ -101,10 +102,10 @@ class SynthesisView(ImageDock):
         self._cache = None          # (fit, SynthesisCache): reused while only the weights change
         self._latest = LatestTask(self.RESTART_S)
         self._requested_at = 0.0
-        self._kick = QTimer(self)   # requests wait for the end of the event-loop pass, then go as one
-        self._kick.setSingleShot(True)
-        self._kick.setInterval(0)
-        self._kick.timeout.connect(self._send)
+        # requests wait for the end of the slot that made them, then go as one: a posted event (at
+        # normal priority, so it runs before the repaints this pass asked for, which Qt posts at low
+        # priority; a 0 ms timer ran after them and started the worker ~30 ms later)
+        self._posted = False
         self._asked = ("full", False)
         self._full_timer = QTimer(self)
         self._full_timer.setSingleShot(True)
@@ -170,12 +171,12 @@ class SynthesisView(ImageDock):
     def _teardown(self) -> None:
         self.session.changed.disconnect(self._on_session)
         self._full_timer.stop()
-        self._kick.stop()
+        self._posted = False
         self._latest.cancel()
 
     def _on_session(self, kind, detail) -> None:
         if kind == IMAGE:
-            self._kick.stop()
+            self._posted = False
             self._latest.cancel()
             self._cache = None
             self.before = None
@@ -210,14 +211,24 @@ class SynthesisView(ImageDock):
         if quality is None:
             quality = "preview" if self.controller.weight_dragging else "full"
         self._full_timer.stop()
-        if not self._kick.isActive():
+        if not self._posted:
             self._requested_at = time.perf_counter()
             self._asked = (quality, supersede)
+            self._posted = True
+            QCoreApplication.postEvent(self, QEvent(_SEND))
         else:  # several requests in one event-loop pass (a click: move and release) make one
             self._asked = ("full" if "full" in (quality, self._asked[0]) else "preview", supersede or self._asked[1])
-        self._kick.start()
+
+    def customEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if event.type() == _SEND:
+            self._send()
+        else:
+            super().customEvent(event)
 
     def _send(self) -> None:
+        if not self._posted:  # withdrawn (a new photo, the window closing)
+            return
+        self._posted = False
         quality, supersede = self._asked
         self._latest.request(lambda: self._start(quality), supersede)
 
@@ -280,7 +291,7 @@ class SynthesisView(ImageDock):
 
     @property
     def busy(self) -> bool:
-        return self._latest.busy or self._kick.isActive()
+        return self._latest.busy or self._posted
 
     # -- display ----------------------------------------------------------------------------
     def before_image(self) -> np.ndarray | None:

@@ -136,13 +136,15 @@ def test_slider_moves_mesh_live_and_merges_into_one_undo_step(fitted_window, qtb
     renders0 = mesh.renders
     for v in (200, 400, 650):
         row.slider.setValue(v)
-    after = np.array(mesh.skin.points, copy=True)
     assert s.overrides["jawOpen"] == pytest.approx(0.65)
-    # the points follow every move at once; the redraw waits for the end of the event-loop pass
-    # (and the Result dock's image), one for the three moves, and the view ends current
+    # the points move at the redraw (no 3D work before the Result dock has started), which waits for
+    # the end of the event-loop pass (and the Result dock's image): one for the three moves, and the
+    # view ends current with the last one
     assert mesh.redraw_pending and not mesh.current
+    np.testing.assert_array_equal(np.array(mesh.skin.points), before)
     qtbot.waitUntil(lambda: mesh.current, timeout=10000)
     assert mesh.renders == renders0 + 1
+    after = np.array(mesh.skin.points, copy=True)
     moved = np.linalg.norm(after - before, axis=1)
     assert moved.max() > 0.5  # cm: the jaw opened
     # the model says where: the mesh equals the model evaluated with the new weight
@@ -159,6 +161,7 @@ def test_slider_moves_mesh_live_and_merges_into_one_undo_step(fitted_window, qtb
     assert s.overrides["jawOpen"] == pytest.approx(0.65)
     win.actions_by_name["undo"].trigger()
     assert "jawOpen" not in s.overrides
+    qtbot.waitUntil(lambda: mesh.current, timeout=10000)
     np.testing.assert_allclose(np.array(mesh.skin.points), before, atol=2e-4)
     assert row.slider.value() == int(round(s.fitted_expression()[s.expression_names.index("jawOpen")] * 1000))
     # filter and reset
