@@ -290,6 +290,44 @@ def test_render_geometry_source_map_follows_the_second_corner_set(model, lfpw):
         np.testing.assert_allclose(s[ys, xs], np.stack([xs, ys], 1), atol=2e-2)
 
 
+def test_render_in_a_box_is_the_uncropped_render(model, lfpw):
+    """The speed path's render of a box (the triangles outside it culled first, ``outside_box``; the
+    second map from ``source_points``) is, pixel for pixel, the crop of the whole photo's render with
+    every triangle (triangle ids, texels, depth, source map), with the kernels and the numpy fall-back."""
+    import faceedit.render.renderer as renderer
+    from faceedit.expression.synthesize import outside_box, photo_parts
+    from faceedit.render.texture import camera_points
+
+    rgb, fit = lfpw
+    atlas = photo_parts(model, float(fit.pose.scale)).atlas
+    e = np.asarray(fit.expression, np.float64).copy()
+    e[model.expression_names.index("jawOpen")] = 0.6
+    xy, z = camera_points(model.vertices(fit.identity, e), fit.pose)
+    src = camera_points(model.vertices(fit.identity, fit.expression), fit.pose)[0]
+    h, w = rgb.shape[:2]
+    lm = np.asarray(fit.target_landmarks)
+    x0, y0 = (np.floor(lm[48:68].min(0)) - 7).astype(int)  # a box around the mouth: its sides cut triangles
+    x1, y1 = (np.ceil(lm[48:68].max(0)) + 5).astype(int)
+    box = (int(x0), int(y0), int(x1), int(y1))
+    for kernels in (True, False):
+        saved = renderer.native
+        if not kernels:
+            renderer.native = lambda: None
+        try:
+            whole = renderer.render_geometry(xy, z, atlas.triangles, atlas.corner_px, (h, w), source_px=src[atlas.triangles])
+            cull = outside_box(xy, atlas.triangles, box)
+            assert 0 < cull.sum() < cull.size - 100
+            crop = renderer.render_geometry(xy - (x0, y0), z, atlas.triangles, atlas.corner_px, (y1 - y0, x1 - x0), cull=cull,
+                                            source_points=src)
+        finally:
+            renderer.native = saved
+        assert crop.coverage.sum() > 1000
+        np.testing.assert_array_equal(crop.triangle, whole.triangle[y0:y1, x0:x1])
+        np.testing.assert_allclose(crop.depth, whole.depth[y0:y1, x0:x1], rtol=0, atol=1e-9)  # (-inf alike)
+        np.testing.assert_allclose(crop.texel, whole.texel[y0:y1, x0:x1], atol=2e-3)
+        np.testing.assert_allclose(crop.source, whole.source[y0:y1, x0:x1], atol=2e-3)
+
+
 def test_direct_sampling_keeps_the_photo_sharp(model, lfpw):
     """A re-render of the photo's own face (every weight nudged: the whole face is drawn again) stays
     closer to the photo and as sharp with the direct photo sampling than through the atlas copy

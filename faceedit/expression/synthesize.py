@@ -533,9 +533,9 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     atlas = cache.parts.atlas
     cull = _cull(cache, vertices, fit, xy) | outside_box(xy, atlas.triangles, box)
     direct = cache.direct if DIRECT_SAMPLING else None
-    source = None if direct is None else cache.xy_fit[atlas.triangles]
+    source = None if direct is None else cache.xy_fit
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
-                              (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
+                              (y1 - y0, x1 - x0), cull=cull, source_points=source), texture.image)
     if direct is not None:
         sample_photo(cache, r, direct, texture, origin=(x0, y0))
     if GAP_LIGHT is not None:

@@ -93,12 +93,16 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
 
 
 def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
-                    shape: tuple[int, int], cull: np.ndarray | None = None, source_px: np.ndarray | None = None) -> Render:
+                    shape: tuple[int, int], cull: np.ndarray | None = None, source_px: np.ndarray | None = None,
+                    source_points: np.ndarray | None = None) -> Render:
     """The untextured part of :func:`render_textured` (same arguments but the texture): coverage,
     triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`.
     ``source_px`` (F,3,2) optional second corner positions (e.g. where each corner was in another
     image): ``Render.source`` (H,W,2) is the position each pixel shows there (the same affine map per
-    triangle as ``texel``)."""
+    triangle as ``texel``); or ``source_points`` (V,2), the same for corners ``source_points[triangles]``
+    (only the drawn triangles' corners are gathered)."""
+    if source_px is None and source_points is not None and native() is None:
+        source_px = np.asarray(source_points, np.float64)[np.asarray(triangles, np.int64)]
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
@@ -119,9 +123,13 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
         k.texel_coefficients(xyc, subc, np.ascontiguousarray(corner_px, np.float64), keep64, coef)
         k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
         r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
-        if source_px is not None:  # the second map over the drawn triangles only (not all F rows, as retexel)
+        if source_px is not None or source_points is not None:  # the second map, over the drawn triangles only
             r.source = np.full((h, w, 2), -1.0, np.float32)
-            k.texel_coefficients(xyc, subc, np.ascontiguousarray(source_px, np.float64), keep64, coef)
+            if source_px is not None:
+                k.texel_coefficients(xyc, subc, np.ascontiguousarray(source_px, np.float64), keep64, coef)
+            else:
+                corners = np.ascontiguousarray(np.asarray(source_points, np.float64)[subc])
+                k.texel_coefficients(xyc, subc, corners, np.arange(subc.shape[0], dtype=np.int64), coef)
             k.texel_map(tri_k, w, *box, keep64, coef, np.empty((h, w), np.int32), r.source)
         return r
     ys, xs = np.nonzero(cov)
