@@ -44,7 +44,8 @@ ANCHOR_CELLS = 40.0    # the image-plane mesh has about this many anchors across
 PREVIEW_ANCHOR_CELLS = 20.0  # ... and in the preview (its Delaunay triangulation was a third of the preview's time)
 LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
 UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
-PREVIEW_SCALE = 0.5    # the preview renders at this scale
+PREVIEW_SCALE = 0.5    # the preview renders at this scale at most ...
+PREVIEW_FACE_PX = 160.0  # ... and smaller for large faces: the face about this many px across (:func:`preview_scale`)
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
@@ -105,6 +106,8 @@ class SynthesisCache:
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
     preview_anchors: np.ndarray | None = None  # (K',) the preview's subset of them (:func:`coarse_anchors`)
+    source_corners: np.ndarray | None = None   # (F,3,2) float64 ``xy_fit`` of each atlas triangle's corners (direct sampling)
+    to_box = None  # (offset (2,), scale (2,)): photo px -> this view's px (a :class:`_BoxView`); None: the photo's
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
@@ -510,6 +513,27 @@ def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[
             int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
 
 
+def source_corners(cache) -> np.ndarray:
+    """(F,3,2) float64 the photo px (``xy_fit``) of every atlas triangle's corners, made once per cache
+    (a :class:`_BoxView` shares its cache's)."""
+    own = getattr(cache, "_cache", cache)
+    if own.source_corners is None:
+        own.source_corners = np.ascontiguousarray(own.xy_fit[own.parts.atlas.triangles], np.float64)
+    return own.source_corners
+
+
+def copy_where(dst: np.ndarray, src: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``dst[mask] = src[mask]`` in place and -> ``dst``: (h,w,C) uint8 ``dst`` (a view into a larger
+    image is fine) and ``src``, (h,w) bool ``mask`` (``cv2.copyTo``: ~30x faster than
+    ``np.copyto(where=)`` or ``np.where`` over a face-sized box)."""
+    import cv2
+
+    out = cv2.copyTo(np.ascontiguousarray(src), np.ascontiguousarray(mask).view(np.uint8), dst)
+    if out is not dst:  # (not expected: OpenCV writes into a dst of the right size and type)
+        np.copyto(dst, out)
+    return dst
+
+
 def outside_box(xy: np.ndarray, triangles: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
     """(F,) bool triangles ``triangles`` (F,3) of the points ``xy`` (N,2) px that cannot cover a pixel
     centre of ``box`` (x0, y0, x1, y1): all three corners beyond one of its sides (by a pixel, so the
@@ -533,9 +557,14 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     atlas = cache.parts.atlas
     cull = _cull(cache, vertices, fit, xy) | outside_box(xy, atlas.triangles, box)
     direct = cache.direct if DIRECT_SAMPLING else None
-    source = None if direct is None else cache.xy_fit
+    source = None if direct is None else source_corners(cache)
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
-                              (y1 - y0, x1 - x0), cull=cull, source_points=source), texture.image)
+                              (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
+    if source is not None and cache.to_box is not None:  # the photo px of each pixel, in the view's px
+        off, sc = cache.to_box
+        r.source -= np.asarray(off, np.float32)
+        r.source *= np.asarray(sc, np.float32)
+        r.source[~r.coverage] = -1.0
     if direct is not None:
         sample_photo(cache, r, direct, texture, origin=(x0, y0))
     if GAP_LIGHT is not None:
@@ -638,7 +667,7 @@ def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
             add = cv2.remap(d[1], np.ascontiguousarray(t[:, :, 0]), np.ascontiguousarray(t[:, :, 1]), cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_REPLICATE)
             photo = np.clip(photo.astype(np.int16) + add, 0, 255).astype(np.uint8)
-    np.copyto(r.image[y0:y1, x0:x1], photo, where=sel[:, :, None])
+    copy_where(r.image[y0:y1, x0:x1], photo, sel)
 
 
 def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
@@ -754,6 +783,13 @@ def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int
     return back, cv2.distanceTransform(free, cv2.DIST_L2, 3) <= reach
 
 
+def preview_scale(face_px: float) -> float:
+    """The scale the preview renders at for a face ``face_px`` px across: ``PREVIEW_SCALE``, less
+    for a face larger than ``PREVIEW_FACE_PX / PREVIEW_SCALE`` px (so a large face's preview shows it
+    about ``PREVIEW_FACE_PX`` px across: its per-pixel work stays about the same), never below 0.25."""
+    return float(np.clip(PREVIEW_FACE_PX / max(face_px, 1.0), 0.25, PREVIEW_SCALE))
+
+
 def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
     """The new face over its warped surroundings in ``box`` -> (synth (h,w,3) uint8, coverage (h,w)
     bool, triangle (h,w) atlas rows or -1, (h,w) bool surroundings that moved or None, None); at ``scale`` != 1 (the preview) all of them in the box resized by ``scale``
@@ -771,6 +807,7 @@ def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, b
         photo_s = cv2.resize(cache.photo[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
         small = _BoxView(cache, photo_s, (cache.xy_fit - off) * [sx, sy], scale,
                          cv2.resize(cache.old_triangle[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_NEAREST))
+        small.to_box = (off, (sx, sy))
         xy_s = (xy - off) * [sx, sy]
         r = render_expression(small, model, fit, vertices, xy_s, z * sx, texture, (0, 0, sw, sh))
         back, moved = warp_surroundings(small, xy_s, (0, 0, sw, sh))
@@ -803,6 +840,7 @@ class _BoxView:
             cache.preview_anchors = coarse_anchors(cache.anchors, cache.xy_fit, cache.face_px, PREVIEW_ANCHOR_CELLS)
         self.anchors, self.anchor_cells, self.lid = cache.preview_anchors, PREVIEW_ANCHOR_CELLS, cache.lid
         self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
+        self.to_box = None  # set by render_in_box: (offset, scale) of the box in the photo
 
     @property
     def delta(self):
@@ -853,7 +891,7 @@ def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, f
         r = max(2.0, MARGIN * face_px)
         a = np.minimum(cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 3) * np.float32(1.0 / r), np.float32(1.0))
         blended = cv2.blendLinear(synth, np.ascontiguousarray(photo), a, np.float32(1.0) - a)
-    return np.where(region[:, :, None], blended, photo)
+    return copy_where(np.array(photo, copy=True), blended, region)
 
 
 def _hooked_texture(cache, base, texture_hook, model, fit, expression, atlas):
@@ -939,7 +977,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     touched[tris[retextured].ravel()] = True
     box = work_box(cache, xy, touched)
     x0, y0, x1, y1 = box
-    scale = PREVIEW_SCALE if quality == "preview" else 1.0
+    scale = preview_scale(cache.face_px) if quality == "preview" else 1.0
     step("prepare")
     synth, cover, tri, moved_bg, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
     if small is None:
@@ -956,9 +994,11 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         size = (x1 - x0, y1 - y0)
         region = cv2.resize(region.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
         cover = cv2.resize(cover.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
-        crop = np.where(region[:, :, None], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), photo[y0:y1, x0:x1])
+        crop = None
+        copy_where(image[y0:y1, x0:x1], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), region)
     step("blend")
-    image[y0:y1, x0:x1] = crop
+    if crop is not None:
+        image[y0:y1, x0:x1] = crop
     changed[y0:y1, x0:x1] = region
     coverage[y0:y1, x0:x1] = cover
     step("paste")
