@@ -328,6 +328,31 @@ def test_render_in_a_box_is_the_uncropped_render(model, lfpw):
         np.testing.assert_allclose(crop.source, whole.source[y0:y1, x0:x1], atol=2e-3)
 
 
+def test_the_preview_stays_close_to_the_full_result(model, lfpw):
+    """The preview (a smaller render for a large face, a coarser image-plane mesh, a feathered edge)
+    changes only pixels inside its ``changed`` region and stays close to the full-quality result there
+    (measured on the London set: mean |difference| ~3 levels); the preview scale falls with the face's
+    size, and its anchors are a subset of the full mesh's."""
+    from faceedit.expression import synthesize as syn
+
+    rgb, fit = lfpw
+    e = np.asarray(fit.expression, np.float64).copy()
+    e[model.expression_names.index("jawOpen")] = 0.5
+    e[model.expression_names.index("mouthSmile_L")] = 0.6
+    full = syn.synthesize(rgb, model, fit, e)
+    prev = syn.synthesize(rgb, model, fit, e, cache=full.cache, quality="preview")
+    assert not np.any(np.any(prev.image != rgb, axis=2) & ~prev.changed)
+    both = full.changed | prev.changed
+    assert full.changed.sum() > 5000 and (full.changed & prev.changed).sum() > 0.8 * full.changed.sum()
+    diff = np.abs(prev.image.astype(int) - full.image.astype(int)).max(2)[both]
+    assert diff.mean() < 6.0 and np.percentile(diff, 90) < 16
+    assert syn.preview_scale(100.0) == syn.PREVIEW_SCALE and syn.preview_scale(4000.0) == 0.25
+    assert syn.preview_scale(4 * syn.PREVIEW_FACE_PX) < syn.preview_scale(3 * syn.PREVIEW_FACE_PX) < syn.PREVIEW_SCALE
+    c = full.cache
+    assert c.preview_anchors is not None and np.isin(c.preview_anchors, c.anchors).all()
+    assert 0.1 * c.anchors.size < c.preview_anchors.size < 0.5 * c.anchors.size
+
+
 def test_direct_sampling_keeps_the_photo_sharp(model, lfpw):
     """A re-render of the photo's own face (every weight nudged: the whole face is drawn again) stays
     closer to the photo and as sharp with the direct photo sampling than through the atlas copy

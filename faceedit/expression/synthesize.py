@@ -522,18 +522,6 @@ def source_corners(cache) -> np.ndarray:
     return own.source_corners
 
 
-def copy_where(dst: np.ndarray, src: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``dst[mask] = src[mask]`` in place and -> ``dst``: (h,w,C) uint8 ``dst`` (a view into a larger
-    image is fine) and ``src``, (h,w) bool ``mask`` (``cv2.copyTo``: ~30x faster than
-    ``np.copyto(where=)`` or ``np.where`` over a face-sized box)."""
-    import cv2
-
-    out = cv2.copyTo(np.ascontiguousarray(src), np.ascontiguousarray(mask).view(np.uint8), dst)
-    if out is not dst:  # (not expected: OpenCV writes into a dst of the right size and type)
-        np.copyto(dst, out)
-    return dst
-
-
 def outside_box(xy: np.ndarray, triangles: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
     """(F,) bool triangles ``triangles`` (F,3) of the points ``xy`` (N,2) px that cannot cover a pixel
     centre of ``box`` (x0, y0, x1, y1): all three corners beyond one of its sides (by a pixel, so the
@@ -633,6 +621,8 @@ def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
     (no resampling blur where nothing visibly moved), the move fading in up to ``KEEP_PX[1]``.  In
     place on ``r.image``."""
     import cv2
+
+    from faceedit.render.renderer import copy_where
 
     px = r.coverage & direct[np.maximum(r.triangle, 0)]
     x0, y0, x1, y1 = r.box
@@ -880,6 +870,7 @@ def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, f
     import cv2
 
     from faceedit.render.poisson import poisson_blend
+    from faceedit.render.renderer import copy_where
 
     if not region.any():
         return photo
@@ -986,6 +977,8 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         crop = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
     else:  # the preview: region and blend at its scale, then up to the photo's pixels
         import cv2
+
+        from faceedit.render.renderer import copy_where
 
         sh, sw = synth.shape[:2]
         region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), moved_bg)

@@ -181,8 +181,20 @@ def shade(render: Render, texture: np.ndarray) -> Render:
                            np.ascontiguousarray(sub[:, :, 1]), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         if looked.ndim == 2:
             looked = looked[:, :, None]
-        np.copyto(image[y0:y1, x0:x1], looked, where=cov[y0:y1, x0:x1, None])
+        copy_where(image[y0:y1, x0:x1], looked, cov[y0:y1, x0:x1])
     return replace(render, image=image)
+
+
+def copy_where(dst: np.ndarray, src: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``dst[mask] = src[mask]`` in place and -> ``dst``: (h,w,C) uint8 ``dst`` (a view into a larger
+    image is fine) and ``src``, (h,w) bool ``mask`` (``cv2.copyTo``: ~30x faster than
+    ``np.copyto(where=)`` or ``np.where`` over a face-sized box)."""
+    import cv2
+
+    out = cv2.copyTo(np.ascontiguousarray(src), np.ascontiguousarray(mask).view(np.uint8), dst)
+    if out is not dst:  # (not expected: OpenCV writes into a dst of the right size and type)
+        np.copyto(dst, out)
+    return dst
 
 
 def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) -> np.ndarray:

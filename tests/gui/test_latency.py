@@ -160,3 +160,36 @@ def test_a_paint_of_an_unchanged_scene_does_not_render_it_again(fitted_window, q
     mesh.defer_while = defer
     assert len(renders) == n + 1
     np.testing.assert_array_equal(_shown_pixels(mesh), frame)
+
+
+def test_a_slider_move_starts_the_result_before_the_3d_view_moves(result_in_front, qtbot):
+    """The slider's UI-thread work is small: the Result dock's worker starts at the first pass of the
+    event loop (a posted request, before that pass's repaints) while the 3D view's points and normals
+    wait for its redraw; once that is done the 3D view shows, pixel for pixel, the new scene drawn
+    from scratch, and its points are the live mesh's."""
+    from PySide6.QtCore import QCoreApplication
+
+    win = result_in_front
+    view, ctrl, mesh = win.synthesis_view, win.controller, win.mesh_view
+    points0 = np.array(mesh.skin.points, copy=True)
+    before = _shown_pixels(mesh)
+    started = []
+    real_start = view._start
+    view._start = lambda quality: (started.append((quality, np.array(mesh.skin.points, copy=True))), real_start(quality))[1]
+    try:
+        ctrl.set_weight("jawOpen", 0.8)
+        assert view.busy and not started  # the request is posted, not sent inside the slider's slot
+        np.testing.assert_array_equal(mesh.skin.points, points0)  # nothing of the 3D view's work yet
+        QCoreApplication.processEvents()
+        assert started and started[0][0] == "preview"
+        np.testing.assert_array_equal(started[0][1], points0)  # the worker started before the 3D view's update
+    finally:
+        view._start = real_start
+    ctrl.end_weight_drag()
+    qtbot.waitUntil(lambda: not view.busy and view.shown_quality == "full" and not view._full_timer.isActive()
+                    and mesh.current and not mesh.redraw_pending, timeout=60000)
+    np.testing.assert_allclose(mesh.skin.points, win.live_mesh.vertices[mesh._skin_vid], atol=1e-5)
+    assert np.abs(mesh.skin.points - points0).max() > 0.3  # cm: the jaw moved
+    shown = _shown_pixels(mesh)
+    assert np.abs(shown.astype(int) - before).sum(2).max() > 60
+    np.testing.assert_array_equal(shown, _fresh_frame(mesh))
