@@ -45,6 +45,7 @@ PREVIEW_ANCHOR_CELLS = 20.0  # ... and in the preview (its Delaunay triangulatio
 LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
 UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
 PREVIEW_SCALE = 0.5    # the preview renders at this scale at most ...
+PARALLEL_WARP = True   # the surroundings' warp runs in a second thread beside the render (the same pixels)
 PREVIEW_FACE_PX = 160.0  # ... and smaller for large faces: the face about this many px across (:func:`preview_scale`)
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
@@ -773,6 +774,24 @@ def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int
     return back, cv2.distanceTransform(free, cv2.DIST_L2, 3) <= reach
 
 
+_POOL: list = []
+
+
+def _beside(fn, *args):
+    """Start ``fn(*args)`` in the synthesis's second thread (``PARALLEL_WARP``; else run it now) -> a
+    function that returns its result (raising what it raised).  The warp of the surroundings needs only
+    the new points, as the render does: the two run side by side (OpenCV, Qhull and the compiled
+    kernels release the interpreter lock)."""
+    if not PARALLEL_WARP:
+        out = fn(*args)
+        return lambda: out
+    if not _POOL:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="faceedit-synthesis-warp"))
+    return _POOL[0].submit(fn, *args).result
+
+
 def preview_scale(face_px: float) -> float:
     """The scale the preview renders at for a face ``face_px`` px across: ``PREVIEW_SCALE``, less
     for a face larger than ``PREVIEW_FACE_PX / PREVIEW_SCALE`` px (so a large face's preview shows it
@@ -799,18 +818,20 @@ def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, b
                          cv2.resize(cache.old_triangle[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_NEAREST))
         small.to_box = (off, (sx, sy))
         xy_s = (xy - off) * [sx, sy]
+        warped = _beside(warp_surroundings, small, xy_s, (0, 0, sw, sh))
         r = render_expression(small, model, fit, vertices, xy_s, z * sx, texture, (0, 0, sw, sh))
-        back, moved = warp_surroundings(small, xy_s, (0, 0, sw, sh))
+        back, moved = warped()
         synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX * scale)
         if step:
             step("render")
         return synth, r.coverage, r.triangle, moved, small
+    warped = _beside(warp_surroundings, cache, xy, box)
     r = render_expression(cache, model, fit, vertices, xy, z, texture, box)
     if step:
         step("render")
-    back, moved = warp_surroundings(cache, xy, box)
+    back, moved = warped()
     if step:
-        step("warp")
+        step("warp")  # (with PARALLEL_WARP: the wait for it after the render)
     synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX)
     if step:
         step("composite")
