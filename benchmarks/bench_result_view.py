@@ -12,6 +12,9 @@ For each, after a warm-up move (the SynthesisCache of the fit is built once), pe
 - release: the slider is let go (``end_weight_drag``) -> the full-quality image shown;
 - move+release: a click on the slider (move and release at once) -> the full-quality image shown.
 
+Beside each wall time, the process's CPU time (every thread: the UI, the worker, the synthesis's
+second thread) over the same interval, the measure that load does not inflate as much.
+
 Times are wall ms from the call in the UI thread to the view's ``resultChanged`` (the pixmap is set
 by then), so they include the 3D view's redraw of the same move, which runs in the UI thread
 first (``--no-3d`` leaves that redraw out, to see the dock's own latency); the synthesis's own
@@ -78,16 +81,20 @@ def main(argv=None) -> int:
     if args.no_3d:
         win.mesh_view.render = lambda *a, **k: None
     shown: list[tuple[float, str, object]] = []
-    view.resultChanged.connect(lambda r: shown.append((time.perf_counter(), view.shown_quality, r)))
+    view.resultChanged.connect(lambda r: shown.append((time.perf_counter(), view.shown_quality, r, time.process_time())))
     drawn: list[float] = []  # the 3D view drew (meshUpdated)
     win.meshUpdated.connect(lambda: drawn.append(time.perf_counter()))
 
-    def wait(quality: str, t0: float, timeout: float = 60.0):
+    cpu_used = {"preview": [], "release": [], "move+release": []}  # process CPU (every thread) from the call to shown
+
+    def wait(quality: str, t0: float, timeout: float = 60.0, row: str | None = None, c0: float | None = None):
         """ms from t0 to the first image of ``quality`` shown after t0 (NaN on timeout), its result."""
         while time.perf_counter() - t0 < timeout:
             QCoreApplication.processEvents()
-            hit = next(((t, r) for t, q, r in shown if t > t0 and q == quality), None)
+            hit = next(((t, r, c) for t, q, r, c in shown if t > t0 and q == quality), None)
             if hit is not None:
+                if row is not None and c0 is not None:
+                    cpu_used[row].append((hit[2] - c0) * 1000.0)
                 return (hit[0] - t0) * 1000.0, hit[1]
             time.sleep(0.0005)
         return float("nan"), None
@@ -121,10 +128,10 @@ def main(argv=None) -> int:
         for k in range(args.repeats):
             name = SHAPES[k % len(SHAPES)]
             shown.clear()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ctrl.set_weight(name, float(rng.uniform(0.2, 0.9)))  # held: weight_dragging
             before_request.append((view._requested_at - t0) * 1000)
-            ms, r = wait("preview", t0)
+            ms, r = wait("preview", t0, row="preview", c0=c0)
             rows["preview"].append(ms)
             if r is not None:
                 engine["preview"].append(sum(r.timings.values()))
@@ -132,17 +139,17 @@ def main(argv=None) -> int:
             while view.busy:  # (not idle(): its timer would redo the preview at full quality first)
                 QCoreApplication.processEvents()
             shown.clear()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ctrl.end_weight_drag()
-            ms, r = wait("full", t0)
+            ms, r = wait("full", t0, row="release", c0=c0)
             rows["release"].append(ms)
             idle()
             shown.clear()
             drawn.clear()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ctrl.set_weight(name, float(rng.uniform(0.0, 0.2)))
             ctrl.end_weight_drag()
-            ms, r = wait("full", t0)
+            ms, r = wait("full", t0, row="move+release", c0=c0)
             rows["move+release"].append(ms)
             if r is not None:
                 engine["full"].append(sum(r.timings.values()))
@@ -162,6 +169,8 @@ def main(argv=None) -> int:
 
     for key, v in rows.items():
         print(f"{key:13s} -> shown: {stats(v)}")
+    for key, v in cpu_used.items():
+        print(f"{key:13s} -> shown, process CPU (all threads): {stats(v)}")
     for key, v in engine.items():
         print(f"synthesize({key}) own time: {stats(v)}")
     for key, v in phases.items():

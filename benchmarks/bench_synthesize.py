@@ -17,7 +17,8 @@ london: the 70 people were photographed neutral and smiling, frontal, same light
 Tuning (the smiling preset's intensity) uses the even-numbered people; the report is on the odd.
 
 speed: a 1024 px London photo, the cache built once, then a slider moved (jawOpen and a smile,
-new weights every call): median wall and CPU ms of re-synthesis at full quality and of the preview.
+new weights every call): median wall and CPU ms (the process: both threads) of re-synthesis at full
+quality and of the preview, and the median of each step (`SynthesisResult.timings`).
 """
 
 from __future__ import annotations
@@ -168,6 +169,7 @@ def cmd_speed(args) -> int:
     prepare(model)
     names = list(model.expression_names)
     results = {"full": ([], []), "preview": ([], [])}
+    steps: dict = {"full": {}, "preview": {}}
     builds = []
     for pid in _people("odd", args.people):
         rgb = _load(LONDON / f"{pid}_neutral.jpg", 1024)
@@ -182,15 +184,18 @@ def cmd_speed(args) -> int:
                 e[names.index("jawOpen")] = 0.05 + 0.4 * k / args.moves
                 e[names.index("mouthSmile_L")] = e[names.index("mouthSmile_R")] = 0.6 - 0.4 * k / args.moves
                 w, c = time.perf_counter(), time.process_time()
-                synthesize(rgb, model, fit, e, cache=cache, quality=quality)
+                r = synthesize(rgb, model, fit, e, cache=cache, quality=quality)
                 cpu.append(1000 * (time.process_time() - c))
                 wall.append(1000 * (time.perf_counter() - w))
+                for name, ms in r.timings.items():
+                    steps[quality].setdefault(name, []).append(ms)
     out = {"photos": len(builds), "size": 1024, "moves_per_photo": args.moves,
            "cache_build_ms_median": round(statistics.median(builds)),
            "load_average": [round(x, 1) for x in os.getloadavg()]}
     for q, (wall, cpu) in results.items():
         out[q] = {"wall_ms_median": round(statistics.median(wall), 1), "cpu_ms_median": round(statistics.median(cpu), 1),
-                  "wall_ms_p90": round(float(np.percentile(wall, 90)), 1)}
+                  "wall_ms_p90": round(float(np.percentile(wall, 90)), 1),
+                  "steps_ms_median": {k: round(statistics.median(v), 1) for k, v in steps[q].items()}}
     print(json.dumps(out, indent=1))
     return 0
 
