@@ -504,12 +504,14 @@ def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[
     """The pixels (x0, y0, x1, y1) a synthesis may change: around the moved vertices (old and new
     places), grown by the margin and by twice the largest move of the face outline (room for the
     surroundings to follow smoothly)."""
-    pts = np.concatenate([xy[moved], cache.xy_fit[moved]])
+    a, b = xy[moved], cache.xy_fit[moved]
     ol = cache.parts.outline
     reach = float(np.max(np.linalg.norm(xy[ol] - cache.xy_fit[ol], axis=1)))
     pad = MARGIN * cache.face_px + 2.0 * reach + 4.0
     h, w = cache.photo.shape[:2]
-    lo, hi = pts.min(0) - pad, pts.max(0) + pad
+    # (per column: numpy's min over axis 0 of an (n,2) array is ~10x slower)
+    lo = np.array([min(a[:, k].min(), b[:, k].min()) for k in (0, 1)]) - pad
+    hi = np.array([max(a[:, k].max(), b[:, k].max()) for k in (0, 1)]) + pad
     return (int(max(0, np.floor(lo[0]))), int(max(0, np.floor(lo[1]))),
             int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
 
