@@ -290,6 +290,69 @@ def test_render_geometry_source_map_follows_the_second_corner_set(model, lfpw):
         np.testing.assert_allclose(s[ys, xs], np.stack([xs, ys], 1), atol=2e-2)
 
 
+def test_render_in_a_box_is_the_uncropped_render(model, lfpw):
+    """The speed path's render of a box (the triangles outside it culled first, ``outside_box``; the
+    second map from ``source_points``) is, pixel for pixel, the crop of the whole photo's render with
+    every triangle (triangle ids, texels, depth, source map), with the kernels and the numpy fall-back."""
+    import faceedit.render.renderer as renderer
+    from faceedit.expression.synthesize import outside_box, photo_parts
+    from faceedit.render.texture import camera_points
+
+    rgb, fit = lfpw
+    atlas = photo_parts(model, float(fit.pose.scale)).atlas
+    e = np.asarray(fit.expression, np.float64).copy()
+    e[model.expression_names.index("jawOpen")] = 0.6
+    xy, z = camera_points(model.vertices(fit.identity, e), fit.pose)
+    src = camera_points(model.vertices(fit.identity, fit.expression), fit.pose)[0]
+    h, w = rgb.shape[:2]
+    lm = np.asarray(fit.target_landmarks)
+    x0, y0 = (np.floor(lm[48:68].min(0)) - 7).astype(int)  # a box around the mouth: its sides cut triangles
+    x1, y1 = (np.ceil(lm[48:68].max(0)) + 5).astype(int)
+    box = (int(x0), int(y0), int(x1), int(y1))
+    for kernels in (True, False):
+        saved = renderer.native
+        if not kernels:
+            renderer.native = lambda: None
+        try:
+            whole = renderer.render_geometry(xy, z, atlas.triangles, atlas.corner_px, (h, w), source_px=src[atlas.triangles])
+            cull = outside_box(xy, atlas.triangles, box)
+            assert 0 < cull.sum() < cull.size - 100
+            crop = renderer.render_geometry(xy - (x0, y0), z, atlas.triangles, atlas.corner_px, (y1 - y0, x1 - x0), cull=cull,
+                                            source_points=src)
+        finally:
+            renderer.native = saved
+        assert crop.coverage.sum() > 1000
+        np.testing.assert_array_equal(crop.triangle, whole.triangle[y0:y1, x0:x1])
+        np.testing.assert_allclose(crop.depth, whole.depth[y0:y1, x0:x1], rtol=0, atol=1e-9)  # (-inf alike)
+        np.testing.assert_allclose(crop.texel, whole.texel[y0:y1, x0:x1], atol=2e-3)
+        np.testing.assert_allclose(crop.source, whole.source[y0:y1, x0:x1], atol=2e-3)
+
+
+def test_the_preview_stays_close_to_the_full_result(model, lfpw):
+    """The preview (a smaller render for a large face, a coarser image-plane mesh, a feathered edge)
+    changes only pixels inside its ``changed`` region and stays close to the full-quality result there
+    (measured on the London set: mean |difference| ~3 levels); the preview scale falls with the face's
+    size, and its anchors are a subset of the full mesh's."""
+    from faceedit.expression import synthesize as syn
+
+    rgb, fit = lfpw
+    e = np.asarray(fit.expression, np.float64).copy()
+    e[model.expression_names.index("jawOpen")] = 0.5
+    e[model.expression_names.index("mouthSmile_L")] = 0.6
+    full = syn.synthesize(rgb, model, fit, e)
+    prev = syn.synthesize(rgb, model, fit, e, cache=full.cache, quality="preview")
+    assert not np.any(np.any(prev.image != rgb, axis=2) & ~prev.changed)
+    both = full.changed | prev.changed
+    assert full.changed.sum() > 5000 and (full.changed & prev.changed).sum() > 0.8 * full.changed.sum()
+    diff = np.abs(prev.image.astype(int) - full.image.astype(int)).max(2)[both]
+    assert diff.mean() < 6.0 and np.percentile(diff, 90) < 16
+    assert syn.preview_scale(100.0) == syn.PREVIEW_SCALE and syn.preview_scale(4000.0) == 0.25
+    assert syn.preview_scale(4 * syn.PREVIEW_FACE_PX) < syn.preview_scale(3 * syn.PREVIEW_FACE_PX) < syn.PREVIEW_SCALE
+    c = full.cache
+    assert c.preview_anchors is not None and np.isin(c.preview_anchors, c.anchors).all()
+    assert 0.1 * c.anchors.size < c.preview_anchors.size < 0.5 * c.anchors.size
+
+
 def test_direct_sampling_keeps_the_photo_sharp(model, lfpw):
     """A re-render of the photo's own face (every weight nudged: the whole face is drawn again) stays
     closer to the photo and as sharp with the direct photo sampling than through the atlas copy

@@ -41,9 +41,12 @@ MOVE_PX = 0.3          # a point that moves less than this (photo px) has not mo
 MARGIN = 0.03          # the changed region reaches this fraction of the face size beyond the moved pixels
 POISSON_CELLS = 32.0   # full quality: the Poisson correction is solved on a grid about this many cells across the face
 ANCHOR_CELLS = 40.0    # the image-plane mesh has about this many anchors across the face
+PREVIEW_ANCHOR_CELLS = 20.0  # ... and in the preview (its Delaunay triangulation was a third of the preview's time)
 LID_STRETCH = (1.4, 2.6)  # an eyelid triangle stretched this much (area) fades from its photo texture to lid skin
 UNSEEN_COS = 0.08      # skin the photo saw at a cosine below this (edge-on, from behind) is not re-rendered
-PREVIEW_SCALE = 0.5    # the preview renders at this scale
+PREVIEW_SCALE = 0.5    # the preview renders at this scale at most ...
+PARALLEL_WARP = True   # the surroundings' warp runs in a second thread beside the render (the same pixels)
+PREVIEW_FACE_PX = 160.0  # ... and smaller for large faces: the face about this many px across (:func:`preview_scale`)
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
@@ -103,6 +106,9 @@ class SynthesisCache:
     band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
+    preview_anchors: np.ndarray | None = None  # (K',) the preview's subset of them (:func:`coarse_anchors`)
+    source_corners: np.ndarray | None = None   # (F,3,2) float64 ``xy_fit`` of each atlas triangle's corners (direct sampling)
+    to_box = None  # (offset (2,), scale (2,)): photo px -> this view's px (a :class:`_BoxView`); None: the photo's
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
     hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
@@ -194,9 +200,12 @@ def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) 
         return model.vertices(identity, expression)
     if not np.any(expression):
         return v_id
+    from faceedit.fit._blas import single_threaded_blas
+
     basis = model.expression_basis
     flat = basis.reshape(basis.shape[0], -1)
-    return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
+    with single_threaded_blas():  # OpenBLAS's thread pool made this 10x slower beside a busy core (and burnt both)
+        return v_id + (expression.astype(np.float32) @ flat).reshape(v_id.shape)
 
 
 def _polygon_mask(shape: tuple[int, int], polygons: list[np.ndarray]) -> np.ndarray:
@@ -460,6 +469,16 @@ def warp_anchors(model, parts, vertices: np.ndarray, fit, xy: np.ndarray, face_p
     return np.unique(np.concatenate([parts.outline, vid[first]]))
 
 
+def coarse_anchors(anchors: np.ndarray, xy: np.ndarray, face_px: float, cells: float) -> np.ndarray:
+    """(K',) the subset of ``anchors`` (K,) vertex ids, at ``xy`` (N,2) px, that keeps about one per
+    ``face_px / cells`` px cell (the first in each, in the order of ``anchors``): a coarser image-plane
+    mesh for the preview."""
+    cell = max(4.0, face_px / cells)
+    keys = np.floor(xy[anchors] / cell).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
+    return anchors[np.sort(first)]
+
+
 def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
     """(F,) bool atlas triangles not drawn in the photo's pose: the head/neck (not re-rendered),
     triangles facing away, eyeball and mouth interior outside the eye and lip openings, and the lid
@@ -485,14 +504,38 @@ def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[
     """The pixels (x0, y0, x1, y1) a synthesis may change: around the moved vertices (old and new
     places), grown by the margin and by twice the largest move of the face outline (room for the
     surroundings to follow smoothly)."""
-    pts = np.concatenate([xy[moved], cache.xy_fit[moved]])
+    a, b = xy[moved], cache.xy_fit[moved]
     ol = cache.parts.outline
     reach = float(np.max(np.linalg.norm(xy[ol] - cache.xy_fit[ol], axis=1)))
     pad = MARGIN * cache.face_px + 2.0 * reach + 4.0
     h, w = cache.photo.shape[:2]
-    lo, hi = pts.min(0) - pad, pts.max(0) + pad
+    # (per column: numpy's min over axis 0 of an (n,2) array is ~10x slower)
+    lo = np.array([min(a[:, k].min(), b[:, k].min()) for k in (0, 1)]) - pad
+    hi = np.array([max(a[:, k].max(), b[:, k].max()) for k in (0, 1)]) + pad
     return (int(max(0, np.floor(lo[0]))), int(max(0, np.floor(lo[1]))),
             int(min(w, np.ceil(hi[0]) + 1)), int(min(h, np.ceil(hi[1]) + 1)))
+
+
+def source_corners(cache) -> np.ndarray:
+    """(F,3,2) float64 the photo px (``xy_fit``) of every atlas triangle's corners, made once per cache
+    (a :class:`_BoxView` shares its cache's)."""
+    own = getattr(cache, "_cache", cache)
+    if own.source_corners is None:
+        own.source_corners = np.ascontiguousarray(own.xy_fit[own.parts.atlas.triangles], np.float64)
+    return own.source_corners
+
+
+def outside_box(xy: np.ndarray, triangles: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """(F,) bool triangles ``triangles`` (F,3) of the points ``xy`` (N,2) px that cannot cover a pixel
+    centre of ``box`` (x0, y0, x1, y1): all three corners beyond one of its sides (by a pixel, so the
+    test is conservative).  Leaving them out of a render of the box changes no pixel (the depth test
+    only ever compares triangles that cover a pixel) and saves their per-triangle work."""
+    x0, y0, x1, y1 = box
+    x, y = xy[:, 0], xy[:, 1]
+    code = ((x < x0 - 1).astype(np.uint8) | ((x > x1).astype(np.uint8) << 1)
+            | ((y < y0 - 1).astype(np.uint8) << 2) | ((y > y1).astype(np.uint8) << 3))
+    t = np.asarray(triangles)
+    return (code[t[:, 0]] & code[t[:, 1]] & code[t[:, 2]]) != 0
 
 
 def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, xy: np.ndarray, z: np.ndarray,
@@ -503,11 +546,16 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
 
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
-    cull = _cull(cache, vertices, fit, xy)
+    cull = _cull(cache, vertices, fit, xy) | outside_box(xy, atlas.triangles, box)
     direct = cache.direct if DIRECT_SAMPLING else None
-    source = None if direct is None else cache.xy_fit[atlas.triangles]
+    source = None if direct is None else source_corners(cache)
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
                               (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
+    if source is not None and cache.to_box is not None:  # the photo px of each pixel, in the view's px
+        off, sc = cache.to_box
+        r.source -= np.asarray(off, np.float32)
+        r.source *= np.asarray(sc, np.float32)
+        r.source[~r.coverage] = -1.0
     if direct is not None:
         sample_photo(cache, r, direct, texture, origin=(x0, y0))
     if GAP_LIGHT is not None:
@@ -577,6 +625,8 @@ def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
     place on ``r.image``."""
     import cv2
 
+    from faceedit.render.renderer import copy_where
+
     px = r.coverage & direct[np.maximum(r.triangle, 0)]
     x0, y0, x1, y1 = r.box
     if not px.any() or x1 <= x0 or y1 <= y0:
@@ -610,7 +660,7 @@ def sample_photo(cache, r, direct: np.ndarray, texture, origin=(0, 0)) -> None:
             add = cv2.remap(d[1], np.ascontiguousarray(t[:, :, 0]), np.ascontiguousarray(t[:, :, 1]), cv2.INTER_LINEAR,
                             borderMode=cv2.BORDER_REPLICATE)
             photo = np.clip(photo.astype(np.int16) + add, 0, 255).astype(np.uint8)
-    np.copyto(r.image[y0:y1, x0:x1], photo, where=sel[:, :, None])
+    copy_where(r.image[y0:y1, x0:x1], photo, sel)
 
 
 def lid_rows(model, atlas, min_cm: float = 0.08) -> np.ndarray:
@@ -718,12 +768,37 @@ def warp_surroundings(cache: SynthesisCache, xy: np.ndarray, box: tuple[int, int
         return back, np.zeros((h, w), bool)
     import cv2
 
-    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / ANCHOR_CELLS
+    reach = 2.0 * float(move[moving].max()) + 2.0 * cache.face_px / getattr(cache, "anchor_cells", ANCHOR_CELLS)
     free = np.ones((h, w), np.uint8)
     for p in (src[moving], dst[moving]):
         q = np.clip(np.rint(p).astype(np.int64), 0, [w - 1, h - 1])
         free[q[:, 1], q[:, 0]] = 0
     return back, cv2.distanceTransform(free, cv2.DIST_L2, 3) <= reach
+
+
+_POOL: list = []
+
+
+def _beside(fn, *args):
+    """Start ``fn(*args)`` in the synthesis's second thread (``PARALLEL_WARP``; else run it now) -> a
+    function that returns its result (raising what it raised).  The warp of the surroundings needs only
+    the new points, as the render does: the two run side by side (OpenCV, Qhull and the compiled
+    kernels release the interpreter lock)."""
+    if not PARALLEL_WARP:
+        out = fn(*args)
+        return lambda: out
+    if not _POOL:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="faceedit-synthesis-warp"))
+    return _POOL[0].submit(fn, *args).result
+
+
+def preview_scale(face_px: float) -> float:
+    """The scale the preview renders at for a face ``face_px`` px across: ``PREVIEW_SCALE``, less
+    for a face larger than ``PREVIEW_FACE_PX / PREVIEW_SCALE`` px (so a large face's preview shows it
+    about ``PREVIEW_FACE_PX`` px across: its per-pixel work stays about the same), never below 0.25."""
+    return float(np.clip(PREVIEW_FACE_PX / max(face_px, 1.0), 0.25, PREVIEW_SCALE))
 
 
 def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, box, scale: float = 1.0, step=None):
@@ -743,19 +818,22 @@ def render_in_box(cache: SynthesisCache, model, fit, vertices, xy, z, texture, b
         photo_s = cv2.resize(cache.photo[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_AREA)
         small = _BoxView(cache, photo_s, (cache.xy_fit - off) * [sx, sy], scale,
                          cv2.resize(cache.old_triangle[y0:y1, x0:x1], (sw, sh), interpolation=cv2.INTER_NEAREST))
+        small.to_box = (off, (sx, sy))
         xy_s = (xy - off) * [sx, sy]
+        warped = _beside(warp_surroundings, small, xy_s, (0, 0, sw, sh))
         r = render_expression(small, model, fit, vertices, xy_s, z * sx, texture, (0, 0, sw, sh))
-        back, moved = warp_surroundings(small, xy_s, (0, 0, sw, sh))
+        back, moved = warped()
         synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX * scale)
         if step:
             step("render")
         return synth, r.coverage, r.triangle, moved, small
+    warped = _beside(warp_surroundings, cache, xy, box)
     r = render_expression(cache, model, fit, vertices, xy, z, texture, box)
     if step:
         step("render")
-    back, moved = warp_surroundings(cache, xy, box)
+    back, moved = warped()
     if step:
-        step("warp")
+        step("warp")  # (with PARALLEL_WARP: the wait for it after the render)
     synth = composite(r.image, r.coverage, back, feather_px=FEATHER_PX)
     if step:
         step("composite")
@@ -771,8 +849,11 @@ class _BoxView:
         self.hidden = cache.hidden
         self.band_move = None if cache.band_move is None else cache.band_move * scale
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
-        self.anchors, self.lid = cache.anchors, cache.lid
+        if cache.preview_anchors is None:
+            cache.preview_anchors = coarse_anchors(cache.anchors, cache.xy_fit, cache.face_px, PREVIEW_ANCHOR_CELLS)
+        self.anchors, self.anchor_cells, self.lid = cache.preview_anchors, PREVIEW_ANCHOR_CELLS, cache.lid
         self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
+        self.to_box = None  # set by render_in_box: (offset, scale) of the box in the photo
 
     @property
     def delta(self):
@@ -812,6 +893,7 @@ def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, f
     import cv2
 
     from faceedit.render.poisson import poisson_blend
+    from faceedit.render.renderer import copy_where
 
     if not region.any():
         return photo
@@ -823,7 +905,7 @@ def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, f
         r = max(2.0, MARGIN * face_px)
         a = np.minimum(cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 3) * np.float32(1.0 / r), np.float32(1.0))
         blended = cv2.blendLinear(synth, np.ascontiguousarray(photo), a, np.float32(1.0) - a)
-    return np.where(region[:, :, None], blended, photo)
+    return copy_where(np.array(photo, copy=True), blended, region)
 
 
 def _hooked_texture(cache, base, texture_hook, model, fit, expression, atlas):
@@ -909,7 +991,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     touched[tris[retextured].ravel()] = True
     box = work_box(cache, xy, touched)
     x0, y0, x1, y1 = box
-    scale = PREVIEW_SCALE if quality == "preview" else 1.0
+    scale = preview_scale(cache.face_px) if quality == "preview" else 1.0
     step("prepare")
     synth, cover, tri, moved_bg, small = render_in_box(cache, model, fit, v, xy, z, texture, box, scale, step)
     if small is None:
@@ -919,6 +1001,8 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     else:  # the preview: region and blend at its scale, then up to the photo's pixels
         import cv2
 
+        from faceedit.render.renderer import copy_where
+
         sh, sw = synth.shape[:2]
         region = changed_region(small, tri, cover, moved_t, (0, 0, sw, sh), moved_bg)
         step("region")
@@ -926,9 +1010,11 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         size = (x1 - x0, y1 - y0)
         region = cv2.resize(region.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
         cover = cv2.resize(cover.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
-        crop = np.where(region[:, :, None], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), photo[y0:y1, x0:x1])
+        crop = None
+        copy_where(image[y0:y1, x0:x1], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), region)
     step("blend")
-    image[y0:y1, x0:x1] = crop
+    if crop is not None:
+        image[y0:y1, x0:x1] = crop
     changed[y0:y1, x0:x1] = region
     coverage[y0:y1, x0:x1] = cover
     step("paste")

@@ -420,8 +420,10 @@ class MainWindow(QMainWindow):
         if s.fit is None:
             return
         self.live_mesh.set_expression(s.expression())
-        self.mesh_view.set_vertices(self.live_mesh.vertices, render=False)
-        self.mesh_view.update_later()  # coalesced; after the result docks' new image
+        # the actors move at the redraw (the mesh evaluated then, by live_mesh), coalesced, after the
+        # result docks' new image
+        self.mesh_view.set_vertices_later(lambda: self.live_mesh.vertices)
+        self.mesh_view.update_later()
         if self.facs_panel is not None:
             self.facs_panel.show_weights(s.expression_names, s.expression(), s.overrides)
         if self.photo_view.overlay_visible("wireframe"):

@@ -44,8 +44,9 @@ def bounding_box(xy: np.ndarray, shape: tuple[int, int], margin: int = 1) -> tup
     h, w = shape
     if xy.shape[0] == 0:
         return (0, 0, 0, 0)
-    lo = np.floor(xy.min(0)).astype(int) - margin
-    hi = np.ceil(xy.max(0)).astype(int) + margin + 1
+    # per column (numpy's min over axis 0 of an (n,2) array is ~10x slower)
+    lo = np.floor(np.array([xy[:, 0].min(), xy[:, 1].min()])).astype(int) - margin
+    hi = np.ceil(np.array([xy[:, 0].max(), xy[:, 1].max()])).astype(int) + margin + 1
     return (max(0, lo[0]), max(0, lo[1]), min(w, hi[0]), min(h, hi[1]))
 
 
@@ -93,12 +94,16 @@ def render_textured(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
 
 
 def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, corner_px: np.ndarray,
-                    shape: tuple[int, int], cull: np.ndarray | None = None, source_px: np.ndarray | None = None) -> Render:
+                    shape: tuple[int, int], cull: np.ndarray | None = None, source_px: np.ndarray | None = None,
+                    source_points: np.ndarray | None = None) -> Render:
     """The untextured part of :func:`render_textured` (same arguments but the texture): coverage,
     triangle, depth and texel of every pixel; ``image`` is None until :func:`shade`.
     ``source_px`` (F,3,2) optional second corner positions (e.g. where each corner was in another
     image): ``Render.source`` (H,W,2) is the position each pixel shows there (the same affine map per
-    triangle as ``texel``)."""
+    triangle as ``texel``); or ``source_points`` (V,2), the same for corners ``source_points[triangles]``
+    (only the drawn triangles' corners are gathered)."""
+    if source_px is None and source_points is not None and native() is None:
+        source_px = np.asarray(source_points, np.float64)[np.asarray(triangles, np.int64)]
     h, w = int(shape[0]), int(shape[1])
     tris = np.asarray(triangles, np.int64)
     keep = np.arange(tris.shape[0]) if cull is None else np.flatnonzero(~np.asarray(cull, bool))
@@ -115,14 +120,23 @@ def render_geometry(xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, co
     if k is not None:  # the same per-pixel triangle rows and texels, one compiled pass over the box
         coef = np.empty((sub.shape[0], 6))
         keep64 = np.ascontiguousarray(keep, np.int64)
-        k.texel_coefficients(np.ascontiguousarray(xy), np.ascontiguousarray(sub), np.ascontiguousarray(corner_px, np.float64),
-                             keep64, coef)
+        xyc, subc = np.ascontiguousarray(xy), np.ascontiguousarray(sub)
+        k.texel_coefficients(xyc, subc, np.ascontiguousarray(corner_px, np.float64), keep64, coef)
         k.texel_map(tri_k, w, *box, keep64, coef, tri, texel)
-    else:
-        ys, xs = np.nonzero(cov)
-        tk = tri_k[ys, xs]
-        tri[ys, xs] = keep[tk]
-        texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
+        r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
+        if source_px is not None or source_points is not None:  # the second map, over the drawn triangles only
+            r.source = np.full((h, w, 2), -1.0, np.float32)
+            if source_px is not None:
+                k.texel_coefficients(xyc, subc, np.ascontiguousarray(source_px, np.float64), keep64, coef)
+            else:
+                corners = np.ascontiguousarray(np.asarray(source_points, np.float64)[subc])
+                k.texel_coefficients(xyc, subc, corners, np.arange(subc.shape[0], dtype=np.int64), coef)
+            k.texel_map(tri_k, w, *box, keep64, coef, np.empty((h, w), np.int32), r.source)
+        return r
+    ys, xs = np.nonzero(cov)
+    tk = tri_k[ys, xs]
+    tri[ys, xs] = keep[tk]
+    texel[ys, xs] = texel_at(xy[sub], np.asarray(corner_px, np.float64)[keep], tk, xs, ys)
     r = Render(image=None, coverage=cov, triangle=tri, depth=zbuf, texel=texel, box=box)
     if source_px is not None:
         r.source = retexel(r, xy, tris, source_px)
@@ -168,8 +182,20 @@ def shade(render: Render, texture: np.ndarray) -> Render:
                            np.ascontiguousarray(sub[:, :, 1]), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         if looked.ndim == 2:
             looked = looked[:, :, None]
-        np.copyto(image[y0:y1, x0:x1], looked, where=cov[y0:y1, x0:x1, None])
+        copy_where(image[y0:y1, x0:x1], looked, cov[y0:y1, x0:x1])
     return replace(render, image=image)
+
+
+def copy_where(dst: np.ndarray, src: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``dst[mask] = src[mask]`` in place and -> ``dst``: (h,w,C) uint8 ``dst`` (a view into a larger
+    image is fine) and ``src``, (h,w) bool ``mask`` (``cv2.copyTo``: ~30x faster than
+    ``np.copyto(where=)`` or ``np.where`` over a face-sized box)."""
+    import cv2
+
+    out = cv2.copyTo(np.ascontiguousarray(src), np.ascontiguousarray(mask).view(np.uint8), dst)
+    if out is not dst:  # (not expected: OpenCV writes into a dst of the right size and type)
+        np.copyto(dst, out)
+    return dst
 
 
 def lookup(texel: np.ndarray, coverage: np.ndarray, values: np.ndarray, fill=0) -> np.ndarray:
