@@ -32,8 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: shapes whose neutral level is 0: the smile and the lips parting (Neutralize closes the mouth)
-LIP_PARTING = "jawOpen,mouthSmile_L,mouthSmile_R,mouthUpperUp_L,mouthUpperUp_R,mouthLowerDown_L,mouthLowerDown_R,mouthStretch_L,mouthStretch_R,mouthDimple_L,mouthDimple_R"
+#: shapes whose neutral level is 0: the smile and the lips parting (Neutralize closes the mouth; jawOpen is kept,
+#: its lip gap closed by mouthClose in synthesize.close_kept_lips)
+LIP_PARTING = "mouthSmile_L,mouthSmile_R,mouthUpperUp_L,mouthUpperUp_R,mouthLowerDown_L,mouthLowerDown_R,mouthStretch_L,mouthStretch_R,mouthDimple_L,mouthDimple_R"
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("FACEEDIT_SHARED", ROOT.parent / "shared"))
 LONDON = SHARED / "data" / "london-set"
@@ -384,7 +385,9 @@ def cmd_baseline(args) -> int:
         doc = {"about": ("per FACS shape, the weight level the fitter gives real neutral faces (percentile "
                          f"{args.write:g} over the fits of {len(data)} neutral London-set photos, the even-numbered "
                          "people): a fitted weight up to this level is taken as the person's own face, which "
-                         "synthesis keeps; made by benchmarks/bench_synthesize.py baseline --write"),
+                         "synthesis keeps; the smile and lip-parting shapes (left_out) are 0, and the lip gap the kept "
+                         "ones open (jawOpen, noseSneer) is closed with mouthClose (synthesize.close_kept_lips), so "
+                         "Neutralize closes the mouth; made by benchmarks/bench_synthesize.py baseline --write"),
                "percentile": args.write, "photos": len(data),
                "left_out": [n for n, out in zip(names, left_out) if out],
                "weights": {n: round(float(v), 4) for n, v in zip(names, level) if v >= 0.005}}

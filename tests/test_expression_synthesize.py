@@ -347,7 +347,10 @@ def test_neutral_baseline_keeps_the_persons_own_face(model):
     rgb, det, fit = photos["smiling"]
     zero = np.zeros(model.n_expression)
     kept = syn.kept_expression(model, fit, zero)
-    np.testing.assert_allclose(kept, np.minimum(fit.expression, base))
+    close = names.index("mouthClose")
+    others = np.arange(model.n_expression) != close
+    np.testing.assert_allclose(kept[others], np.minimum(fit.expression, base)[others])
+    assert kept[close] >= min(fit.expression[close], base[close])  # raised only to close the lips (close_kept_lips)
     np.testing.assert_array_equal(syn.kept_expression(model, fit, np.asarray(fit.expression)), fit.expression)
     assert kept[names.index("mouthSmile_L")] < 0.5 * fit.expression[names.index("mouthSmile_L")]
     real = face_descriptor(photos["neutral"][0], photos["neutral"][1].box)
@@ -400,15 +403,61 @@ def test_closing_mouth_shades_the_teeth_in_the_gap(model, einstein):
 
 
 def test_neutralize_closes_the_mouth_and_keeps_no_smile(model, einstein):
-    """The neutral baseline keeps no smile and no lip-parting shape: neutralizing einstein's open mouth
-    (jawOpen ~0.3) closes the lips in the mesh (the inner-lip gap at the darkest gap shade)."""
+    """The neutral baseline keeps no smile and no lip-parting shape but the person's own jawOpen level,
+    whose lip gap mouthClose closes: neutralizing einstein's open mouth (jawOpen ~0.3) closes the lips
+    in the mesh (the inner-lip gap at the darkest gap shade)."""
     import faceedit.expression.synthesize as syn
     from faceedit.render.texture import camera_points
 
     rgb, fit = einstein
     names = list(model.expression_names)
     kept = syn.kept_expression(model, fit, np.zeros(model.n_expression))
-    for name in ("jawOpen", "mouthSmile_L", "mouthSmile_R", "mouthUpperUp_L", "mouthUpperUp_R"):
+    for name in ("mouthSmile_L", "mouthSmile_R", "mouthUpperUp_L", "mouthUpperUp_R"):
         assert kept[names.index(name)] == 0.0, name
+    base = syn.neutral_baseline(names)
+    assert 0 < kept[names.index("jawOpen")] <= base[names.index("jawOpen")] < 0.2
     xy = camera_points(model.vertices(fit.identity, kept), fit.pose)[0]
     assert syn.mouth_gap_shade(xy, np.asarray(fit.landmark_vertices)) == syn.GAP_MIN_SHADE
+
+
+def test_kept_weights_do_not_part_the_lips(model):
+    """London 002 smiles with her teeth showing; her fit explains part of her own face with noseSneer
+    and jawOpen (kept by the neutral baseline), which lift the upper lip and drop the jaw.  Neutralized,
+    the mesh's inner lips are as closed as with every weight at zero (close_kept_lips adds mouthClose),
+    not held apart over the teeth, and dlib finds a smaller mouth opening on the result photo than
+    without the closing."""
+    import faceedit.expression.synthesize as syn
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks.detect import detect_landmarks
+    from faceedit.render.texture import camera_points
+
+    rgb = load_image(shared_path("data", "london-set", "002_smiling.jpg")).rgb[::2, ::2].copy()
+    fit = fit_face(model, detect_landmarks(rgb, variants=1, detector="hog").landmarks)
+    names = list(model.expression_names)
+    zero = np.zeros(model.n_expression)
+    kept = syn.kept_expression(model, fit, zero)
+    plain = np.maximum(zero, np.minimum(fit.expression, syn.neutral_baseline(names)))  # the kept weights unclosed
+    assert kept[names.index("mouthClose")] > plain[names.index("mouthClose")]
+    np.testing.assert_array_equal(np.delete(kept, names.index("mouthClose")), np.delete(plain, names.index("mouthClose")))
+    lv = np.asarray(fit.landmark_vertices)
+
+    def gap(e):  # px, the mean of the inner-lip pairs in the photo
+        p = camera_points(model.vertices(fit.identity, e), fit.pose)[0][lv]
+        return float(np.mean([p[b, 1] - p[a, 1] for a, b in syn.LIP_PAIRS]))
+
+    assert gap(plain) > gap(zero) + 2.0  # the kept shapes alone part the lips by some px
+    assert abs(gap(kept) - gap(zero)) < 0.5
+    # the target's own lip pose is not closed: synthesizing the fit's own weights changes nothing
+    np.testing.assert_array_equal(syn.kept_expression(model, fit, np.asarray(fit.expression)), fit.expression)
+
+    def opening(weights_fn):
+        saved = syn.close_kept_lips
+        syn.close_kept_lips = weights_fn
+        try:
+            img = syn.synthesize(rgb, model, fit, zero).image
+        finally:
+            syn.close_kept_lips = saved
+        return syn.open_mouth_area(detect_landmarks(img, variants=1, detector="hog").landmarks)
+
+    assert opening(syn.close_kept_lips) < 0.7 * opening(lambda model, fit, target, kept: kept)

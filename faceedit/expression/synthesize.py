@@ -48,6 +48,7 @@ FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
 NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
+LIP_CLOSE_CM = (0.05, 0.25)  # a target whose own inner-lip gap is up to [0] cm gets the kept weights' lip gap closed, fading out by [1]
 KEEP_PX = (0.4, 1.2)   # direct pixels whose surface point moved less than [0] px show the photo's own pixel, fading to the move by [1]
 GAP_LIGHT = (0.04, 0.16)  # mouth interior seen through a lip gap of this share of the mouth width (and less) is dark
 GAP_MIN_SHADE = 0.2       # ... down to this share of its brightness (little light enters a nearly closed mouth)
@@ -179,9 +180,53 @@ def kept_expression(model, fit, expression: np.ndarray) -> np.ndarray:
     """The weights the synthesis gives the mesh for the target ``expression`` (K,): each weight at
     least the fit's own up to the neutral baseline (:func:`neutral_baseline`), ``max(expression,
     min(fit.expression, baseline))``: what the fit put on the person's own face stays (neutralization
-    then removes the expression, not the face; the photo's own weights are unchanged)."""
+    then removes the expression, not the face; the photo's own weights are unchanged), and the lips
+    closed by as much as those kept weights would part them beyond the target's (:func:`close_kept_lips`)."""
+    e = np.asarray(expression, np.float64)
     base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
-    return np.maximum(np.asarray(expression, np.float64), base)
+    return close_kept_lips(model, fit, e, np.maximum(e, base))
+
+
+_LIP_GAP: dict = {}
+LIP_PAIRS = ((61, 67), (62, 66), (63, 65))  # iBUG inner-lip points above / below the mouth's gap
+
+
+def lip_gap_rates(model, landmark_vertices: np.ndarray) -> np.ndarray:
+    """(K,) cm per unit weight: how much each expression shape opens the inner lips (the mean vertical
+    distance in model space of the ``LIP_PAIRS`` landmark vertices; mouthClose < 0 closes them)."""
+    lv = np.asarray(landmark_vertices, np.int64)
+    top, bottom = lv[[a for a, _ in LIP_PAIRS]], lv[[b for _, b in LIP_PAIRS]]
+    key = (id(model), top.tobytes(), bottom.tobytes())
+    hit = _LIP_GAP.get(key)
+    if hit is None:
+        basis = model.expression_basis
+        hit = (basis[:, top, 1] - basis[:, bottom, 1]).astype(np.float64).mean(1)
+        _LIP_GAP.clear()
+        _LIP_GAP[key] = hit
+    return hit
+
+
+def close_kept_lips(model, fit, target: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """``kept`` (K,) with mouthClose raised so the inner-lip gap is that of the ``target`` (K,) weights:
+    shapes kept for the person's own face (jawOpen for the jaw, noseSneer for the nose, ...) part the
+    lips too, which would hold a neutralized smile's mouth open over its teeth.  A target that parts
+    the lips itself (a smile with teeth, a scream: its own gap from ``LIP_CLOSE_CM[0]`` to
+    ``LIP_CLOSE_CM[1]`` cm) is closed less and less, not at all beyond: its mouth is open anyway and the
+    kept weights' part of the opening stays as before.  Unchanged when the model has no mouthClose or
+    the kept weights do not part the lips."""
+    names = list(model.expression_names)
+    if "mouthClose" not in names or LIP_CLOSE_CM is None:
+        return kept
+    rate = lip_gap_rates(model, fit.landmark_vertices)
+    c = names.index("mouthClose")
+    extra = float(rate @ (kept - target))
+    lo, hi = LIP_CLOSE_CM
+    share = float(np.clip((hi - float(rate @ target)) / (hi - lo), 0.0, 1.0))
+    if extra <= 0 or rate[c] >= 0 or share == 0:
+        return kept
+    out = kept.copy()
+    out[c] = min(1.0, out[c] + share * extra / -rate[c])
+    return out
 
 
 def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
