@@ -101,6 +101,10 @@ def cmd_london(args) -> int:
 
     if args.no_baseline:  # A/B: the synthesis without the neutral baseline (every fitted weight replaced)
         syn.NEUTRAL_BASELINE = {}
+    if args.baseline_file:  # A/B: other neutral levels (e.g. an older resources/neutral-baseline.json)
+        syn.NEUTRAL_BASELINE = json.loads(Path(args.baseline_file).read_text())["weights"]
+    if args.no_lip_close:  # A/B: the kept weights' lip gap left open (synthesize.close_kept_lips off)
+        syn.LIP_CLOSE_CM = None
     model = load_model()
     prepare(model)
     names = model.expression_names
@@ -140,6 +144,7 @@ def cmd_london(args) -> int:
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     summary = {"half": args.half, "people": len(rows), "side": args.side, "variants": args.variants, "baseline": not args.no_baseline,
+               "baseline_file": args.baseline_file, "lip_close": not args.no_lip_close,
                "seconds": round(time.perf_counter() - t_start, 1)}
     keys = [k for k in rows[0] if k != "person"] if rows else []
     for k in keys:
@@ -408,6 +413,8 @@ def main(argv=None) -> int:
     p.add_argument("--save", help="folder for the synthesized photos (for looking at them)")
     p.add_argument("--json", help="write the rows and summary here")
     p.add_argument("--no-baseline", action="store_true", help="A/B: synthesize without the neutral baseline")
+    p.add_argument("--baseline-file", help="A/B: the neutral levels of this JSON file (resources/neutral-baseline.json format)")
+    p.add_argument("--no-lip-close", action="store_true", help="A/B: leave the lip gap of the kept weights open")
     p.set_defaults(func=cmd_london)
     p = sub.add_parser("ablate", help="which parts of the neutralized photo cost identity (even half only)")
     _tuning_args(p)
