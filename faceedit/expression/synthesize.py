@@ -212,11 +212,11 @@ def close_kept_lips(model, fit, target: np.ndarray, kept: np.ndarray) -> np.ndar
     lips too, which would hold a neutralized smile's mouth open over its teeth.  A target that parts
     the lips itself (a smile with teeth, a scream: its own gap from ``LIP_CLOSE_CM[0]`` to
     ``LIP_CLOSE_CM[1]`` cm) is closed less and less, not at all beyond: its mouth is open anyway and the
-    kept weights' part of the opening stays as before.  Unchanged when the model has no mouthClose or
-    the kept weights do not part the lips."""
+    kept weights' part of the opening stays as before.  Unchanged when the model has no mouthClose
+    shape (or no linear expression basis) or the kept weights do not part the lips."""
     names = list(model.expression_names)
-    if "mouthClose" not in names or LIP_CLOSE_CM is None:
-        return kept
+    if "mouthClose" not in names or LIP_CLOSE_CM is None or getattr(model, "expression_basis", None) is None:
+        return kept  # (a model without linear expression shapes, e.g. the multilinear one: no rates to close by)
     rate = lip_gap_rates(model, fit.landmark_vertices)
     c = names.index("mouthClose")
     extra = float(rate @ (kept - target))
