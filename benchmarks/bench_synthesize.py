@@ -272,6 +272,12 @@ def cmd_ablate(args) -> int:
             imgs["no_poisson"] = syn.synthesize(s_rgb, model, s_fit, np.zeros_like(e_fit), cache=cache).image
         finally:
             syn.blend_into_photo = saved
+        # an oracle (it uses the real neutral photo's landmarks): the smiling photo warped in 2-D so its 68
+        # landmarks land on the real neutral's (similarity-aligned on eyes and nose): right geometry, smile texture
+        from faceedit.render.background import warp_background
+
+        target = _similarity(n_lm[ALIGN], s_lm[ALIGN])(n_lm)
+        imgs["oracle_warp"] = warp_background(s_rgb, s_lm, target, s_rgb.shape[:2], per_side=8, border="fixed")
         for flag in args.flags.split(",") if args.flags else []:
             old = getattr(syn, flag)
             setattr(syn, flag, not old)
