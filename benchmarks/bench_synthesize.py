@@ -33,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: shapes whose neutral level is 0: the smile and the lips parting (Neutralize closes the mouth)
-LIP_PARTING = "jawOpen,mouthSmile_L,mouthSmile_R,mouthUpperUp_L,mouthUpperUp_R,mouthLowerDown_L,mouthLowerDown_R,mouthStretch_L,mouthStretch_R,mouthDimple_L,mouthDimple_R"
+#: shapes whose neutral level is 0: the smile and the lips parting (Neutralize closes the mouth; jawOpen is kept,
+#: its lip gap closed by mouthClose in synthesize.close_kept_lips)
+LIP_PARTING = "mouthSmile_L,mouthSmile_R,mouthUpperUp_L,mouthUpperUp_R,mouthLowerDown_L,mouthLowerDown_R,mouthStretch_L,mouthStretch_R,mouthDimple_L,mouthDimple_R"
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("FACEEDIT_SHARED", ROOT.parent / "shared"))
 LONDON = SHARED / "data" / "london-set"
@@ -101,6 +102,10 @@ def cmd_london(args) -> int:
 
     if args.no_baseline:  # A/B: the synthesis without the neutral baseline (every fitted weight replaced)
         syn.NEUTRAL_BASELINE = {}
+    if args.baseline_file:  # A/B: other neutral levels (e.g. an older resources/neutral-baseline.json)
+        syn.NEUTRAL_BASELINE = json.loads(Path(args.baseline_file).read_text())["weights"]
+    if args.no_lip_close:  # A/B: the kept weights' lip gap left open (synthesize.close_kept_lips off)
+        syn.LIP_CLOSE_CM = None
     model = load_model()
     prepare(model)
     names = model.expression_names
@@ -140,6 +145,7 @@ def cmd_london(args) -> int:
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     summary = {"half": args.half, "people": len(rows), "side": args.side, "variants": args.variants, "baseline": not args.no_baseline,
+               "baseline_file": args.baseline_file, "lip_close": not args.no_lip_close,
                "seconds": round(time.perf_counter() - t_start, 1)}
     keys = [k for k in rows[0] if k != "person"] if rows else []
     for k in keys:
@@ -271,6 +277,12 @@ def cmd_ablate(args) -> int:
             imgs["no_poisson"] = syn.synthesize(s_rgb, model, s_fit, np.zeros_like(e_fit), cache=cache).image
         finally:
             syn.blend_into_photo = saved
+        # an oracle (it uses the real neutral photo's landmarks): the smiling photo warped in 2-D so its 68
+        # landmarks land on the real neutral's (similarity-aligned on eyes and nose): right geometry, smile texture
+        from faceedit.render.background import warp_background
+
+        target = _similarity(n_lm[ALIGN], s_lm[ALIGN])(n_lm)
+        imgs["oracle_warp"] = warp_background(s_rgb, s_lm, target, s_rgb.shape[:2], per_side=8, border="fixed")
         for flag in args.flags.split(",") if args.flags else []:
             old = getattr(syn, flag)
             setattr(syn, flag, not old)
@@ -389,7 +401,9 @@ def cmd_baseline(args) -> int:
         doc = {"about": ("per FACS shape, the weight level the fitter gives real neutral faces (percentile "
                          f"{args.write:g} over the fits of {len(data)} neutral London-set photos, the even-numbered "
                          "people): a fitted weight up to this level is taken as the person's own face, which "
-                         "synthesis keeps; made by benchmarks/bench_synthesize.py baseline --write"),
+                         "synthesis keeps; the smile and lip-parting shapes (left_out) are 0, and the lip gap the kept "
+                         "ones open (jawOpen, noseSneer) is closed with mouthClose (synthesize.close_kept_lips), so "
+                         "Neutralize closes the mouth; made by benchmarks/bench_synthesize.py baseline --write"),
                "percentile": args.write, "photos": len(data),
                "left_out": [n for n, out in zip(names, left_out) if out],
                "weights": {n: round(float(v), 4) for n, v in zip(names, level) if v >= 0.005}}
@@ -410,6 +424,8 @@ def main(argv=None) -> int:
     p.add_argument("--save", help="folder for the synthesized photos (for looking at them)")
     p.add_argument("--json", help="write the rows and summary here")
     p.add_argument("--no-baseline", action="store_true", help="A/B: synthesize without the neutral baseline")
+    p.add_argument("--baseline-file", help="A/B: the neutral levels of this JSON file (resources/neutral-baseline.json format)")
+    p.add_argument("--no-lip-close", action="store_true", help="A/B: leave the lip gap of the kept weights open")
     p.set_defaults(func=cmd_london)
     p = sub.add_parser("ablate", help="which parts of the neutralized photo cost identity (even half only)")
     _tuning_args(p)
