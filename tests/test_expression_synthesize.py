@@ -524,3 +524,39 @@ def test_kept_weights_do_not_part_the_lips(model):
         return syn.open_mouth_area(detect_landmarks(img, variants=1, detector="hog").landmarks)
 
     assert opening(syn.close_kept_lips) < 0.7 * opening(lambda model, fit, target, kept: kept)
+
+
+def test_a_slider_below_the_held_level_leaves_the_photo_as_it_is(model):
+    """``held_weights`` names the shapes kept at the person's own level (London 016 smiling: her fit puts
+    cheekPuff_R and noseSneer on her face); a target between 0 and that level gives the photo of 0 (but for the
+    lips' gap, which follows the target), one above it changes the photo — which is why the editor says so beside the result."""
+    import faceedit.expression.synthesize as syn
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks.detect import detect_landmarks
+
+    names = list(model.expression_names)
+    rgb = load_image(shared_path("data", "london-set", "016_smiling.jpg")).rgb[::2, ::2].copy()
+    fit = fit_face(model, detect_landmarks(rgb, variants=1, detector="hog").landmarks)
+    zero = np.zeros(model.n_expression)
+    held = syn.held_weights(model, fit, zero)
+    assert "cheekPuff_R" in held and list(held.values()) == sorted(held.values(), reverse=True)
+    cheek = names.index("cheekPuff_R")
+    level = held["cheekPuff_R"]
+    assert level == pytest.approx(min(fit.expression[cheek], syn.neutral_baseline(names)[cheek]))
+    assert syn.held_weights(model, fit, np.asarray(fit.expression)) == {}
+    half, above = zero.copy(), zero.copy()
+    half[cheek], above[cheek] = 0.5 * level, min(1.0, level + 0.3)
+    assert "cheekPuff_R" in syn.held_weights(model, fit, half) and "cheekPuff_R" not in syn.held_weights(model, fit, above)
+    # below the level the mesh keeps the level: only mouthClose follows the target (close_kept_lips gives
+    # the result the target's own lip gap, and cheekPuff parts the lips a little)
+    close = names.index("mouthClose")
+    others = np.arange(model.n_expression) != close
+    np.testing.assert_array_equal(syn.kept_expression(model, fit, half)[others], syn.kept_expression(model, fit, zero)[others])
+    base = syn.synthesize(rgb, model, fit, zero).image
+
+    def changed(img):
+        return int((np.abs(img.astype(np.int16) - base).max(2) > 2).sum())
+
+    assert changed(syn.synthesize(rgb, model, fit, half).image) < 50
+    assert changed(syn.synthesize(rgb, model, fit, above).image) > 2000

@@ -193,6 +193,22 @@ def kept_expression(model, fit, expression: np.ndarray) -> np.ndarray:
     return close_kept_lips(model, fit, e, np.maximum(e, base))
 
 
+HELD_MIN = 0.01  # held_weights: a target at least this far below the kept level is reported
+
+
+def held_weights(model, fit, expression: np.ndarray) -> dict[str, float]:
+    """The shapes whose target weight in ``expression`` (K,) lies below the level the synthesis keeps
+    of the person's own face (:func:`kept_expression`: ``min(fit.expression, baseline)``) -> {name: the
+    kept level}, largest first.  Below that level a weight changes only the lips' gap (:func:`close_kept_lips`), not
+    the shape: the editor says so beside the result (lowering such a slider would otherwise seem to do
+    nothing)."""
+    e = np.asarray(expression, np.float64)
+    base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
+    held = np.flatnonzero(base - e >= HELD_MIN)
+    names = model.expression_names
+    return {names[i]: float(base[i]) for i in held[np.argsort(-base[held], kind="stable")]}
+
+
 _LIP_GAP: dict = {}
 LIP_PAIRS = ((61, 67), (62, 66), (63, 65))  # iBUG inner-lip points above / below the mouth's gap
 
@@ -1088,4 +1104,4 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
 
 
 __all__ = ["QUALITIES", "SynthesisCache", "SynthesisResult", "build_cache", "build_texture", "changed_region",
-           "colour_mouth", "photo_texture", "render_expression", "synthesize", "warp_surroundings"]
+           "colour_mouth", "held_weights", "photo_texture", "render_expression", "synthesize", "warp_surroundings"]

@@ -326,7 +326,25 @@ class SynthesisView(ImageDock):
         text = f"{self.shown_quality} · {total:.0f} ms synthesis · {self.last_update_ms:.0f} ms to show"
         if r.warnings:
             text += " · " + "; ".join(r.warnings)
+        held = self.held_text()
+        if held:
+            text += " · " + held
         self.info.setText(text)
+
+    def held_text(self, most: int = 4) -> str:
+        """What the info line says of sliders set below the person's own level (``held_weights``:
+        the photo keeps at least that much of them), "" when none is."""
+        from faceedit.expression.synthesize import held_weights
+
+        fit = self.session.fit
+        if fit is None:
+            return ""
+        held = held_weights(self.model, fit, self.session.expression())
+        if not held:
+            return ""
+        names = ", ".join(f"{n} {v:.2f}" for n, v in list(held.items())[:most])
+        more = f" and {len(held) - most} more" if len(held) > most else ""
+        return f"kept at this face's own level: {names}{more} (the photo keeps at least this much)"
 
     def catch_up(self) -> None:
         self.request("full")

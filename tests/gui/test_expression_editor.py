@@ -120,6 +120,14 @@ def test_preset_intensity_mix_and_neutralize_are_undo_steps(editor, qtbot):
     assert s.expression_source == {"kind": "neutral"}
     r2 = _settled(qtbot, win)
     assert not np.array_equal(r2.image, r1.image)
+    # the shapes kept at this face's own level (lfpw_image_0010's fit: cheekPuff_R, noseSneer_R) are named
+    # beside the result: lowering their sliders has no effect on the photo
+    from faceedit.expression.synthesize import held_weights
+
+    held = held_weights(win.model, s.fit, s.expression())
+    assert "cheekPuff_R" in held
+    info = win.synthesis_view.info.text()
+    assert "kept at this face's own level" in info and f"cheekPuff_R {held['cheekPuff_R']:.2f}" in info
     ctrl.undo_stack.undo()
     np.testing.assert_allclose(s.expression(), want)
     assert dock.mix_box.currentData() == "surprised" and dock.intensity.value() == 60
