@@ -100,6 +100,21 @@ class ImageDock(ShownOnly, QWidget):
         return path or None
 
 
+EXPORT_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
+
+
+def export_path(path: str | Path, alpha: bool = False) -> Path:
+    """Where an image export of the result docks goes: ``path`` as given when its suffix is an image
+    format they write, else with ".png" added (``face.v2`` -> ``face.v2.png``, nothing of the name is
+    dropped); ``alpha`` (a transparent image): a JPEG name becomes .png (JPEG has no alpha)."""
+    path = Path(path)
+    if path.suffix.lower() not in EXPORT_SUFFIXES:
+        return path.with_name(path.name + ".png")
+    if alpha and path.suffix.lower() in (".jpg", ".jpeg"):
+        return path.with_suffix(".png")
+    return path
+
+
 def export_image(view: ImageDock, path: Path, render, what: str) -> Task:
     """Write ``render(should_cancel) -> (h,w,3|4) uint8`` to ``path`` off the UI thread (atomic,
     ``faceedit.io.images.save_image``): the window's status says so and ``view.exported(Path)``

@@ -21,7 +21,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QCheckBox, QComboBox
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.image_dock import ImageDock, add_export_action, export_image
+from faceedit.gui.image_dock import ImageDock, add_export_action, export_image, export_path
 from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.gui.workers import Task
 from faceedit.session import EXPRESSION, FIT, IMAGE, VIEW
@@ -295,10 +295,7 @@ class ResultView(ImageDock):
         if self.result is None or s.fit is None:
             self.window_.dialogs.warning("Nothing to export", self.error or "There is no frontal image yet: open a photo first.")
             return None
-        if self.background == "none" and path.suffix.lower() in (".jpg", ".jpeg"):
-            path = path.with_suffix(".png")
-        if path.suffix.lower() not in (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp"):
-            path = path.with_suffix(".png")
+        path = export_path(path, alpha=self.background == "none")
         fit, photo, model, expression = s.fit, s.image, self.model, s.expression()
         neutral, background, size = self.neutral, self.background, self.EXPORT_SIZE
 

@@ -27,7 +27,7 @@ from PySide6.QtCore import QCoreApplication, QEvent, Qt, QTimer
 from PySide6.QtWidgets import QCheckBox, QComboBox, QSlider
 
 from faceedit.errors import Cancelled, FaceEditError
-from faceedit.gui.image_dock import ImageDock, add_export_action, export_image
+from faceedit.gui.image_dock import ImageDock, add_export_action, export_image, export_path
 from faceedit.gui.panels import PanelSpec, register_panel
 from faceedit.gui.workers import LatestTask, Task
 from faceedit.session import EXPRESSION, FIT, IMAGE, VIEW
@@ -367,8 +367,7 @@ class SynthesisView(ImageDock):
         if self.result is None or s.fit is None:
             self.window_.dialogs.warning("Nothing to export", self.error or "There is no result image yet: open a photo first.")
             return None
-        if path.suffix.lower() not in (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".webp"):
-            path = path.with_name(path.name + ".png")
+        path = export_path(path)
         fit, photo, model, expression = s.fit, s.image, self.model, s.expression()
         frontal, size, hook = self.frontal, self.FRONTAL_SIZE, self.texture_hook
         cache = self._cache_for(fit)

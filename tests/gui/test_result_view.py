@@ -131,3 +131,16 @@ def test_a_result_dock_says_it_is_computing_instead_of_no_fit(fitted_window, qtb
         assert view.image_label.text() == text
         qtbot.waitUntil(lambda v=view: v.shown_image is not None, timeout=60000)
         assert not view.image_label.pixmap().isNull()
+
+
+def test_both_result_docks_name_their_exports_alike(tmp_path):
+    """One rule for File > Export > Frontal Image and Result Image (``image_dock.export_path``): an image
+    suffix is kept, anything else gets ".png" added (nothing of the name dropped), and a transparent
+    image asked for as JPEG becomes a PNG."""
+    from faceedit.gui.image_dock import export_path
+
+    assert export_path(tmp_path / "a.jpg") == tmp_path / "a.jpg"
+    assert export_path(tmp_path / "a.JPEG", alpha=True) == tmp_path / "a.png"
+    assert export_path(tmp_path / "a.tif", alpha=True) == tmp_path / "a.tif"
+    assert export_path(tmp_path / "face.v2") == tmp_path / "face.v2.png"
+    assert export_path(tmp_path / "result") == tmp_path / "result.png"
