@@ -19,14 +19,32 @@ def face_texture(model, result: FitResult, photo: np.ndarray):
     -> (skin ``ProjectedTexture`` (UV tiles 0-1), per-vertex colours (N,3) uint8 of the eyes and
     mouth interior)."""
     from faceedit.precompute import texture_atlas
-    from faceedit.render.atlas import interior_triangles, skin_triangles
     from faceedit.render.fill import filled_skin_and_interior
 
-    interior = model.triangles[interior_triangles(model)]
-    occluders = np.concatenate([model.triangles[skin_triangles(model)], interior])
+    interior, occluders = texture_triangles(model)
     v = model.vertices(result.identity, result.expression)
     return filled_skin_and_interior(photo, v, result.pose, atlas=texture_atlas(model), interior=interior,
                                     occluders=occluders)
+
+
+def texture_triangles(model) -> tuple[np.ndarray, np.ndarray]:
+    """The triangles :func:`face_texture` projects with -> (interior (F_i,3) vertex ids: eyeballs and
+    mouth interior, occluders (F_o,3): skin then interior), int64, made once per model (cached on it:
+    they depend on the model only; read-only)."""
+    hit = model._cache.get(_TEXTURE_TRIANGLES_KEY)
+    if hit is None:
+        from faceedit.render.atlas import interior_triangles, skin_triangles
+
+        tris = np.asarray(model.triangles, np.int64)
+        interior = np.ascontiguousarray(tris[interior_triangles(model)])
+        occluders = np.ascontiguousarray(np.concatenate([tris[skin_triangles(model)], interior]))
+        for a in (interior, occluders):
+            a.flags.writeable = False
+        hit = model._cache[_TEXTURE_TRIANGLES_KEY] = (interior, occluders)
+    return hit
+
+
+_TEXTURE_TRIANGLES_KEY = "fit.export.texture_triangles"
 
 
 def expression_targets(model, identity: np.ndarray, expression: np.ndarray):

@@ -154,7 +154,8 @@ def _blend_filled(img, guide, guide8, region, covered, source, conf, layout, ble
     colours on ``region`` (or pasted when not ``blend``), the guidance bytes outside the charts."""
     if blend:
         f = factor if factor is not None else max(1, covered.shape[0] // POISSON_CELLS)
-        out = poisson_blend(img, guide, region, covered, f, solver=solver or POISSON_SOLVER)
+        out = poisson_blend(img, guide, region, covered, f, solver=solver or POISSON_SOLVER,
+                            overwrite_target=True)  # img is this fill's own float copy
     else:
         out = np.where(region[:, :, None], guide, img)
     k = native()

@@ -199,7 +199,7 @@ def _coarse_correction(kf: np.ndarray, rf: np.ndarray, dsum: np.ndarray, solver:
 
 
 def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, domain: np.ndarray | None = None,
-                  factor: int = 1, solver: str = "direct") -> np.ndarray:
+                  factor: int = 1, solver: str = "direct", overwrite_target: bool = False) -> np.ndarray:
     """``target`` (H,W,C) with ``region`` (H,W) bool replaced by ``source`` (H,W,C) blended in
     the gradient domain -> (H,W,C) float32 (``source + h`` on the region, ``target`` elsewhere).
 
@@ -209,6 +209,8 @@ def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, do
     ``solver`` of that coarse grid's correction: "direct" (sparse LU, the exact discrete solution) or
     "cascade" (coarse-to-fine SOR, :func:`_cascade`: within a fraction of a grey level of it where the
     region meets the known pixels, ~2x faster; "direct" without the compiled kernels).
+    ``overwrite_target``: the result may be written into ``target`` itself when it is a float32
+    array (saves a copy of the whole image; the caller no longer needs its values).
     """
     import cv2
 
@@ -219,7 +221,7 @@ def poisson_blend(target: np.ndarray, source: np.ndarray, region: np.ndarray, do
     region = np.asarray(region, bool)
     domain = np.ones(region.shape, bool) if domain is None else (np.asarray(domain, bool) | region)
     known = domain & ~region
-    out = t.copy()
+    out = t if overwrite_target and t is target and t.flags.writeable else t.copy()
     if not region.any():
         return out
     rows, cols = np.flatnonzero(region.any(1)), np.flatnonzero(region.any(0))  # the region's box

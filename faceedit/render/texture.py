@@ -186,6 +186,38 @@ def zbuffer_factor(photo_shape: tuple[int, ...], pose, px_per_cm: float | None) 
     return f, (max(1, int(np.ceil(photo_shape[0] * f))), max(1, int(np.ceil(photo_shape[1] * f))))
 
 
+def _used_vertices(triangles: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: the vertices some row of ``triangles`` (F,3) uses."""
+    used = np.zeros(n, bool)
+    used[np.asarray(triangles).reshape(-1)] = True
+    return used
+
+
+def _facing_vertices(vertices: np.ndarray, triangles: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """(N,) bool: the vertices whose area-weighted normal over ``triangles`` (F,3) (as
+    :func:`vertex_normals`) points toward ``view`` (3,) (the sign of its dot product with the
+    summed triangle normals: no normalisation needed)."""
+    v = np.asarray(vertices, dtype=np.float32)
+    t = np.asarray(triangles)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    d = fn @ np.asarray(view, np.float32).reshape(3)
+    acc = np.zeros(v.shape[0], np.float64)
+    for k in range(3):
+        acc += np.bincount(t[:, k], weights=d, minlength=v.shape[0])
+    return acc > 0
+
+
+def _pixel_box(points: np.ndarray, shape: tuple[int, int], pad: int = 2) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) pixels of an (H,W) grid around ``points`` (M,2) px (``pad`` px more each
+    side, clipped; an empty box when there are none)."""
+    h, w = int(shape[0]), int(shape[1])
+    if points.shape[0] == 0:
+        return 0, 0, 0, 0
+    lo = np.floor(points.min(0)).astype(np.int64) - pad
+    hi = np.ceil(points.max(0)).astype(np.int64) + pad + 1
+    return (int(np.clip(lo[0], 0, w)), int(np.clip(lo[1], 0, h)), int(np.clip(hi[0], 0, w)), int(np.clip(hi[1], 0, h)))
+
+
 def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, pose,
                   occluders: np.ndarray | None = None, tol_cm: float = 0.3,
                   zbuffer_px_per_cm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -196,16 +228,18 @@ def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray
     the mean visible colour.  ``zbuffer_px_per_cm``: draw the z-buffer at most at that scale (as
     :func:`texture_with_confidence`; None: at the photo's resolution).
     """
+    from faceedit.render.raster import rasterize_fast
+
     photo = np.asarray(photo)
     xy, z = camera_points(vertices, pose)
     occ = triangles if occluders is None else occluders
     f, zshape = zbuffer_factor(photo.shape, pose, zbuffer_px_per_cm)
-    zbuf = depth_buffer(xy * f, z * f, occ, zshape)
     r = np.asarray(pose.rotation, dtype=np.float64)
-    facing = (vertex_normals(vertices, triangles) @ r.T)[:, 2] > 0
-    used = np.zeros(len(xy), bool)
-    used[np.unique(triangles)] = True
-    visible = facing & used & _visible_points(xy * f, z * f, zbuf, tol_cm * float(pose.scale) * f)
+    candidates = _used_vertices(triangles, len(xy)) & _facing_vertices(vertices, triangles, r[2])
+    # the z-buffer is only read at the candidates: draw it in their box (the same depths there)
+    box = _pixel_box(xy[candidates] * f, zshape)
+    zbuf = rasterize_fast(xy * f, occ, zshape, z * f, want_bary=False, box=box)[2]
+    visible = candidates & _visible_points(xy * f, z * f, zbuf, tol_cm * float(pose.scale) * f)
     colors = np.zeros((len(xy), 3), np.uint8)
     colors[visible] = _sample(photo, xy[visible])
     if visible.any():
