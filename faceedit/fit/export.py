@@ -22,7 +22,7 @@ def face_texture(model, result: FitResult, photo: np.ndarray):
     from faceedit.render.fill import filled_skin_and_interior
 
     interior, occluders = texture_triangles(model)
-    v = model.vertices(result.identity, result.expression)
+    v = result.cached_mesh_vertices(model)
     return filled_skin_and_interior(photo, v, result.pose, atlas=texture_atlas(model), interior=interior,
                                     occluders=occluders)
 

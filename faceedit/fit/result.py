@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,6 +69,12 @@ class ContourRound:
         )})
 
 
+#: cached_mesh_vertices' last fitted meshes: (id(fit), id(model)) -> (weakref fit, weakref model, (N,3))
+_MESH_CACHE: dict = {}
+_MESH_CACHE_SIZE = 4
+_MESH_LOCK = threading.Lock()
+
+
 @dataclass(frozen=True)
 class FitResult:
     """A fitted face: pose, weights, correspondences and the recorded contour rounds.
@@ -120,6 +128,22 @@ class FitResult:
     def mesh_vertices(self, model) -> np.ndarray:
         """The fitted mesh in model space (N,3) cm."""
         return model.vertices(self.identity, self.expression)
+
+    def cached_mesh_vertices(self, model) -> np.ndarray:
+        """:meth:`mesh_vertices`, computed once for this fit and model and shared (read-only (N,3)
+        float32 cm): the editor's texture and frontal workers both need the fitted mesh of each new
+        fit (~7 ms of memory-bound identity/expression sums each); the last few are kept."""
+        key = (id(self), id(model))
+        with _MESH_LOCK:  # a second worker waits for the first's sum instead of repeating it
+            hit = _MESH_CACHE.get(key)
+            if hit is not None and hit[0]() is self and hit[1]() is model:
+                return hit[2]
+            v = model.vertices(self.identity, self.expression)
+            v.flags.writeable = False
+            _MESH_CACHE[key] = (weakref.ref(self), weakref.ref(model), v)
+            while len(_MESH_CACHE) > _MESH_CACHE_SIZE:
+                _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
+            return v
 
     def project_model(self, model, indices=None) -> np.ndarray:
         """Project the fitted mesh (or its vertices ``indices``) into the image -> (n,2) px."""

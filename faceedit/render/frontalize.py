@@ -378,7 +378,7 @@ def _frontalize(photo, model, fit, *, neutral, size, background, canonical, expr
     # the geometry the photo shows: for the texture, the background and the default output
     # (not computed on a re-render with the texture given, e.g. a slider move)
     need_fit = not reuse or background == "photo" or (sample_photo and seen_xy is None) or (not neutral and expression is None)
-    v_fit = model.vertices(fit.identity, fit.expression) if need_fit else None
+    v_fit = fit.cached_mesh_vertices(model) if need_fit else None  # shared with the 3D view's texture
     step("prepare")
     shape = (size, size) if canonical else photo.shape[:2]
 

@@ -168,13 +168,23 @@ def _sample(photo: np.ndarray, xy: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3), np.uint8)
     width = 4096  # cv2.remap wants maps narrower and shorter than 32767
     rows = -(-n // width)
-    mx = np.zeros(rows * width, np.float32)
-    my = np.zeros(rows * width, np.float32)
-    mx[:n] = xy[:, 0]
-    my[:n] = xy[:, 1]
-    out = cv2.remap(np.ascontiguousarray(photo), mx.reshape(rows, width), my.reshape(rows, width),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    m = np.empty((rows * width, 2), np.float32)  # one two-channel map (the same result as two maps)
+    m[:n] = xy
+    m[n:] = 0.0
+    out = cv2.remap(np.ascontiguousarray(photo), m.reshape(rows, width, 2), None, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(-1, 3)[:n]
+
+
+def _scatter_rows(image: np.ndarray, index: np.ndarray, rows: np.ndarray) -> None:
+    """``image.reshape(-1, C)[index] = rows`` for a C-contiguous uint8 (H,W,C) ``image`` and (M,C)
+    uint8 ``rows``: the same bytes, each texel moved as one C-byte item (~2x faster than rows)."""
+    c = image.shape[-1]
+    if image.dtype == np.uint8 and image.flags.c_contiguous and rows.dtype == np.uint8:
+        dst = image.reshape(-1, c).view(f"V{c}").reshape(-1)
+        dst[index] = np.ascontiguousarray(rows).view(f"V{c}").reshape(-1)
+    else:
+        image.reshape(-1, c)[index] = rows
 
 
 def zbuffer_factor(photo_shape: tuple[int, ...], pose, px_per_cm: float | None) -> tuple[float, tuple[int, int]]:
@@ -484,7 +494,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     confidence = np.zeros((th, tw), np.float32)
     covered[...] = _covered_mask(layout)
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, seen_xy / f)
+    _scatter_rows(image, seen, _sample(photo, seen_xy / f))
     visible.reshape(-1)[seen] = True
     confidence.reshape(-1)[seen] = grazing_confidence(cos_vis)
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
