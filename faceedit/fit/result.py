@@ -138,7 +138,10 @@ class FitResult:
             hit = _MESH_CACHE.get(key)
             if hit is not None and hit[0]() is self and hit[1]() is model:
                 return hit[2]
-            v = model.vertices(self.identity, self.expression)
+            from faceedit.fit._blas import single_threaded_blas
+
+            with single_threaded_blas():  # a second BLAS thread only burns the other core's CPU here
+                v = model.vertices(self.identity, self.expression)
             v.flags.writeable = False
             _MESH_CACHE[key] = (weakref.ref(self), weakref.ref(model), v)
             while len(_MESH_CACHE) > _MESH_CACHE_SIZE:
