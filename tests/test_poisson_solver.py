@@ -97,9 +97,9 @@ def helen_fills(model):
     seen = []
     original = fill.poisson_blend
 
-    def capture(target, source, region, domain, factor, solver="direct"):
+    def capture(target, source, region, domain, factor, solver="direct", **options):
         seen.append((target.copy(), source.copy(), region.copy(), domain.copy(), factor))
-        return original(target, source, region, domain, factor, solver=solver)
+        return original(target, source, region, domain, factor, solver=solver, **options)
 
     fill.poisson_blend = capture
     try:
