@@ -208,9 +208,8 @@ def _facing_vertices(vertices: np.ndarray, triangles: np.ndarray, view: np.ndarr
     :func:`vertex_normals`) points toward ``view`` (3,) (the sign of its dot product with the
     summed triangle normals: no normalisation needed)."""
     v = np.asarray(vertices, dtype=np.float32)
-    t = np.asarray(triangles)
-    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
-    d = fn @ np.asarray(view, np.float32).reshape(3)
+    t = _int64_rows(np.asarray(triangles))
+    d = facing_cosine(v, t, np.asarray(view, np.float64).reshape(3), normalize=False)  # (F,) normal . view
     acc = np.zeros(v.shape[0], np.float64)
     for k in range(3):
         acc += np.bincount(t[:, k], weights=d, minlength=v.shape[0])
@@ -472,7 +471,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
                              *corner_cols, *bary_cols, _texel_triangle(layout), np.ascontiguousarray(cos_tri, np.float32),
                              zbuf, zbuf.shape[0], zbuf.shape[1], tol, vis, seen_xy)
         vis, seen_xy = vis[:n], seen_xy[:n]
-        cos_vis = cos_tri[layout.texel_triangle[vis]]
+        tri_vis = _texel_triangle(layout)[vis]
     else:
         cos_t = cos_tri[layout.texel_triangle]
         facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
@@ -487,7 +486,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
         ok = _visible_points(txy, tz, zbuf, tol)
         vis = facing[ok]
         seen_xy = txy[ok]
-        cos_vis = cos_t[vis]
+        tri_vis = layout.texel_triangle[vis]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
@@ -496,7 +495,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
     seen = layout.texel_index[vis]
     _scatter_rows(image, seen, _sample(photo, seen_xy / f))
     visible.reshape(-1)[seen] = True
-    confidence.reshape(-1)[seen] = grazing_confidence(cos_vis)
+    confidence.reshape(-1)[seen] = grazing_confidence(cos_tri)[tri_vis]  # per triangle, then per texel: the same values
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
 
 
