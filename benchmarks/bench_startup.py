@@ -37,8 +37,6 @@ DEFAULT_SECOND = ROOT.parent / "shared" / "data" / "london-set" / "001_neutral.j
 
 def steps_child(photo: str | None) -> None:
     """In a fresh process: every start-up step once, in sequence -> JSON {step: ms}."""
-    import numpy as np
-
     t0 = time.perf_counter()
     out: dict[str, float] = {}
 
@@ -99,13 +97,9 @@ def steps_child(photo: str | None) -> None:
     fit = step("fit", lambda: fit_face(model, det.landmarks))
 
     def texture():  # what the editor's controller does (skin texture, eye and mouth colours)
-        from faceedit.render.atlas import interior_triangles, skin_triangles
-        from faceedit.render.fill import filled_skin_and_interior
+        from faceedit.fit.export import face_texture
 
-        v = model.vertices(fit.identity, fit.expression)
-        interior = model.triangles[interior_triangles(model)]
-        occluders = np.concatenate([model.triangles[skin_triangles(model)], interior])
-        return filled_skin_and_interior(rgb, v, fit.pose, atlas, interior, occluders)
+        return face_texture(model, fit, rgb)
 
     step("project photo", texture)
     out["total"] = round((time.perf_counter() - t0) * 1000, 1)
