@@ -168,13 +168,23 @@ def _sample(photo: np.ndarray, xy: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3), np.uint8)
     width = 4096  # cv2.remap wants maps narrower and shorter than 32767
     rows = -(-n // width)
-    mx = np.zeros(rows * width, np.float32)
-    my = np.zeros(rows * width, np.float32)
-    mx[:n] = xy[:, 0]
-    my[:n] = xy[:, 1]
-    out = cv2.remap(np.ascontiguousarray(photo), mx.reshape(rows, width), my.reshape(rows, width),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    m = np.empty((rows * width, 2), np.float32)  # one two-channel map (the same result as two maps)
+    m[:n] = xy
+    m[n:] = 0.0
+    out = cv2.remap(np.ascontiguousarray(photo), m.reshape(rows, width, 2), None, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(-1, 3)[:n]
+
+
+def _scatter_rows(image: np.ndarray, index: np.ndarray, rows: np.ndarray) -> None:
+    """``image.reshape(-1, C)[index] = rows`` for a C-contiguous uint8 (H,W,C) ``image`` and (M,C)
+    uint8 ``rows``: the same bytes, each texel moved as one C-byte item (~2x faster than rows)."""
+    c = image.shape[-1]
+    if image.dtype == np.uint8 and image.flags.c_contiguous and rows.dtype == np.uint8:
+        dst = image.reshape(-1, c).view(f"V{c}").reshape(-1)
+        dst[index] = np.ascontiguousarray(rows).view(f"V{c}").reshape(-1)
+    else:
+        image.reshape(-1, c)[index] = rows
 
 
 def zbuffer_factor(photo_shape: tuple[int, ...], pose, px_per_cm: float | None) -> tuple[float, tuple[int, int]]:
@@ -184,6 +194,37 @@ def zbuffer_factor(photo_shape: tuple[int, ...], pose, px_per_cm: float | None) 
     if px_per_cm is not None and float(pose.scale) > px_per_cm:
         f = px_per_cm / float(pose.scale)
     return f, (max(1, int(np.ceil(photo_shape[0] * f))), max(1, int(np.ceil(photo_shape[1] * f))))
+
+
+def _used_vertices(triangles: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: the vertices some row of ``triangles`` (F,3) uses."""
+    used = np.zeros(n, bool)
+    used[np.asarray(triangles).reshape(-1)] = True
+    return used
+
+
+def _facing_vertices(vertices: np.ndarray, triangles: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """(N,) bool: the vertices whose area-weighted normal over ``triangles`` (F,3) (as
+    :func:`vertex_normals`) points toward ``view`` (3,) (the sign of its dot product with the
+    summed triangle normals: no normalisation needed)."""
+    v = np.asarray(vertices, dtype=np.float32)
+    t = _int64_rows(np.asarray(triangles))
+    d = facing_cosine(v, t, np.asarray(view, np.float64).reshape(3), normalize=False)  # (F,) normal . view
+    acc = np.zeros(v.shape[0], np.float64)
+    for k in range(3):
+        acc += np.bincount(t[:, k], weights=d, minlength=v.shape[0])
+    return acc > 0
+
+
+def _pixel_box(points: np.ndarray, shape: tuple[int, int], pad: int = 2) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) pixels of an (H,W) grid around ``points`` (M,2) px (``pad`` px more each
+    side, clipped; an empty box when there are none)."""
+    h, w = int(shape[0]), int(shape[1])
+    if points.shape[0] == 0:
+        return 0, 0, 0, 0
+    lo = np.floor(points.min(0)).astype(np.int64) - pad
+    hi = np.ceil(points.max(0)).astype(np.int64) + pad + 1
+    return (int(np.clip(lo[0], 0, w)), int(np.clip(lo[1], 0, h)), int(np.clip(hi[0], 0, w)), int(np.clip(hi[1], 0, h)))
 
 
 def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, pose,
@@ -196,16 +237,18 @@ def vertex_colors(photo: np.ndarray, vertices: np.ndarray, triangles: np.ndarray
     the mean visible colour.  ``zbuffer_px_per_cm``: draw the z-buffer at most at that scale (as
     :func:`texture_with_confidence`; None: at the photo's resolution).
     """
+    from faceedit.render.raster import rasterize_fast
+
     photo = np.asarray(photo)
     xy, z = camera_points(vertices, pose)
     occ = triangles if occluders is None else occluders
     f, zshape = zbuffer_factor(photo.shape, pose, zbuffer_px_per_cm)
-    zbuf = depth_buffer(xy * f, z * f, occ, zshape)
     r = np.asarray(pose.rotation, dtype=np.float64)
-    facing = (vertex_normals(vertices, triangles) @ r.T)[:, 2] > 0
-    used = np.zeros(len(xy), bool)
-    used[np.unique(triangles)] = True
-    visible = facing & used & _visible_points(xy * f, z * f, zbuf, tol_cm * float(pose.scale) * f)
+    candidates = _used_vertices(triangles, len(xy)) & _facing_vertices(vertices, triangles, r[2])
+    # the z-buffer is only read at the candidates: draw it in their box (the same depths there)
+    box = _pixel_box(xy[candidates] * f, zshape)
+    zbuf = rasterize_fast(xy * f, occ, zshape, z * f, want_bary=False, box=box)[2]
+    visible = candidates & _visible_points(xy * f, z * f, zbuf, tol_cm * float(pose.scale) * f)
     colors = np.zeros((len(xy), 3), np.uint8)
     colors[visible] = _sample(photo, xy[visible])
     if visible.any():
@@ -428,7 +471,7 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
                              *corner_cols, *bary_cols, _texel_triangle(layout), np.ascontiguousarray(cos_tri, np.float32),
                              zbuf, zbuf.shape[0], zbuf.shape[1], tol, vis, seen_xy)
         vis, seen_xy = vis[:n], seen_xy[:n]
-        cos_vis = cos_tri[layout.texel_triangle[vis]]
+        tri_vis = _texel_triangle(layout)[vis]
     else:
         cos_t = cos_tri[layout.texel_triangle]
         facing = np.flatnonzero(cos_t > 0)  # only these can be seen: interpolate their positions only
@@ -443,16 +486,16 @@ def texture_with_confidence(photo: np.ndarray, vertices: np.ndarray, pose, layou
         ok = _visible_points(txy, tz, zbuf, tol)
         vis = facing[ok]
         seen_xy = txy[ok]
-        cos_vis = cos_t[vis]
+        tri_vis = layout.texel_triangle[vis]
     image = np.zeros((th, tw, 3), np.uint8)
     visible = np.zeros((th, tw), bool)
     covered = np.zeros((th, tw), bool)
     confidence = np.zeros((th, tw), np.float32)
     covered[...] = _covered_mask(layout)
     seen = layout.texel_index[vis]
-    image.reshape(-1, 3)[seen] = _sample(photo, seen_xy / f)
+    _scatter_rows(image, seen, _sample(photo, seen_xy / f))
     visible.reshape(-1)[seen] = True
-    confidence.reshape(-1)[seen] = grazing_confidence(cos_vis)
+    confidence.reshape(-1)[seen] = grazing_confidence(cos_tri)[tri_vis]  # per triangle, then per texel: the same values
     return ProjectedTexture(image=image, visible=visible, covered=covered, layout=layout, confidence=confidence)
 
 
