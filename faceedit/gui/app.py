@@ -124,8 +124,8 @@ def _join_background_imports(timeout_s: float = 60.0) -> None:
 
 
 def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: float = 120.0) -> int:
-    """Wait for the fit (or a failure: ``failures`` collects the dialogs shown), save the window
-    picture, close."""
+    """Wait for the fit and the images it brings (the result docks' and the 3D view's redraw; or a
+    failure: ``failures`` collects the dialogs shown), save the window picture, close."""
     from PySide6.QtCore import QTimer
 
     status = {"code": 1}
@@ -133,7 +133,9 @@ def _screenshot_and_quit(app, window, path: Path, failures: list, timeout_s: flo
 
     def poll():
         ctrl = window.controller
-        done = ctrl is None or ctrl.settled or any(k == "error" for k, _, _ in failures)
+        shown = ctrl is not None and ctrl.settled and not window.foreground_busy() and not getattr(
+            window.mesh_view, "redraw_pending", False)
+        done = ctrl is None or shown or any(k == "error" for k, _, _ in failures)
         broken = any(t == "Panel unavailable" for _, t, _ in failures)  # a smoke test must see it
         if done or time.monotonic() - start > timeout_s:
             if ctrl is not None and ctrl.settled:

@@ -275,6 +275,7 @@ class SynthesisView(ImageDock):
             self._show()
             now = time.perf_counter()
             self.last_update_ms = (now - requested_at) * 1000
+            self._show_info()  # with this request's time to show (the image itself is on screen already)
             self.last_phases = {"wait": (phases["start"] - requested_at) * 1000,
                                 "work": (phases["end"] - phases["start"]) * 1000, "work_cpu": phases["cpu"],
                                 "deliver": (now - phases["end"]) * 1000}
@@ -321,9 +322,16 @@ class SynthesisView(ImageDock):
         if img is None:
             return
         self.show_pixels(img)
+        self._show_info()
+
+    def _show_info(self) -> None:
+        """The info line: quality, the synthesis's time, the last request's time to show (once known),
+        warnings and the held sliders."""
         r = self.result
         total = sum(r.timings.values()) if r.timings else float("nan")
-        text = f"{self.shown_quality} · {total:.0f} ms synthesis · {self.last_update_ms:.0f} ms to show"
+        text = f"{self.shown_quality} · {total:.0f} ms synthesis"
+        if np.isfinite(self.last_update_ms):
+            text += f" · {self.last_update_ms:.0f} ms to show"
         if r.warnings:
             text += " · " + "; ".join(r.warnings)
         held = self.held_text()

@@ -73,6 +73,8 @@ def test_the_result_follows_a_slider_drag_and_undo_restores_its_pixels(editor, q
     slider.setSliderDown(False)  # sliderReleased -> end_weight_drag -> full quality
     r1 = _settled(qtbot, win)
     assert qualities[-1] == "full" and not ctrl.weight_dragging
+    # the info line gives this update's time to show (not the one before it)
+    assert view.info.text().startswith("full · ") and f"· {view.last_update_ms:.0f} ms to show" in view.info.text()
     assert s.overrides == {"jawOpen": 0.8} and ctrl.undo_stack.count() == 1  # one undo step for the drag
     assert r1.changed.any() and not np.array_equal(r1.image, r0.image)
     assert np.array_equal(r1.image[~r1.changed], s.image[~r1.changed])
