@@ -151,6 +151,22 @@ def test_a_file_that_is_not_a_predictor_is_refused(dat, tmp_path):
         tree_predictor.read_dat(cnn)
 
 
+def test_two_installs_keep_their_own_caches(dat, tmp_path, monkeypatch):
+    """Two copies of the .dat (two virtual environments) convert to two caches: with one cache
+    for both, each start of one found the other's stale and paid dlib's loader."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    other = tmp_path / "venv2" / "shape_predictor_68_face_landmarks.dat"
+    other.parent.mkdir()
+    other.symlink_to(dat)  # resolves to the same file: the same cache
+    assert tree_predictor.cache_paths(other) == tree_predictor.cache_paths(dat)
+    other.unlink()
+    other.write_bytes(b"x")  # another install's own copy
+    mine, theirs = tree_predictor.cache_paths(dat), tree_predictor.cache_paths(other)
+    assert mine[0] != theirs[0] and mine[1] != theirs[1]
+    assert mine[0].parent == theirs[0].parent == tmp_path / "cache" / "faceedit" / "landmark-models"
+    assert mine[0].name.startswith("shape_predictor_68_face_landmarks-") and mine[1].name.endswith(".leaves.npy")
+
+
 def test_a_second_background_conversion_is_not_started(dat, tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     small, _ = tree_predictor.cache_paths(dat)

@@ -187,10 +187,18 @@ def _stamp(dat: Path) -> dict:
 
 
 def cache_paths(dat: str | os.PathLike) -> tuple[Path, Path]:
-    """Where the converted ``dat`` lives: ``(arrays.npz, leaves.npy)`` in FaceEdit's cache folder."""
+    """Where the converted ``dat`` lives: ``(arrays.npz, leaves.npy)`` in FaceEdit's cache folder,
+    named after the .dat and its resolved path, so two installs on one machine (two virtual
+    environments, each with its own copy of the .dat) each keep their own cache: with one name
+    for both, each start of the one found the other's cache stale, loaded dlib's model (~0.5 s
+    holding the GIL) and re-converted it in the background (~7-13 s of the other core)."""
+    import hashlib
+
     from faceedit.paths import cache_dir
 
-    name = Path(dat).stem
+    dat = Path(dat)
+    where = hashlib.sha1(str(dat.resolve()).encode("utf-8", "surrogateescape")).hexdigest()[:10]
+    name = f"{dat.stem}-{where}"
     folder = cache_dir() / "landmark-models"
     return folder / f"{name}.npz", folder / f"{name}.leaves.npy"
 
