@@ -475,10 +475,17 @@ def photo_parts(model, scale: float):
     return frontal_parts(model, skin_tile_for(16.0 * scale), eye_tile=inner, mouth_tile=inner)
 
 
-def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> SynthesisCache:
-    """Everything of the synthesis in the photo's pose that depends on the photo and the fit only."""
+def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None,
+                cancel: Callable[[], bool] | None = None) -> SynthesisCache:
+    """Everything of the synthesis in the photo's pose that depends on the photo and the fit only.
+    ``cancel()`` polled between its steps (raises Cancelled): a dock's build for a photo the user
+    has just replaced stops within ~20 ms instead of competing with the new photo's detection."""
     from faceedit.render.renderer import render_textured
     from faceedit.render.texture import camera_points
+
+    def check():
+        if cancel is not None and cancel():
+            raise Cancelled("expression synthesis cancelled")
 
     t0 = time.perf_counter()
     parts = photo_parts(model, float(fit.pose.scale))
@@ -486,6 +493,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
     v_id = model.vertices(fit.identity, None)
     v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
     band = band_triangles(parts, v_fit, fit)
+    check()
     filled, teeth, tex = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True, projected=True)
     xy, z = camera_points(v_fit, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
@@ -502,11 +510,13 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None) -> Synt
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
                            band=band, band_move=band_move, hidden=unseen_skin(atlas, v_fit, fit))
+    check()
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
     cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
     lids = lid_rows(model, atlas)
     lid_img = lid_texture(filled, atlas, lids, band, around=lid_rows(model, atlas, min_cm=0.02))
     cache.lid = (lids, lid_img) if lid_img is not None else None
+    check()
     cull = _cull(cache, v_fit, fit, xy)
     r = render_textured(xy, z, atlas.triangles, atlas.corner_px, filled.image, (h, w), cull=cull)
     cache.old_triangle = r.triangle
@@ -1026,7 +1036,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     e, warnings = check_synthesis_inputs(photo, model, fit, expression, size, frontal, quality)
     key = _fingerprint(photo, fit)
     if cache is None or not cache.matches(model, key):
-        cache = build_cache(photo, model, fit, key)
+        cache = build_cache(photo, model, fit, key, cancel=cancel)
     step("cache")
     if frontal:
         return _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel, timings, warnings)
