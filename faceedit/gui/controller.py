@@ -13,6 +13,9 @@ has moved on; after the drop a full fit settles.  Fits are remembered per input
 The 3D view's texture (the photo projected onto a new fit, ~150-250 ms of CPU) waits while
 ``defer_texture()`` is true (the window's result docks computing the new fit's image, which the
 user waits for), at most ``TEXTURE_DEFER_MS``: on two cores the two used to slow each other down.
+A new photo's first fit is the other way round: its worker projects the texture right after the
+fit (no round trip through the UI thread) and the fit is shown with its texture, so the 3D view
+draws once and the docks, which start on the new fit, do not compete with the projection.
 """
 
 from __future__ import annotations
@@ -183,8 +186,7 @@ class EditorController(QObject):
             fit = self.session.fit
             tex = self._textures.get(id(fit)) if fit is not None else None
             if tex is not None and tex.fit is fit:
-                self.texture = tex
-                self.textureChanged.emit(tex)
+                self._show_texture(tex)
 
     # -- start-up ---------------------------------------------------------------------------
     def prepare_engine(self, dlib: bool = True) -> None:
@@ -459,6 +461,8 @@ class EditorController(QObject):
         init = None if cold else s.fit
         options = FitOptions(**self.LIVE_OPTIONS) if live else None
         model = self.model
+        # a new photo's first fit (nothing of it in the 3D view yet) brings its texture along
+        photo = s.image if not live and self.texture is None else None
 
         def work(report, should_cancel):
             def progress(k, energy):
@@ -467,11 +471,21 @@ class EditorController(QObject):
             if not live:
                 report(f"Fitting ({method})…", -1.0)
             self.prepare_engine(dlib=False)
-            return fit_face(model, landmarks, method, options=options, init=init, progress=progress,
-                            should_cancel=should_cancel)
+            fit = fit_face(model, landmarks, method, options=options, init=init, progress=progress,
+                           should_cancel=should_cancel)
+            texture = None
+            if photo is not None and not should_cancel():
+                try:
+                    texture = self._project(model, fit, photo, report)
+                except Exception:  # noqa: BLE001 - the texture task runs again and reports it
+                    texture = None
+            return fit, texture
 
-        def done(fit):
+        def done(out):
+            fit, texture = out
             self._fit_task = None
+            if texture is not None and self.session.image is photo:
+                self._texture_ready(texture)
             self.last_fit_ms = fit.fit_ms
             cur = self.session
             if cur.input_revision == revision:
@@ -560,25 +574,12 @@ class EditorController(QObject):
         model = self.model
 
         def work(report, should_cancel):
-            from faceedit.fit.export import face_texture
-
-            report("Projecting the photo onto the mesh…", -1.0)
-            tex, colors = face_texture(model, fit, photo)
-            return TextureResult(fit, tex, colors)
+            return self._project(model, fit, photo, report)
 
         def done(result):
             if self._texture_task is task:
                 self._texture_task = None
-            self._textures[id(result.fit)] = result
-            while len(self._textures) > 8:
-                self._textures.popitem(last=False)
-            if self.session.fit is result.fit:
-                self.texture = result
-                self.textureChanged.emit(result)
-                self.progress.emit("Ready", 1.0)
-                if not self._first_texture_logged:
-                    self._first_texture_logged = True
-                    STARTUP.mark(f"first photo detected, fitted ({result.fit.fit_ms:.0f} ms) and textured")
+            self._texture_ready(result)
             self._notify_busy()
 
         def failed(exc):
@@ -593,6 +594,31 @@ class EditorController(QObject):
         self._texture_task = task
         self.runner.start(task, done, failed, self.progress.emit)
         self._notify_busy()
+
+    @staticmethod
+    def _project(model, fit, photo, report) -> TextureResult:
+        """(worker thread) The photo projected onto ``fit`` for the 3D view."""
+        from faceedit.fit.export import face_texture
+
+        report("Projecting the photo onto the mesh…", -1.0)
+        tex, colors = face_texture(model, fit, photo)
+        return TextureResult(fit, tex, colors)
+
+    def _texture_ready(self, result: TextureResult) -> None:
+        """Remember a projection; show it when its fit is the current one (or becomes it)."""
+        self._textures[id(result.fit)] = result
+        while len(self._textures) > 8:
+            self._textures.popitem(last=False)
+        if self.session.fit is result.fit:
+            self._show_texture(result)
+
+    def _show_texture(self, result: TextureResult) -> None:
+        self.texture = result
+        self.textureChanged.emit(result)
+        self.progress.emit("Ready", 1.0)
+        if not self._first_texture_logged:
+            self._first_texture_logged = True
+            STARTUP.mark(f"first photo detected, fitted ({result.fit.fit_ms:.0f} ms) and textured")
 
     # -- edits (undoable) --------------------------------------------------------------------
     @property
