@@ -560,3 +560,23 @@ def test_a_slider_below_the_held_level_leaves_the_photo_as_it_is(model):
 
     assert changed(syn.synthesize(rgb, model, fit, half).image) < 50
     assert changed(syn.synthesize(rgb, model, fit, above).image) > 2000
+
+
+def test_a_cancelled_cache_build_stops_before_its_costly_steps(model, takeo):
+    """``build_cache(cancel=)`` polls between its steps: cancelled after the first poll it raises
+    Cancelled without projecting the texture; a cancel that never fires builds the same cache."""
+    import faceedit.expression.synthesize as S
+
+    rgb, fit = takeo
+    polls: list = []
+    with pytest.raises(Cancelled):
+        S.build_cache(rgb, model, fit, cancel=lambda: polls.append(1) or True)
+    assert len(polls) == 1  # stopped at the first poll (before the photo's texture is built)
+    calls: list = []
+    built = S.build_cache(rgb, model, fit, cancel=lambda: calls.append(1) and False)
+    plain = S.build_cache(rgb, model, fit)
+    assert len(calls) >= 3
+    np.testing.assert_array_equal(built.texture.image, plain.texture.image)
+    np.testing.assert_array_equal(built.old_triangle, plain.old_triangle)
+    with pytest.raises(Cancelled):
+        S.synthesize(rgb, model, fit, np.zeros(model.n_expression), cancel=lambda: True)

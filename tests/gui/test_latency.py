@@ -193,3 +193,37 @@ def test_a_slider_move_starts_the_result_before_the_3d_view_moves(result_in_fron
     shown = _shown_pixels(mesh)
     assert np.abs(shown.astype(int) - before).sum(2).max() > 60
     np.testing.assert_array_equal(shown, _fresh_frame(mesh))
+
+
+def test_a_new_photo_is_shown_fitted_with_its_texture_and_the_result_after_it(make_window, fixture_photo, shared,
+                                                                            qtbot):
+    """A new photo's first fit brings its 3D texture (projected in the fit's worker, no texture task):
+    the fit is shown with the texture of that fit, once; the Result dock's synthesis for that photo
+    starts after the projection, not beside it; a second photo goes the same way."""
+    from gui_helpers import shared_file
+
+    win = make_window()
+    ctrl = win.controller
+    win.docks["synthesis"].raise_()
+    started: list = []
+    shown: list = []
+    orig = ctrl.runner.start
+
+    def start(task, *a, **kw):
+        started.append((task.name, ctrl.texture is not None))
+        return orig(task, *a, **kw)
+
+    ctrl.runner.start = start
+    ctrl.textureChanged.connect(lambda tex: shown.append(tex))
+    for photo in (fixture_photo, shared_file(shared, "data", "london-set", "001_neutral.jpg")):
+        started.clear()
+        shown.clear()
+        assert win.open_path(photo)
+        assert ctrl.wait_settled(90)
+        qtbot.waitUntil(lambda: not win.synthesis_view.busy and win.synthesis_view.result is not None, timeout=60000)
+        names = [n for n, _ in started]
+        assert "texture" not in names, names
+        textured = [t for t in shown if t is not None]
+        assert len(textured) == 1 and textured[0].fit is ctrl.session.fit is ctrl.texture.fit
+        assert ctrl.texture.texture.image.ndim == 3 and ctrl.texture.interior_colors.shape[1] == 3
+        assert ("synthesize", True) in started and ("synthesize", False) not in started, started
