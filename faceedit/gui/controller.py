@@ -189,19 +189,16 @@ class EditorController(QObject):
                 self._show_texture(tex)
 
     # -- start-up ---------------------------------------------------------------------------
-    def prepare_engine(self, dlib: bool = True, fitter: bool = True) -> None:
-        """Once per controller (thread-safe; call it off the UI thread): (``fitter``) the fitter's
-        caches and the texture layout (read from the model file when stored,
-        ``faceedit.precompute.prepare_model``; a file without current caches is brought up to
-        date), then (``dlib``) dlib's models.  Each step's time goes to the start-up log
-        (``faceedit.startup_log.STARTUP``, shown in About).  The detection task loads dlib's models,
-        detects, then prepares the fitter (a fit without detection only the fitter), so the first
-        photo's fit and texture pay none of it: dlib's face search releases the interpreter lock,
-        so at start-up it runs beside the 3D view's pyvista import instead of after the fitter's
-        imports, which compete with that import for the lock."""
+    def prepare_engine(self, dlib: bool = True) -> None:
+        """Once per controller (thread-safe; call it off the UI thread): the fitter's caches and the
+        texture layout (read from the model file when stored, ``faceedit.precompute.prepare_model``;
+        a file without current caches is brought up to date), then (``dlib``) dlib's models.  Each
+        step's time goes to the start-up log (``faceedit.startup_log.STARTUP``, shown in About).
+        The detection task runs it first and a fit without detection the first part, so the first
+        photo's fit and texture pay none of it and nothing competes with the detection."""
         state = None
         with self._prepare_lock:
-            if fitter and not self._prepared:
+            if not self._prepared:
                 from faceedit.precompute import prepare_model
 
                 state = prepare_model(self.model, STARTUP.step)
@@ -284,12 +281,11 @@ class EditorController(QObject):
             from faceedit.landmarks.detect import detect_landmarks, refine_face
 
             report("Finding the face…", -1.0)
-            self.prepare_engine(fitter=False)
+            self.prepare_engine()
             det = detect_landmarks(rgb, variants=variants)
             found = det.faces if det.faces else (det.face,)
             # every face refined alike, so a click on another box gets landmarks as good as the first
             found = [f if f.variants == det.variants else refine_face(rgb, f, variants) for f in found]
-            self.prepare_engine()  # the fitter's caches, for the fit that follows
             return found, det.upsample_tried
 
         def done(result):
