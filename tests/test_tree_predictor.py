@@ -167,6 +167,39 @@ def test_two_installs_keep_their_own_caches(dat, tmp_path, monkeypatch):
     assert mine[0].name.startswith("shape_predictor_68_face_landmarks-") and mine[1].name.endswith(".leaves.npy")
 
 
+def test_old_caches_are_pruned_and_another_installs_kept(dat, tmp_path, monkeypatch):
+    """After a conversion the caches nobody uses are removed (66 MB each): the unhashed one older versions
+    wrote and those of a deleted install; another existing install's cache and one being converted stay."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    mine, _ = tree_predictor.cache_paths(dat)
+    folder = mine.parent
+    folder.mkdir(parents=True)
+
+    def fake(name, source):
+        np.savez(folder / f"{name}.npz", meta=np.array(json.dumps({"source": str(source)})))
+        (folder / f"{name}.leaves.npy").write_bytes(b"0" * 100)
+        return folder / f"{name}.npz"
+
+    other = tmp_path / "venv2" / "shape_predictor_68_face_landmarks.dat"
+    other.parent.mkdir()
+    other.write_bytes(b"x")
+    gone = tmp_path / "deleted-venv" / "shape_predictor_68_face_landmarks.dat"
+    legacy = fake("shape_predictor_68_face_landmarks", dat)
+    kept = fake(tree_predictor.cache_paths(other)[0].stem, other)
+    dead = fake(tree_predictor.cache_paths(gone)[0].stem, gone)
+    busy = fake("shape_predictor_68_face_landmarks-0123456789", gone)
+    busy.with_suffix(".converting").touch()
+    broken = folder / "shape_predictor_68_face_landmarks-badbadbad0.npz"
+    broken.write_bytes(b"not a zip")
+    small = tree_predictor.convert(dat)  # the real conversion, then the pruning
+    assert small == mine and tree_predictor.load(dat) is not None
+    left = {p.name for p in folder.iterdir()}
+    for p in (legacy, dead, broken):
+        assert p.name not in left and p.name.replace(".npz", ".leaves.npy") not in left
+    for p in (kept, busy, mine):
+        assert p.name in left and p.name.replace(".npz", ".leaves.npy") in left
+
+
 def test_a_second_background_conversion_is_not_started(dat, tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     small, _ = tree_predictor.cache_paths(dat)

@@ -222,7 +222,41 @@ def convert(dat: str | os.PathLike) -> Path:
     np.savez(buf, meta=np.array(json.dumps(meta)), **arrays)
     with atomic_write(small, "wb") as f:
         f.write(buf.getvalue())
+    prune_caches(dat)
     return small
+
+
+def _cache_source(npz: Path) -> str | None:
+    """The .dat path a converted cache was made from (its meta), None when it cannot be read."""
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            return str(json.loads(str(z["meta"])).get("source") or "") or None
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def prune_caches(dat: str | os.PathLike) -> list[Path]:
+    """Remove the converted caches of ``dat``'s model that no install uses any more (called after each
+    conversion): the unhashed name that versions before the per-install caches wrote, and those whose
+    source .dat is gone (a deleted virtual environment or clone: ~66 MB each) or that cannot be read;
+    never one being converted (its ``.converting`` lock is there) -> the files removed."""
+    small, _ = cache_paths(dat)
+    folder, stem = small.parent, Path(dat).stem
+    removed: list[Path] = []
+    for npz in [folder / f"{stem}.npz", *sorted(folder.glob(f"{stem}-*.npz"))]:
+        if npz == small or not npz.exists() or npz.with_suffix(".converting").exists():
+            continue
+        if npz.name != f"{stem}.npz":
+            source = _cache_source(npz)
+            if source is not None and Path(source).exists():
+                continue  # another install's own cache
+        for f in (npz, npz.with_name(npz.name[: -len(".npz")] + ".leaves.npy")):
+            try:
+                f.unlink()
+                removed.append(f)
+            except FileNotFoundError:
+                pass
+    return removed
 
 
 def load(dat: str | os.PathLike) -> TreePredictor | None:
