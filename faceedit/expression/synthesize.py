@@ -189,8 +189,13 @@ def kept_expression(model, fit, expression: np.ndarray) -> np.ndarray:
     then removes the expression, not the face; the photo's own weights are unchanged), and the lips
     closed by as much as those kept weights would part them beyond the target's (:func:`close_kept_lips`)."""
     e = np.asarray(expression, np.float64)
-    base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
-    return close_kept_lips(model, fit, e, np.maximum(e, base))
+    return close_kept_lips(model, fit, e, np.maximum(e, kept_levels(model, fit)))
+
+
+def kept_levels(model, fit) -> np.ndarray:
+    """(K,) float64 the least weight the synthesis keeps of each shape: the fit's own, up to the neutral
+    baseline (``min(fit.expression, neutral_baseline)``)."""
+    return np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
 
 
 HELD_MIN = 0.01  # held_weights: a target at least this far below the kept level is reported
@@ -198,12 +203,12 @@ HELD_MIN = 0.01  # held_weights: a target at least this far below the kept level
 
 def held_weights(model, fit, expression: np.ndarray) -> dict[str, float]:
     """The shapes whose target weight in ``expression`` (K,) lies below the level the synthesis keeps
-    of the person's own face (:func:`kept_expression`: ``min(fit.expression, baseline)``) -> {name: the
+    of the person's own face (:func:`kept_levels`) -> {name: the
     kept level}, largest first.  Below that level a weight changes only the lips' gap (:func:`close_kept_lips`), not
     the shape: the editor says so beside the result (lowering such a slider would otherwise seem to do
     nothing)."""
     e = np.asarray(expression, np.float64)
-    base = np.minimum(np.asarray(fit.expression, np.float64), neutral_baseline(model.expression_names))
+    base = kept_levels(model, fit)
     held = np.flatnonzero(base - e >= HELD_MIN)
     names = model.expression_names
     return {names[i]: float(base[i]) for i in held[np.argsort(-base[held], kind="stable")]}
@@ -641,7 +646,7 @@ def mouth_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
     (68,) the iBUG points' vertex ids): the inner-lip gap (61-67, 62-66, 63-65) over the mouth width
     (48-54) below ``GAP_LIGHT[0]`` -> ``GAP_MIN_SHADE``, above ``GAP_LIGHT[1]`` -> 1, linear between."""
     p = xy[landmark_vertices]
-    gap = float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in ((61, 67), (62, 66), (63, 65))]))
+    gap = float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in LIP_PAIRS]))
     width = max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
     lo, hi = GAP_LIGHT
     return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (gap / width - lo) / (hi - lo), GAP_MIN_SHADE, 1.0))
@@ -1068,7 +1073,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     if small is None:
         region = changed_region(cache, tri, cover, moved_t, box, moved_bg)
         step("region")
-        crop = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
+        image[y0:y1, x0:x1] = blend_into_photo(photo[y0:y1, x0:x1], synth, region, cache.face_px, quality)
     else:  # the preview: region and blend at its scale, then up to the photo's pixels
         import cv2
 
@@ -1081,11 +1086,8 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
         size = (x1 - x0, y1 - y0)
         region = cv2.resize(region.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
         cover = cv2.resize(cover.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
-        crop = None
         copy_where(image[y0:y1, x0:x1], cv2.resize(blended, size, interpolation=cv2.INTER_LINEAR), region)
     step("blend")
-    if crop is not None:
-        image[y0:y1, x0:x1] = crop
     changed[y0:y1, x0:x1] = region
     coverage[y0:y1, x0:x1] = cover
     step("paste")

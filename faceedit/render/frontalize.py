@@ -269,12 +269,14 @@ def draw_photo(render, photo: np.ndarray, xy: np.ndarray, photo_xy: np.ndarray, 
                where: np.ndarray, colours: np.ndarray | None = None) -> None:
     """Paint ``render.image`` (H,W,3) uint8 in place at the pixels ``where`` (H,W) bool with the
     photo's colour at the same surface point (:func:`photo_colours`, or ``colours`` when already made)."""
+    from faceedit.render.renderer import copy_where
+
     x0, y0, x1, y1 = render.box
     if x1 <= x0 or y1 <= y0:
         return
     if colours is None:
         colours = photo_colours(render, photo, xy, photo_xy, triangles)
-    np.copyto(render.image[y0:y1, x0:x1], colours, where=where[y0:y1, x0:x1, None])
+    copy_where(render.image[y0:y1, x0:x1], colours, where[y0:y1, x0:x1])
 
 
 def composite(face: np.ndarray, coverage: np.ndarray, background: np.ndarray | None,

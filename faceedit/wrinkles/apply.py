@@ -494,9 +494,11 @@ class WrinkleHook:
             ``to_neutral``) blended at the amount that reaches it -> (image, {region: (energy of the
             photo, goal, reached)} of the regions changed)."""
             done = {}
-            persons = frozenset(peers) if self.pool["neutralize" if to_neutral else "synthesize"] == "peers" else None
+            task = "neutralize" if to_neutral else "synthesize"
+            persons = frozenset(peers) if self.pool[task] == "peers" else None
+            sigma = self.detail_sigma[task]
             for r, row in rows.items():
-                if r not in self.regions["neutralize" if to_neutral else "synthesize"]:
+                if r not in self.regions[task]:
                     continue
                 mask = self._mask(r, model)
                 e_own = self._own_energy(own[r], r, model)
@@ -505,7 +507,6 @@ class WrinkleHook:
                 if goal is None or (goal >= e_own if to_neutral else goal <= e_own):
                     continue
                 layer = self._layer(row, neutral=to_neutral)
-                sigma = self.detail_sigma["neutralize" if to_neutral else "synthesize"]
                 alpha, beta, reached = plan_region(own[r], layer, mask, r, goal, self.mix if to_neutral else None, sigma)
                 img = blend_mixed(img, boxes[r], tile, layer, alpha, beta, keep_out, self.poisson, sigma)
                 done[r] = (float(e_own), float(goal), float(reached))
