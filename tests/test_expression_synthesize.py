@@ -237,6 +237,29 @@ def test_cache_preview_frontal_and_hook(model, takeo):
         synthesize(rgb, model, fit, e, cache=first.cache, cancel=lambda: True)
 
 
+def test_each_new_texture_hook_is_drawn_not_a_freed_ones_cached_texture(model, takeo):
+    """The cache remembers the last hook's texture; a new hook (a freed one's id is soon reused by
+    CPython) is always run, so an edited plug-in or a new wrinkle choice shows at once."""
+    from dataclasses import replace
+
+    from faceedit.expression.synthesize import synthesize
+
+    rgb, fit = takeo
+    e = _weights(model, jawOpen=0.4)
+    first = synthesize(rgb, model, fit, e)
+    means = []
+    for level in (0, 255, 0, 255):
+        def hook(texture, ctx, level=level):
+            img = texture.image.copy()
+            img[:, :, 0] = level
+            return replace(texture, image=img)
+
+        r = synthesize(rgb, model, fit, e, cache=first.cache, texture_hook=hook)
+        means.append(r.image[r.changed & first.coverage][:, 0].mean())
+        del hook, r
+    assert means[1] > means[0] + 100 and means[3] > means[2] + 100, means
+
+
 def test_bad_input_is_refused_with_clear_errors(model, takeo):
     from dataclasses import replace
 

@@ -112,7 +112,7 @@ class SynthesisCache:
     to_box = None  # (offset (2,), scale (2,)): photo px -> this view's px (a :class:`_BoxView`); None: the photo's
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
-    hooked: tuple | None = None  # (hook, expression bytes, texture): the last texture_hook result
+    hooked: tuple | None = None  # (hook, base texture, expression bytes, texture): the last texture_hook result
     direct: np.ndarray | None = None     # (F,) bool atlas triangles drawn from the photo where they were (:func:`direct_triangles`)
     delta: tuple | None = None           # (hooked texture, (Ht,Wt,3) int16 its change from ``texture``) for direct pixels
     build_ms: float = 0.0
@@ -987,16 +987,17 @@ def blend_into_photo(photo: np.ndarray, synth: np.ndarray, region: np.ndarray, f
 def _hooked_texture(cache, base, texture_hook, model, fit, expression, atlas):
     if texture_hook is None:
         return base
-    key = (id(texture_hook), id(base), expression.tobytes())
-    if cache.hooked is not None and cache.hooked[0] == key:
-        return cache.hooked[1]
+    weights = expression.tobytes()
+    hit = cache.hooked  # held, not compared by id(): a freed hook's id is soon another hook's
+    if hit is not None and hit[0] is texture_hook and hit[1] is base and hit[2] == weights:
+        return hit[3]
     ctx = {"model": model, "fit": fit, "expression": expression.copy(),
            "source_expression": np.asarray(fit.expression, np.float64).copy(), "atlas": atlas}
     out = texture_hook(base, ctx)
     img = getattr(out, "image", None)
     if img is None or np.asarray(img).shape != base.image.shape or np.asarray(img).dtype != np.uint8:
         raise ExpressionError("the texture hook returned no texture of the atlas's size (a broken plug-in?)")
-    cache.hooked = (key, out)
+    cache.hooked = (texture_hook, base, weights, out)
     return out
 
 
