@@ -509,8 +509,8 @@ def test_neutralize_closes_the_mouth_and_keeps_no_smile(model, einstein):
 def test_kept_weights_do_not_part_the_lips(model):
     """London 002 smiles with her teeth showing; her fit explains part of her own face with noseSneer
     and jawOpen (kept by the neutral baseline), which lift the upper lip and drop the jaw.  Neutralized,
-    the mesh's inner lips are as closed as with every weight at zero (close_kept_lips adds mouthClose),
-    not held apart over the teeth, and dlib finds a smaller mouth opening on the result photo than
+    the mesh's inner lips meet (close_kept_lips adds mouthClose, for the kept shapes' gap and the identity's
+    own), not held apart over the teeth, and dlib finds a smaller mouth opening on the result photo than
     without the closing."""
     import faceedit.expression.synthesize as syn
     from faceedit.fit import fit_face
@@ -533,7 +533,11 @@ def test_kept_weights_do_not_part_the_lips(model):
         return float(np.mean([p[b, 1] - p[a, 1] for a, b in syn.LIP_PAIRS]))
 
     assert gap(plain) > gap(zero) + 2.0  # the kept shapes alone part the lips by some px
-    assert abs(gap(kept) - gap(zero)) < 0.5
+    # and the identity fitted on her parted lips keeps some of their gap (zero weights leave a slit over the
+    # teeth): closing her photo's lips, the inner lips meet (LIP_SEAL_CM)
+    assert syn.identity_lip_gap(model, fit) > 0.03
+    assert gap(zero) > 0.5
+    assert abs(gap(kept) - syn.LIP_SEAL_CM * fit.pose.scale) < 0.5
     # the target's own lip pose is not closed: synthesizing the fit's own weights changes nothing
     np.testing.assert_array_equal(syn.kept_expression(model, fit, np.asarray(fit.expression)), fit.expression)
 
@@ -547,6 +551,48 @@ def test_kept_weights_do_not_part_the_lips(model):
         return syn.open_mouth_area(detect_landmarks(img, variants=1, detector="hog").landmarks)
 
     assert opening(syn.close_kept_lips) < 0.7 * opening(lambda model, fit, target, kept: kept)
+
+
+@pytest.mark.parametrize("person", ["016", "030"])
+def test_neutralized_teeth_smile_shows_closed_lips_not_a_dark_slit(model, person):
+    """London 016 / 030 smile with their teeth showing.  Neutralized, the lips close over them: within the
+    new outer lip outline few pixels are dark (under half the lips' median brightness) - not the slit of
+    shaded teeth that showed where the lip margins had moved too little to be drawn, where the identity
+    kept some of the smile's lip gap, and where dlib's inner-lip points sat on the teeth (A/B: the result
+    with those three fixes undone, ``MOUTH_GROW`` 0, ``LIP_SEAL_CM`` None, no ``band_mouth``)."""
+    import cv2
+
+    import faceedit.expression.synthesize as syn
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks.detect import detect_landmarks
+    from faceedit.render.texture import camera_points
+
+    rgb = load_image(shared_path("data", "london-set", f"{person}_smiling.jpg")).rgb[::2, ::2].copy()
+    fit = fit_face(model, detect_landmarks(rgb, variants=1, detector="hog").landmarks)
+    assert syn.open_mouth_area(fit.target_landmarks) > 100  # the photo shows the teeth
+    zero = np.zeros(model.n_expression)
+
+    def dark_share(undo: bool) -> float:
+        saved = syn.MOUTH_GROW, syn.LIP_SEAL_CM
+        if undo:
+            syn.MOUTH_GROW, syn.LIP_SEAL_CM = 0.0, None
+        try:
+            cache = syn.build_cache(rgb, model, fit)
+            if undo:
+                cache.band_mouth = None
+            image = syn.synthesize(rgb, model, fit, zero, cache=cache).image
+            xy = camera_points(model.vertices(fit.identity, syn.kept_expression(model, fit, zero)), fit.pose)[0]
+        finally:
+            syn.MOUTH_GROW, syn.LIP_SEAL_CM = saved
+        lips = np.zeros(rgb.shape[:2], np.uint8)
+        cv2.fillPoly(lips, [np.round(xy[np.asarray(fit.landmark_vertices)[48:60]]).astype(np.int32)], 1)
+        lum = image[lips.astype(bool)].astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+        return float((lum < 0.5 * np.median(lum)).mean())
+
+    before, after = dark_share(True), dark_share(False)
+    assert before > 0.04, before
+    assert after < 0.03 and after < 0.5 * before, (before, after)
 
 
 def test_a_slider_below_the_held_level_leaves_the_photo_as_it_is(model):

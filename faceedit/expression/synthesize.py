@@ -49,9 +49,12 @@ PARALLEL_WARP = True   # the surroundings' warp runs in a second thread beside t
 PREVIEW_FACE_PX = 160.0  # ... and smaller for large faces: the face about this many px across (:func:`preview_scale`)
 FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings over this many px
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
+MOUTH_GROW = 0.03      # the photo's open mouth (iBUG 60-67) grown by this share of its width: dlib's inner-lip points sit on the teeth
+MOUTH_GROW_GAP = (0.04, 0.08)  # ... not for an inner-lip gap below [0] of the mouth width (London neutrals: <= 0.036), fully from [1]
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
 NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
 LIP_CLOSE_CM = (0.05, 0.25)  # a target whose own inner-lip gap is up to [0] cm gets the kept weights' lip gap closed, fading out by [1]
+LIP_SEAL_CM = -0.02  # ... and, closing a photo's parted lips, the identity's own gap too: the inner lips meet (this far past)
 KEEP_PX = (0.4, 1.2)   # direct pixels whose surface point moved less than [0] px show the photo's own pixel, fading to the move by [1]
 GAP_LIGHT = (0.04, 0.16)  # mouth interior seen through a lip gap of this share of the mouth width (and less) is dark
 GAP_MIN_SHADE = 0.2       # ... down to this share of its brightness (little light enters a nearly closed mouth)
@@ -106,6 +109,7 @@ class SynthesisCache:
     frontal: dict = field(default_factory=dict)
     band: np.ndarray | None = None       # (F,) bool lid/lip margin triangles over the photo's open eyes/mouth
     band_move: np.ndarray | None = None  # (F,) px a band triangle must move before it is drawn
+    band_mouth: np.ndarray | None = None  # (F,) bool the band triangles at the mouth (drawn all once the lips close)
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
     preview_anchors: np.ndarray | None = None  # (K',) the preview's subset of them (:func:`coarse_anchors`)
     source_corners: np.ndarray | None = None   # (F,3,2) float64 ``xy_fit`` of each atlas triangle's corners (direct sampling)
@@ -218,11 +222,15 @@ _LIP_GAP: dict = {}
 LIP_PAIRS = ((61, 67), (62, 66), (63, 65))  # iBUG inner-lip points above / below the mouth's gap
 
 
+def _lip_pairs(landmark_vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lv = np.asarray(landmark_vertices, np.int64)
+    return lv[[a for a, _ in LIP_PAIRS]], lv[[b for _, b in LIP_PAIRS]]
+
+
 def lip_gap_rates(model, landmark_vertices: np.ndarray) -> np.ndarray:
     """(K,) cm per unit weight: how much each expression shape opens the inner lips (the mean vertical
     distance in model space of the ``LIP_PAIRS`` landmark vertices; mouthClose < 0 closes them)."""
-    lv = np.asarray(landmark_vertices, np.int64)
-    top, bottom = lv[[a for a, _ in LIP_PAIRS]], lv[[b for _, b in LIP_PAIRS]]
+    top, bottom = _lip_pairs(landmark_vertices)
     key = (id(model), top.tobytes(), bottom.tobytes())
     hit = _LIP_GAP.get(key)
     if hit is None:
@@ -233,22 +241,40 @@ def lip_gap_rates(model, landmark_vertices: np.ndarray) -> np.ndarray:
     return hit
 
 
+def identity_lip_gap(model, fit) -> float:
+    """cm: the inner-lip gap of the fitted identity with no expression (the mean vertical distance in model
+    space of the ``LIP_PAIRS`` landmark vertices; < 0 where its lips overlap).  A fit of parted lips puts
+    some of their gap in the identity (London smiles with teeth: 0.02-0.09 cm), which zero weights leave
+    open over the old teeth."""
+    top, bottom = _lip_pairs(fit.landmark_vertices)
+    v = model.vertices(fit.identity, None, indices=np.concatenate([top, bottom]))
+    return float((v[:top.size, 1] - v[top.size:, 1]).astype(np.float64).mean())
+
+
 def close_kept_lips(model, fit, target: np.ndarray, kept: np.ndarray) -> np.ndarray:
     """``kept`` (K,) with mouthClose raised so the inner-lip gap is that of the ``target`` (K,) weights:
     shapes kept for the person's own face (jawOpen for the jaw, noseSneer for the nose, ...) part the
-    lips too, which would hold a neutralized smile's mouth open over its teeth.  A target that parts
-    the lips itself (a smile with teeth, a scream: its own gap from ``LIP_CLOSE_CM[0]`` to
+    lips too, which would hold a neutralized smile's mouth open over its teeth.  Where the target closes
+    lips the photo showed parted (its weights' gap above the target's by ``LIP_CLOSE_CM[1] -
+    LIP_CLOSE_CM[0]`` or more), the identity's own gap (:func:`identity_lip_gap`) is closed too, to
+    ``LIP_SEAL_CM``: the inner lips meet instead of leaving a dark slit over the old teeth.  A target that
+    parts the lips itself (a smile with teeth, a scream: its own gap from ``LIP_CLOSE_CM[0]`` to
     ``LIP_CLOSE_CM[1]`` cm) is closed less and less, not at all beyond: its mouth is open anyway and the
     kept weights' part of the opening stays as before.  Unchanged when the model has no mouthClose
-    shape (or no linear expression basis) or the kept weights do not part the lips."""
+    shape (or no linear expression basis), for the photo's own weights, or when nothing parts the lips."""
     names = list(model.expression_names)
     if "mouthClose" not in names or LIP_CLOSE_CM is None or getattr(model, "expression_basis", None) is None:
         return kept  # (a model without linear expression shapes, e.g. the multilinear one: no rates to close by)
     rate = lip_gap_rates(model, fit.landmark_vertices)
     c = names.index("mouthClose")
-    extra = float(rate @ (kept - target))
     lo, hi = LIP_CLOSE_CM
-    share = float(np.clip((hi - float(rate @ target)) / (hi - lo), 0.0, 1.0))
+    own_gap = float(rate @ target)
+    extra = float(rate @ (kept - target))
+    if LIP_SEAL_CM is not None:
+        closing = float(np.clip((float(rate @ np.asarray(fit.expression, np.float64)) - own_gap) / (hi - lo), 0.0, 1.0))
+        if closing > 0:
+            extra += closing * max(0.0, identity_lip_gap(model, fit) - LIP_SEAL_CM)
+    share = float(np.clip((hi - own_gap) / (hi - lo), 0.0, 1.0))
     if extra <= 0 or rate[c] >= 0 or share == 0:
         return kept
     out = kept.copy()
@@ -300,11 +326,17 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     xy, _ = camera_points(vertices, fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     polygons = [lm[36:42], lm[42:48]]
+    r = 0
     if open_mouth_area(lm) > 1.0:
         polygons.append(lm[60:68])
+        # (only lips parted over teeth: a neutral photo's, barely parted, keep their lip texels)
+        gap = lip_gap_px(lm, np.arange(68))
+        width = max(float(np.linalg.norm(lm[54] - lm[48])), 1.0)
+        lo_gap, hi_gap = MOUTH_GROW_GAP
+        r = int(round(MOUTH_GROW * float(np.ptp(lm[60:68, 0])) * float(np.clip((gap / width - lo_gap) / (hi_gap - lo_gap), 0.0, 1.0))))
     c = xy[atlas.triangles].mean(1)
-    lo = np.floor(np.concatenate(polygons).min(0)) - 2
-    hi = np.ceil(np.concatenate(polygons).max(0)) + 2
+    lo = np.floor(np.concatenate(polygons).min(0)) - 2 - r
+    hi = np.ceil(np.concatenate(polygons).max(0)) + 2 + r
     shape = (int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1)
     mask = _polygon_mask(shape, [p - lo for p in polygons])
     q = np.rint(c - lo).astype(np.int64)
@@ -312,7 +344,11 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     out = np.zeros(atlas.triangles.shape[0], bool)
     out[ok] = mask[q[ok, 1], q[ok, 0]]
     if len(polygons) == 3:  # the open mouth: also lip triangles with a corner inside it (their texels show teeth)
+        import cv2
+
         mouth = _polygon_mask(shape, [polygons[2] - lo])
+        if r > 0:  # the teeth reach past the inner-lip points, most near the mouth's corners
+            mouth = cv2.dilate(mouth.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool)
         for k in range(3):
             q = np.rint(xy[atlas.triangles[:, k]] - lo).astype(np.int64)
             ok = (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < shape[1]) & (q[:, 1] < shape[0])
@@ -514,7 +550,8 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None,
     cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
-                           band=band, band_move=band_move, hidden=unseen_skin(atlas, v_fit, fit))
+                           band=band, band_move=band_move, band_mouth=band & mouth_side,
+                           hidden=unseen_skin(atlas, v_fit, fit))
     check()
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
     cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
@@ -572,7 +609,12 @@ def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> n
     if cache.band.any():
         rows = np.flatnonzero(cache.band)
         moved = np.linalg.norm(xy[tris[rows]] - cache.xy_fit[tris[rows]], axis=2).max(1)
-        cull[rows[moved < cache.band_move[rows]]] = True
+        wait = moved < cache.band_move[rows]
+        if cache.band_mouth is not None and cache.band_mouth.any():
+            lv = np.asarray(fit.landmark_vertices, np.int64)
+            if lip_gap_px(xy, lv) <= (1.0 - BAND_MOVE) * lip_gap_px(cache.xy_fit, lv):
+                wait &= ~cache.band_mouth[rows]  # closing lips: all their margin, also where it moved little
+        cull[rows[wait]] = True
     return cull
 
 
@@ -641,12 +683,19 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
     return r
 
 
+def lip_gap_px(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
+    """px: the inner-lip gap of the lips at ``xy`` (N,2) (the mean |vertical distance| of the ``LIP_PAIRS``;
+    ``landmark_vertices`` (68,) the iBUG points' vertex ids)."""
+    p = xy[landmark_vertices]
+    return float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in LIP_PAIRS]))
+
+
 def mouth_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
     """The brightness factor of the mouth interior for lips at ``xy`` (N,2) px (``landmark_vertices``
     (68,) the iBUG points' vertex ids): the inner-lip gap (61-67, 62-66, 63-65) over the mouth width
     (48-54) below ``GAP_LIGHT[0]`` -> ``GAP_MIN_SHADE``, above ``GAP_LIGHT[1]`` -> 1, linear between."""
     p = xy[landmark_vertices]
-    gap = float(np.mean([abs(p[a, 1] - p[b, 1]) for a, b in LIP_PAIRS]))
+    gap = lip_gap_px(xy, landmark_vertices)
     width = max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
     lo, hi = GAP_LIGHT
     return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (gap / width - lo) / (hi - lo), GAP_MIN_SHADE, 1.0))
@@ -924,6 +973,7 @@ class _BoxView:
         self.parts, self.band, self.photo, self.xy_fit = cache.parts, cache.band, photo, xy_fit
         self.hidden = cache.hidden
         self.band_move = None if cache.band_move is None else cache.band_move * scale
+        self.band_mouth = cache.band_mouth
         self.old_triangle, self.face_px = old_triangle, cache.face_px * scale
         if cache.preview_anchors is None:
             cache.preview_anchors = coarse_anchors(cache.anchors, cache.xy_fit, cache.face_px, PREVIEW_ANCHOR_CELLS)
