@@ -1,0 +1,291 @@
+"""Why neutralization raises the recognition distance (issue 9's missed London target): tuning half only.
+
+    FACEEDIT_MODEL=build/test-model/ict-facekit.npz .venv/bin/python benchmarks/ablate_neutralize.py --limit 16
+
+Per even-numbered London person (1024 px, dlib HOG, one prediction, as ``bench_synthesize.py london``)
+the smiling photo is neutralized as shipped and in variants; printed: each variant's dlib recognition
+distance to the real neutral photo and its mouth error (``bench_synthesize.mouth_error``), means and
+medians, against the smiling photo's own.  The variants change the neutralization's texture (through
+``synthesize``'s ``texture_hook``: a log-luminance map ``m`` (tile,tile) multiplied into the atlas skin
+tile as ``exp(m)``, all three channels) or its identity:
+
+- ``oracle_*`` use the real neutral photo (what no user has; they bound what a texture or a geometry
+  could give): the neutral photo unwrapped with its own fit into the same atlas, ``m`` = its log
+  luminance minus the smiling photo's (both blurred by 1.5/256 of the tile, +10 grey levels):
+  ``oracle_texture`` whole, ``_low`` / ``_high`` its part above / below a blur of 8/256 of the tile,
+  ``_lower`` only the lower face without the mouth (jaw iBUG 2-14 and the nose base, the lips and
+  0.15 eye width around them left out); ``oracle_identity`` neutralized on the neutral photo's fitted
+  identity, ``_lips`` that identity only within ~1 cm of the lip landmarks;
+- predictions from the smiling photo alone: ``flatten`` its own local log contrast (blur 1.5 minus
+  blur 8, /256 of the tile) removed by 0.6 where the mesh moves 0.05-0.3 cm (eyes and lips kept out),
+  ``flatten_folds`` by 0.7 in the two nasolabial wrinkle boxes (``wrinkles.regions``);
+  ``relight`` the ratio of the model's shading after / before (2nd-order spherical harmonics lighting
+  fitted robustly to the photo's texture on the fit's normals); ``regression`` leave-one-out over the
+  other people of the half: per texel, the real neutral's high-pass ratio regressed on the smiling
+  texture's high-pass contrast (sums smoothed by 4/256 of the tile), in the lower face.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_synthesize as bench  # noqa: E402
+
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+#: texture maps are compared at this skin-tile size (px); scales below are in its pixels
+TILE = 256
+
+
+def _blur(a: np.ndarray, sigma: float) -> np.ndarray:
+    import cv2
+
+    return cv2.GaussianBlur(np.ascontiguousarray(a, np.float32), (0, 0), sigma)
+
+
+def _resize(a: np.ndarray, side: int) -> np.ndarray:
+    import cv2
+
+    return cv2.resize(np.ascontiguousarray(a, np.float32), (side, side), interpolation=cv2.INTER_AREA if side < a.shape[0] else cv2.INTER_LINEAR)
+
+
+def log_lum(y: np.ndarray, sigma: float = 1.5) -> np.ndarray:
+    """log(blur(luminance) + 10) of a (T,T) luminance map; ``sigma`` in px of a TILE px tile."""
+    return np.log(_blur(y, sigma * y.shape[0] / TILE) + 10.0)
+
+
+def high_pass(a: np.ndarray, sigma: float = 8.0) -> np.ndarray:
+    return a - _blur(a, sigma * a.shape[0] / TILE)
+
+
+def multiply_hook(m_tile: np.ndarray):
+    """A texture hook multiplying the atlas skin tile by ``exp(m)`` (``m`` any square size, resized)."""
+    from faceedit.wrinkles.regions import skin_tile_of
+
+    def hook(base, ctx):
+        t = skin_tile_of(ctx["atlas"])
+        m = _resize(m_tile, t) if m_tile.shape[0] != t else m_tile
+        out = base.image.copy()
+        out[:t, :t] = np.clip(out[:t, :t].astype(np.float32) * np.exp(m)[:, :, None] + 0.5, 0, 255).astype(np.uint8)
+        return dataclasses.replace(base, image=out)
+
+    return hook
+
+
+def lower_face_mask(model, t: int) -> np.ndarray:
+    """(t,t) float32: the lower face in the skin tile (jaw 2-14 and the nose base) without the lips
+    (grown by 0.15 eye width), feathered by 2 % of the tile."""
+    import cv2
+
+    from faceedit.wrinkles.regions import landmark_uvs
+
+    p = landmark_uvs(model)
+    px = np.stack([p[:, 0] * t - 0.5, (1.0 - p[:, 1]) * t - 0.5], 1)
+    m = np.zeros((t, t), np.uint8)
+    cv2.fillPoly(m, [np.round(np.concatenate([px[2:15], px[[35, 33, 31]]])).astype(np.int32)], 1)
+    lips = np.zeros((t, t), np.uint8)
+    cv2.fillPoly(lips, [np.round(px[48:60]).astype(np.int32)], 1)
+    grow = max(1, int(0.15 * np.linalg.norm(px[39] - px[36])))
+    m[cv2.dilate(lips, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)) > 0] = 0
+    return _blur(m.astype(np.float32), 0.02 * t)
+
+
+def _texel_values(layout, per_vertex: np.ndarray) -> np.ndarray:
+    b = layout.texel_bary.astype(np.float64)
+    v = per_vertex[layout.texel_corners]
+    return (v * (b[:, :, None] if v.ndim == 3 else b)).sum(1)
+
+
+def _skin_geometry(model, fit, expression_after: np.ndarray, atlas):
+    """Texel rows/cols of the skin tile and the model before (the fit) / after (the synthesis's kept weights)."""
+    from faceedit.expression.synthesize import kept_expression
+
+    lay = atlas.part("skin").layout
+    before = model.vertices(fit.identity, np.asarray(fit.expression, np.float64))
+    after = model.vertices(fit.identity, kept_expression(model, fit, expression_after))
+    w = lay.shape[1]
+    return lay, lay.texel_index // w, lay.texel_index % w, before, after
+
+
+def _keep_out(model, t: int, lips: bool = True) -> np.ndarray:
+    """(t,t) float32: 0 inside the eye openings and the lips (``regions.keep_out_polygons``) grown by 2 %
+    of the tile, rising to 1 over as much again."""
+    import cv2
+
+    from faceedit.wrinkles.regions import keep_out_polygons
+
+    block = np.zeros((t, t), np.uint8)
+    for poly in keep_out_polygons(model)[:None if lips else 2]:
+        pts = np.stack([poly[:, 0] * t - 0.5, (1.0 - poly[:, 1]) * t - 0.5], 1)
+        cv2.fillPoly(block, [np.round(pts * 4).astype(np.int32)], 1, shift=2)
+    dist = cv2.distanceTransform(1 - block, cv2.DIST_L2, 3)
+    grow = max(1.0, 0.02 * t)
+    return np.clip((dist - grow) / grow, 0, 1).astype(np.float32)
+
+
+def flatten_hook(amount: float = 0.6, d0: float = 0.05, d1: float = 0.3, sigma: float = 8.0, dark_only: bool = False,
+                 keep_lips: bool = True, where: str = "moved"):
+    """The smiling texture's own local log contrast (finer than ``sigma``) removed by ``amount`` where the
+    mesh moves d0..d1 cm (``dark_only``: only its dark lines)."""
+    def hook(base, ctx):
+        model, atlas = ctx["model"], ctx["atlas"]
+        lay, ys, xs, before, after = _skin_geometry(model, ctx["fit"], ctx["expression"], atlas)
+        t = lay.shape[0]
+        moved = np.zeros((t, t), np.float32)
+        moved[ys, xs] = _texel_values(lay, np.linalg.norm(after - before, axis=1))
+        weight = _blur(np.clip((moved - d0) / (d1 - d0), 0, 1), 4.0 * t / TILE)
+        if where == "folds":  # only the nasolabial boxes (wrinkles.regions)
+            from faceedit.wrinkles.regions import region_boxes, region_mask
+
+            weight = np.zeros((t, t), np.float32)
+            for name in ("nasolabial_left", "nasolabial_right"):
+                wgt, (y0, y1, x0, x1) = region_mask(region_boxes(model)[name], (t, t), t)
+                weight[y0:y1, x0:x1] = np.maximum(weight[y0:y1, x0:x1], wgt)
+        keep = _keep_out(model, t, keep_lips)
+        y = base.image[:t, :t].astype(np.float32) @ LUMA
+        c = high_pass(log_lum(y), sigma)
+        if dark_only:
+            c = np.minimum(c, 0.0)
+        return multiply_hook(-amount * c * weight * keep)(base, ctx)
+
+    return hook
+
+
+def _sh(n: np.ndarray) -> np.ndarray:
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    return np.stack([np.ones_like(x), x, y, z, x * y, x * z, y * z, x * x - y * y, 3 * z * z - 1], 1)
+
+
+def relight_hook(lo: float = 0.6, hi: float = 1.6):
+    """The ratio of the model's Lambertian shading after / before, under 2nd-order SH lighting fitted
+    (robustly, Huber-like reweighting) to the photo's texture on the fit's normals."""
+    from faceedit.render.texture import vertex_normals
+
+    def hook(base, ctx):
+        model, fit, atlas = ctx["model"], ctx["fit"], ctx["atlas"]
+        lay, ys, xs, before, after = _skin_geometry(model, fit, ctx["expression"], atlas)
+        tri = np.asarray(model.triangles, np.int64)
+        rot = np.asarray(fit.pose.rotation, np.float64)
+
+        def normals(v):
+            n = _texel_values(lay, vertex_normals(v, tri).astype(np.float64) @ rot.T)
+            return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+
+        h_before, h_after = _sh(normals(before)), _sh(normals(after))
+        y = base.image[ys, xs].astype(np.float64) @ LUMA
+        seen = (base.confidence[ys, xs] > 0.5) & (y > 20)
+        w = seen.astype(np.float64)
+        for _ in range(4):
+            sw = np.sqrt(w[seen])[:, None]
+            light, *_ = np.linalg.lstsq(h_before[seen] * sw, y[seen] * sw[:, 0], rcond=None)
+            r = y - h_before @ light
+            s = 1.4826 * np.median(np.abs(r[seen])) + 1e-6
+            w = seen / np.maximum(1.0, np.abs(r) / (2.0 * s))
+        ratio = np.clip(np.maximum(h_after @ light, 1.0) / np.maximum(h_before @ light, 1.0), lo, hi)
+        t = lay.shape[0]
+        m = np.zeros((t, t), np.float32)
+        m[ys, xs] = np.log(ratio)
+        return multiply_hook(m)(base, ctx)
+
+    return hook
+
+
+def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
+    """Leave-one-out per texel: the real neutral's high-pass log ratio ``y`` ~ ``a + b * c`` on the smiling
+    texture's high-pass contrast ``c``, weighted sums over the other people smoothed by ``sigma``; the
+    prediction (TILE,TILE) for ``person``."""
+    sums = np.zeros((4, TILE, TILE), np.float32)  # w, w c, w c c, w c y ... (a from w y)
+    swy = np.zeros((TILE, TILE), np.float32)
+    for q, mp in maps.items():
+        if q == person:
+            continue
+        c, y, w = mp["c"], mp["y"], mp["w"]
+        sums += np.stack([w, w * c, w * c * c, w * c * y])
+        swy += w * y
+    s_w, s_c, s_cc, s_cy = (_blur(s, sigma) for s in sums)
+    s_y = _blur(swy, sigma)
+    n = np.maximum(s_w, 1e-3)
+    mc, my = s_c / n, s_y / n
+    b = (s_cy / n - mc * my) / np.maximum(s_cc / n - mc * mc, 1e-6)
+    a = my - b * mc
+    return a + b * maps[person]["c"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    bench._tuning_args(ap)
+    ap.add_argument("--json", help="write the rows and summary here")
+    args = ap.parse_args(argv)
+    model = bench._tuning_model(args, "ablate_neutralize")
+    if model is None:
+        return 2
+    from faceedit.expression.synthesize import build_texture, synthesize
+    from faceedit.wrinkles.regions import skin_tile_of
+
+    people = bench._half_fits(model, "even", args.limit, args.side, args.variants)
+    zero = np.zeros(model.n_expression)
+    texture_maps, work = {}, {}
+    for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
+        base = synthesize(s_rgb, model, s_fit, zero)
+        parts = base.cache.parts
+        t = skin_tile_of(parts.atlas)
+        n_rgb = bench._load(bench.LONDON / f"{pid}_neutral.jpg", args.side)
+        neutral, _ = build_texture(n_rgb, model, n_fit, model.vertices(n_fit.identity, np.asarray(n_fit.expression, np.float64)), parts)
+        y_s = base.cache.texture.image[:t, :t].astype(np.float32) @ LUMA
+        y_n = neutral.image[:t, :t].astype(np.float32) @ LUMA
+        seen = ((base.cache.texture.confidence[:t, :t] > 0.5) & (neutral.confidence[:t, :t] > 0.5)).astype(np.float32)
+        ratio = log_lum(y_n) - log_lum(y_s)
+        work[pid] = (base, ratio, t)
+        texture_maps[pid] = {"c": _resize(high_pass(log_lum(y_s)), TILE), "y": _resize(high_pass(ratio), TILE), "w": _resize(seen, TILE)}
+    rows = []
+    for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
+        base, ratio, t = work[pid]
+        lower = lower_face_mask(model, t)
+        low = _blur(ratio, 8.0 * t / TILE)
+        hooks = {"oracle_texture": multiply_hook(ratio), "oracle_texture_low": multiply_hook(low),
+                 "oracle_texture_high": multiply_hook(ratio - low), "oracle_texture_lower": multiply_hook(ratio * lower),
+                 "flatten": flatten_hook(), "flatten_folds": flatten_hook(0.7, where="folds"), "relight": relight_hook(),
+                 "regression": multiply_hook(regression_map(texture_maps, pid) * _resize(lower, TILE))}
+        images = {"smiling": s_rgb, "neutralized": base.image}
+        for name, hook in hooks.items():
+            images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
+        own = base.cache.v_id
+        try:
+            v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
+            lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
+            near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
+            w_lips = np.clip((1.5 - near) / 0.5, 0, 1)[:, None].astype(own.dtype)
+            for name, v_id in (("oracle_identity", v_n), ("oracle_identity_lips", own + w_lips * (v_n - own))):
+                base.cache.v_id = v_id
+                images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
+        finally:
+            base.cache.v_id = own
+        row = {"person": pid}
+        for name, img in images.items():
+            m = bench._measure(img, args.variants)
+            row[name] = float("nan") if m is None else float(np.linalg.norm(m[1] - n_meas[1]))
+            row[name + "_mouth"] = float("nan") if m is None else bench.mouth_error(m[0], n_meas[0])
+        rows.append(row)
+        print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+    if not rows:
+        print("no person of the half has a face found in both photos", file=sys.stderr)
+        return 1
+    summary = {"people": len(rows)}
+    for k in rows[0]:
+        if k != "person":
+            v = np.array([r[k] for r in rows], float)
+            summary[k] = {"mean": round(float(np.nanmean(v)), 4), "median": round(float(np.nanmedian(v)), 4)}
+    print(json.dumps(summary, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
