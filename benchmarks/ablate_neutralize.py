@@ -113,7 +113,7 @@ def _skin_geometry(model, fit, expression_after: np.ndarray, atlas):
     return lay, lay.texel_index // w, lay.texel_index % w, before, after
 
 
-def _keep_out(model, t: int, lips: bool = True) -> np.ndarray:
+def _keep_out(model, t: int) -> np.ndarray:
     """(t,t) float32: 0 inside the eye openings and the lips (``regions.keep_out_polygons``) grown by 2 %
     of the tile, rising to 1 over as much again."""
     import cv2
@@ -121,7 +121,7 @@ def _keep_out(model, t: int, lips: bool = True) -> np.ndarray:
     from faceedit.wrinkles.regions import keep_out_polygons
 
     block = np.zeros((t, t), np.uint8)
-    for poly in keep_out_polygons(model)[:None if lips else 2]:
+    for poly in keep_out_polygons(model):
         pts = np.stack([poly[:, 0] * t - 0.5, (1.0 - poly[:, 1]) * t - 0.5], 1)
         cv2.fillPoly(block, [np.round(pts * 4).astype(np.int32)], 1, shift=2)
     dist = cv2.distanceTransform(1 - block, cv2.DIST_L2, 3)
@@ -129,30 +129,26 @@ def _keep_out(model, t: int, lips: bool = True) -> np.ndarray:
     return np.clip((dist - grow) / grow, 0, 1).astype(np.float32)
 
 
-def flatten_hook(amount: float = 0.6, d0: float = 0.05, d1: float = 0.3, sigma: float = 8.0, dark_only: bool = False,
-                 keep_lips: bool = True, where: str = "moved"):
+def flatten_hook(amount: float = 0.6, d0: float = 0.05, d1: float = 0.3, sigma: float = 8.0, where: str = "moved"):
     """The smiling texture's own local log contrast (finer than ``sigma``) removed by ``amount`` where the
-    mesh moves d0..d1 cm (``dark_only``: only its dark lines)."""
-    def hook(base, ctx):
-        model, atlas = ctx["model"], ctx["atlas"]
-        lay, ys, xs, before, after = _skin_geometry(model, ctx["fit"], ctx["expression"], atlas)
-        t = lay.shape[0]
-        moved = np.zeros((t, t), np.float32)
-        moved[ys, xs] = _texel_values(lay, np.linalg.norm(after - before, axis=1))
-        weight = _blur(np.clip((moved - d0) / (d1 - d0), 0, 1), 4.0 * t / TILE)
-        if where == "folds":  # only the nasolabial boxes (wrinkles.regions)
-            from faceedit.wrinkles.regions import region_boxes, region_mask
+    mesh moves d0..d1 cm (``where="folds"``: in the two nasolabial boxes instead), eyes and lips kept out."""
+    from faceedit.wrinkles.regions import region_boxes, region_mask, skin_tile_of
 
+    def hook(base, ctx):
+        model = ctx["model"]
+        t = skin_tile_of(ctx["atlas"])
+        if where == "folds":  # only the nasolabial boxes (wrinkles.regions)
             weight = np.zeros((t, t), np.float32)
             for name in ("nasolabial_left", "nasolabial_right"):
                 wgt, (y0, y1, x0, x1) = region_mask(region_boxes(model)[name], (t, t), t)
                 weight[y0:y1, x0:x1] = np.maximum(weight[y0:y1, x0:x1], wgt)
-        keep = _keep_out(model, t, keep_lips)
+        else:
+            lay, ys, xs, before, after = _skin_geometry(model, ctx["fit"], ctx["expression"], ctx["atlas"])
+            moved = np.zeros((t, t), np.float32)
+            moved[ys, xs] = _texel_values(lay, np.linalg.norm(after - before, axis=1))
+            weight = _blur(np.clip((moved - d0) / (d1 - d0), 0, 1), 4.0 * t / TILE)
         y = base.image[:t, :t].astype(np.float32) @ LUMA
-        c = high_pass(log_lum(y), sigma)
-        if dark_only:
-            c = np.minimum(c, 0.0)
-        return multiply_hook(-amount * c * weight * keep)(base, ctx)
+        return multiply_hook(-amount * high_pass(log_lum(y), sigma) * weight * _keep_out(model, t))(base, ctx)
 
     return hook
 
