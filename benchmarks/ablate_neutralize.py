@@ -23,6 +23,23 @@ tile as ``exp(m)``, all three channels) or its identity:
   fitted robustly to the photo's texture on the fit's normals); ``regression`` leave-one-out over the
   other people of the half: per texel, the real neutral's high-pass ratio regressed on the smiling
   texture's high-pass contrast (sums smoothed by 4/256 of the tile), in the lower face.
+
+``--groups`` picks the rows (default ``base``, the ones above; ``all`` for every group):
+
+- ``regions``: where the oracle's gain lies, the real neutral's ``m`` only in ``oracle_folds`` the two
+  nasolabial wrinkle boxes (``wrinkles.regions``, what the wrinkle table replaces), ``oracle_lower_nofolds``
+  the lower face without them, ``oracle_eyeboxes`` the eye-corner and glabella boxes;
+- ``flow``: whether the smile's texture is only misplaced in the atlas: the skin tile resampled along a dense
+  optical flow (OpenCV DIS, on local-contrast-normalized luminance at 512 px) from the real neutral's
+  unwrapped texture to the smiling one, ``oracle_flow`` everywhere, ``oracle_flow_lower`` times the lower-face
+  mask; ``mean_flow`` / ``mean_flow_lower`` the leave-one-out mean flow of the other people of the half (a
+  prediction: the model's systematic misregistration of a smile);
+- ``flatten``: ``flatten``'s settings varied (``flat_a1`` amount 1, ``flat_s16`` sigma 16, ``flat_a1_s16``,
+  ``flat_d01`` 0.8 where the mesh moves 0.02-0.15 cm; ``low_a06`` / ``low_a1_s16`` over the whole lower-face
+  mask instead of where the mesh moves).
+
+Each summary entry gives the mean and median over the people, ``d_mean`` the mean paired difference to the
+shipped neutralization and ``better`` how many people it lowers.
 """
 
 from __future__ import annotations
@@ -129,19 +146,101 @@ def _keep_out(model, t: int) -> np.ndarray:
     return np.clip((dist - grow) / grow, 0, 1).astype(np.float32)
 
 
+#: the two nasolabial wrinkle regions (``wrinkles.regions``)
+FOLDS = ("nasolabial_left", "nasolabial_right")
+
+
+def box_weight(model, t: int, names) -> np.ndarray:
+    """(t,t) float32: the feathered masks of the wrinkle regions ``names`` (``regions.region_mask``), their maximum."""
+    from faceedit.wrinkles.regions import region_boxes, region_mask
+
+    weight = np.zeros((t, t), np.float32)
+    boxes = region_boxes(model)
+    for name in names:
+        wgt, (y0, y1, x0, x1) = region_mask(boxes[name], (t, t), t)
+        weight[y0:y1, x0:x1] = np.maximum(weight[y0:y1, x0:x1], wgt)
+    return weight
+
+
+def flatten_lower_hook(amount: float, sigma: float):
+    """The smiling texture's local log contrast (finer than ``sigma``) removed by ``amount`` over the whole
+    lower-face mask (``lower_face_mask``), eyes and lips kept out."""
+    from faceedit.wrinkles.regions import skin_tile_of
+
+    def hook(base, ctx):
+        model = ctx["model"]
+        t = skin_tile_of(ctx["atlas"])
+        y = base.image[:t, :t].astype(np.float32) @ LUMA
+        return multiply_hook(-amount * high_pass(log_lum(y), sigma) * lower_face_mask(model, t) * _keep_out(model, t))(base, ctx)
+
+    return hook
+
+
+#: the tile size (px) optical flow is computed at
+FLOW_TILE = 512
+
+
+def _contrast_u8(y: np.ndarray) -> np.ndarray:
+    """(t,t) uint8: the local log contrast of a luminance map (finer than 12/256 of the tile), divided by its
+    local RMS, for an optical flow that ignores shading."""
+    sigma = 12.0 * y.shape[0] / TILE
+    lum = log_lum(y, 1.0)
+    h = lum - _blur(lum, sigma)
+    return np.clip(128 + 60 * h / (np.sqrt(_blur(h * h, sigma)) + 0.02), 0, 255).astype(np.uint8)
+
+
+def texture_flow(y_to: np.ndarray, y_from: np.ndarray) -> np.ndarray:
+    """(FLOW_TILE,FLOW_TILE,2) px at FLOW_TILE: the dense flow ``f`` with ``y_to(p) ~ y_from(p + f)`` between two
+    (t,t) luminance tiles (OpenCV DIS, medium preset)."""
+    import cv2
+
+    a, b = (cv2.resize(_contrast_u8(y), (FLOW_TILE, FLOW_TILE), interpolation=cv2.INTER_AREA) for y in (y_to, y_from))
+    return cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
+
+
+def loo_mean_flow(flows: dict, person: str, sigma: float = 6.0) -> np.ndarray:
+    """The mean of the other people's flows (weighted by where both textures were seen), blurred by ``sigma`` px."""
+    sw = np.zeros((FLOW_TILE, FLOW_TILE), np.float32)
+    sf = np.zeros((FLOW_TILE, FLOW_TILE, 2), np.float32)
+    for q, (f, seen) in flows.items():
+        if q != person:
+            sw += seen
+            sf += f * seen[:, :, None]
+    mean = sf / np.maximum(sw, 1e-3)[:, :, None]
+    return np.stack([_blur(mean[:, :, i], sigma) for i in range(2)], -1)
+
+
+def warp_hook(flow: np.ndarray, weight: np.ndarray | None = None):
+    """A texture hook resampling the atlas skin tile (colour and confidence) along ``flow``
+    (FLOW_TILE,FLOW_TILE,2) px at FLOW_TILE, times ``weight`` (FLOW_TILE,FLOW_TILE) when given."""
+    import cv2
+
+    from faceedit.wrinkles.regions import skin_tile_of
+
+    def hook(base, ctx):
+        t = skin_tile_of(ctx["atlas"])
+        f = flow if weight is None else flow * weight[:, :, None]
+        f = cv2.resize(np.ascontiguousarray(f), (t, t), interpolation=cv2.INTER_LINEAR) * (t / FLOW_TILE)
+        gx, gy = np.meshgrid(np.arange(t, dtype=np.float32), np.arange(t, dtype=np.float32))
+        mx, my = gx + f[:, :, 0], gy + f[:, :, 1]
+        out, conf = base.image.copy(), base.confidence.copy()
+        out[:t, :t] = cv2.remap(np.ascontiguousarray(base.image[:t, :t]), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        conf[:t, :t] = cv2.remap(np.ascontiguousarray(base.confidence[:t, :t]), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        return dataclasses.replace(base, image=out, confidence=conf)
+
+    return hook
+
+
 def flatten_hook(amount: float = 0.6, d0: float = 0.05, d1: float = 0.3, sigma: float = 8.0, where: str = "moved"):
     """The smiling texture's own local log contrast (finer than ``sigma``) removed by ``amount`` where the
     mesh moves d0..d1 cm (``where="folds"``: in the two nasolabial boxes instead), eyes and lips kept out."""
-    from faceedit.wrinkles.regions import region_boxes, region_mask, skin_tile_of
+    from faceedit.wrinkles.regions import skin_tile_of
 
     def hook(base, ctx):
         model = ctx["model"]
         t = skin_tile_of(ctx["atlas"])
         if where == "folds":  # only the nasolabial boxes (wrinkles.regions)
-            weight = np.zeros((t, t), np.float32)
-            for name in ("nasolabial_left", "nasolabial_right"):
-                wgt, (y0, y1, x0, x1) = region_mask(region_boxes(model)[name], (t, t), t)
-                weight[y0:y1, x0:x1] = np.maximum(weight[y0:y1, x0:x1], wgt)
+            weight = box_weight(model, t, FOLDS)
         else:
             lay, ys, xs, before, after = _skin_geometry(model, ctx["fit"], ctx["expression"], ctx["atlas"])
             moved = np.zeros((t, t), np.float32)
@@ -213,11 +312,51 @@ def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
     return a + b * maps[person]["c"]
 
 
+GROUPS = ("base", "regions", "flow", "flatten")
+
+
+def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dict, flows: dict) -> dict:
+    """The texture-hook variants of the chosen groups for one person (``ratio`` the oracle's log ratio (t,t))."""
+    import cv2
+
+    from faceedit.wrinkles.regions import region_boxes
+
+    lower = lower_face_mask(model, t)
+    hooks = {}
+    if "base" in groups:
+        low = _blur(ratio, 8.0 * t / TILE)
+        hooks.update({"oracle_texture": multiply_hook(ratio), "oracle_texture_low": multiply_hook(low),
+                      "oracle_texture_high": multiply_hook(ratio - low), "oracle_texture_lower": multiply_hook(ratio * lower),
+                      "flatten": flatten_hook(), "flatten_folds": flatten_hook(0.7, where="folds"), "relight": relight_hook(),
+                      "regression": multiply_hook(regression_map(texture_maps, pid) * _resize(lower, TILE))})
+    if "regions" in groups:
+        folds = box_weight(model, t, FOLDS)
+        eyes = box_weight(model, t, [n for n in region_boxes(model) if n not in FOLDS])
+        hooks.update({"oracle_folds": multiply_hook(ratio * folds), "oracle_lower_nofolds": multiply_hook(ratio * lower * (1 - folds)),
+                      "oracle_eyeboxes": multiply_hook(ratio * eyes)})
+    if "flow" in groups:
+        lower_f = cv2.resize(lower, (FLOW_TILE, FLOW_TILE), interpolation=cv2.INTER_AREA)
+        mean = loo_mean_flow(flows, pid)
+        hooks.update({"oracle_flow": warp_hook(flows[pid][0]), "oracle_flow_lower": warp_hook(flows[pid][0], lower_f),
+                      "mean_flow": warp_hook(mean), "mean_flow_lower": warp_hook(mean, lower_f)})
+    if "flatten" in groups:
+        hooks.update({"flat_a1": flatten_hook(1.0), "flat_s16": flatten_hook(0.6, sigma=16.0),
+                      "flat_a1_s16": flatten_hook(1.0, sigma=16.0), "flat_d01": flatten_hook(0.8, d0=0.02, d1=0.15),
+                      "low_a06": flatten_lower_hook(0.6, 8.0), "low_a1_s16": flatten_lower_hook(1.0, 16.0)})
+    return hooks
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bench._tuning_args(ap)
     ap.add_argument("--json", help="write the rows and summary here")
+    ap.add_argument("--groups", default="base", help="comma-separated row groups: " + ", ".join(GROUPS) + " or all")
     args = ap.parse_args(argv)
+    groups = GROUPS if args.groups == "all" else tuple(g.strip() for g in args.groups.split(","))
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        print(f"unknown --groups {', '.join(unknown)}: choose from {', '.join(GROUPS)} or all", file=sys.stderr)
+        return 2
     model = bench._tuning_model(args, "ablate_neutralize")
     if model is None:
         return 2
@@ -226,7 +365,7 @@ def main(argv=None) -> int:
 
     people = bench._half_fits(model, "even", args.limit, args.side, args.variants)
     zero = np.zeros(model.n_expression)
-    texture_maps, work = {}, {}
+    texture_maps, work, flows = {}, {}, {}
     for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
         base = synthesize(s_rgb, model, s_fit, zero)
         parts = base.cache.parts
@@ -239,29 +378,26 @@ def main(argv=None) -> int:
         ratio = log_lum(y_n) - log_lum(y_s)
         work[pid] = (base, ratio, t)
         texture_maps[pid] = {"c": _resize(high_pass(log_lum(y_s)), TILE), "y": _resize(high_pass(ratio), TILE), "w": _resize(seen, TILE)}
+        if "flow" in groups:
+            flows[pid] = (texture_flow(y_n, y_s), _resize(seen, FLOW_TILE))
     rows = []
     for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
         base, ratio, t = work[pid]
-        lower = lower_face_mask(model, t)
-        low = _blur(ratio, 8.0 * t / TILE)
-        hooks = {"oracle_texture": multiply_hook(ratio), "oracle_texture_low": multiply_hook(low),
-                 "oracle_texture_high": multiply_hook(ratio - low), "oracle_texture_lower": multiply_hook(ratio * lower),
-                 "flatten": flatten_hook(), "flatten_folds": flatten_hook(0.7, where="folds"), "relight": relight_hook(),
-                 "regression": multiply_hook(regression_map(texture_maps, pid) * _resize(lower, TILE))}
         images = {"smiling": s_rgb, "neutralized": base.image}
-        for name, hook in hooks.items():
+        for name, hook in _hooks(groups, model, pid, ratio, t, texture_maps, flows).items():
             images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
-        own = base.cache.v_id
-        try:
-            v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
-            lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
-            near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
-            w_lips = np.clip((1.5 - near) / 0.5, 0, 1)[:, None].astype(own.dtype)
-            for name, v_id in (("oracle_identity", v_n), ("oracle_identity_lips", own + w_lips * (v_n - own))):
-                base.cache.v_id = v_id
-                images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
-        finally:
-            base.cache.v_id = own
+        if "base" in groups:
+            own = base.cache.v_id
+            try:
+                v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
+                lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
+                near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
+                w_lips = np.clip((1.5 - near) / 0.5, 0, 1)[:, None].astype(own.dtype)
+                for name, v_id in (("oracle_identity", v_n), ("oracle_identity_lips", own + w_lips * (v_n - own))):
+                    base.cache.v_id = v_id
+                    images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
+            finally:
+                base.cache.v_id = own
         row = {"person": pid}
         for name, img in images.items():
             m = bench._measure(img, args.variants)
@@ -276,7 +412,9 @@ def main(argv=None) -> int:
     for k in rows[0]:
         if k != "person":
             v = np.array([r[k] for r in rows], float)
-            summary[k] = {"mean": round(float(np.nanmean(v)), 4), "median": round(float(np.nanmedian(v)), 4)}
+            ref = np.array([r["neutralized_mouth" if k.endswith("_mouth") else "neutralized"] for r in rows], float)
+            summary[k] = {"mean": round(float(np.nanmean(v)), 4), "median": round(float(np.nanmedian(v)), 4),
+                          "d_mean": round(float(np.nanmean(v - ref)), 4), "better": int(np.sum(v < ref))}
     print(json.dumps(summary, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
