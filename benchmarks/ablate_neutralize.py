@@ -34,6 +34,10 @@ tile as ``exp(m)``, all three channels) or its identity:
   unwrapped texture to the smiling one, ``oracle_flow`` everywhere, ``oracle_flow_lower`` times the lower-face
   mask; ``mean_flow`` / ``mean_flow_lower`` the leave-one-out mean flow of the other people of the half (a
   prediction: the model's systematic misregistration of a smile);
+- ``consistency``: whether geometry and texture must agree: the real neutral's texture (``tex``) or its lower
+  face only (``texlower``), or the smile's own (``geo``), each on the smile fit's identity with the neutral
+  photo's fitted identity blended in ``+idlips`` within ~1 cm of the lip landmarks, ``+idwide`` within ~2.5 cm,
+  ``+id`` everywhere;
 - ``flatten``: ``flatten``'s settings varied (``flat_a1`` amount 1, ``flat_s16`` sigma 16, ``flat_a1_s16``,
   ``flat_d01`` 0.8 where the mesh moves 0.02-0.15 cm; ``low_a06`` / ``low_a1_s16`` over the whole lower-face
   mask instead of where the mesh moves).
@@ -312,7 +316,7 @@ def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
     return a + b * maps[person]["c"]
 
 
-GROUPS = ("base", "regions", "flow", "flatten")
+GROUPS = ("base", "regions", "flow", "consistency", "flatten")
 
 
 def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dict, flows: dict) -> dict:
@@ -344,6 +348,21 @@ def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dic
                       "flat_a1_s16": flatten_hook(1.0, sigma=16.0), "flat_d01": flatten_hook(0.8, d0=0.02, d1=0.15),
                       "low_a06": flatten_lower_hook(0.6, 8.0), "low_a1_s16": flatten_lower_hook(1.0, 16.0)})
     return hooks
+
+
+def oracle_identities(model, own: np.ndarray, n_fit) -> dict:
+    """The neutralization's identity vertices (N,3) cm: ``""`` the smile fit's own, ``+idlips`` / ``+idwide`` /
+    ``+id`` with the neutral photo's fitted identity blended in within 1-1.5 / 2-3 cm of the lip landmarks
+    (distances on ``own``) / everywhere."""
+    v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
+    lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
+    near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
+    out = {"": own}
+    for key, (far, ramp) in (("+idlips", (1.5, 0.5)), ("+idwide", (3.0, 1.0))):
+        w = np.clip((far - near) / ramp, 0, 1)[:, None].astype(own.dtype)
+        out[key] = own + w * (v_n - own)
+    out["+id"] = v_n
+    return out
 
 
 def main(argv=None) -> int:
@@ -386,18 +405,23 @@ def main(argv=None) -> int:
         images = {"smiling": s_rgb, "neutralized": base.image}
         for name, hook in _hooks(groups, model, pid, ratio, t, texture_maps, flows).items():
             images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
-        if "base" in groups:
-            own = base.cache.v_id
+        if "base" in groups or "consistency" in groups:
+            identities = oracle_identities(model, base.cache.v_id, n_fit)
             try:
-                v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
-                lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
-                near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
-                w_lips = np.clip((1.5 - near) / 0.5, 0, 1)[:, None].astype(own.dtype)
-                for name, v_id in (("oracle_identity", v_n), ("oracle_identity_lips", own + w_lips * (v_n - own))):
-                    base.cache.v_id = v_id
-                    images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
+                if "base" in groups:
+                    for name, key in (("oracle_identity", "+id"), ("oracle_identity_lips", "+idlips")):
+                        base.cache.v_id = identities[key]
+                        images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
+                if "consistency" in groups:
+                    lower = lower_face_mask(model, t)
+                    textures = {"tex": multiply_hook(ratio), "texlower": multiply_hook(ratio * lower), "geo": None}
+                    for key, v_id in identities.items():
+                        base.cache.v_id = v_id
+                        for name, hook in textures.items():
+                            if key or hook is not None:  # geo on the own identity is the shipped row
+                                images[name + key] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
             finally:
-                base.cache.v_id = own
+                base.cache.v_id = identities[""]
         row = {"person": pid}
         for name, img in images.items():
             m = bench._measure(img, args.variants)
