@@ -38,6 +38,9 @@ tile as ``exp(m)``, all three channels) or its identity:
   face only (``texlower``), or the smile's own (``geo``), each on the smile fit's identity with the neutral
   photo's fitted identity blended in ``+idlips`` within ~1 cm of the lip landmarks, ``+idwide`` within ~2.5 cm,
   ``+id`` everywhere;
+- ``partial``: the smile neutralized only near the lips (``lips15`` / ``lips25`` / ``lips35``: the smile fit's
+  expression displacement kept beyond 1.5 / 2.5 / 3.5 cm of the lip landmarks, ramping in over 1 / 1 / 1.5 cm)
+  or half everywhere (``half``), through the identity vertices;
 - ``flatten``: ``flatten``'s settings varied (``flat_a1`` amount 1, ``flat_s16`` sigma 16, ``flat_a1_s16``,
   ``flat_d01`` 0.8 where the mesh moves 0.02-0.15 cm; ``low_a06`` / ``low_a1_s16`` over the whole lower-face
   mask instead of where the mesh moves).
@@ -316,7 +319,7 @@ def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
     return a + b * maps[person]["c"]
 
 
-GROUPS = ("base", "regions", "flow", "consistency", "flatten")
+GROUPS = ("base", "regions", "flow", "consistency", "partial", "flatten")
 
 
 def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dict, flows: dict) -> dict:
@@ -350,13 +353,32 @@ def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dic
     return hooks
 
 
+def _lip_distance(model, own: np.ndarray) -> np.ndarray:
+    """(N,) cm: each vertex's distance to the nearest lip landmark vertex (iBUG 48-67) on ``own`` (N,3) cm."""
+    lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
+    return np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
+
+
+def partial_identities(model, own: np.ndarray, s_fit) -> dict:
+    """Identity vertices (N,3) cm that keep part of the smile fit's expression displacement, so that zero weights
+    neutralize only near the lips (``lips15`` / ``lips25`` / ``lips35``) or half everywhere (``half``)."""
+    e = np.asarray(s_fit.expression, np.float64)
+    disp = (model.vertices(s_fit.identity, e) - model.vertices(s_fit.identity, None)).astype(own.dtype)
+    near = _lip_distance(model, own)
+    out = {}
+    for name, (far, ramp) in (("lips15", (1.5, 1.0)), ("lips25", (2.5, 1.0)), ("lips35", (3.5, 1.5))):
+        w = np.clip((far - near) / ramp, 0, 1)[:, None].astype(own.dtype)
+        out[name] = own + (1 - w) * disp
+    out["half"] = own + 0.5 * disp
+    return out
+
+
 def oracle_identities(model, own: np.ndarray, n_fit) -> dict:
     """The neutralization's identity vertices (N,3) cm: ``""`` the smile fit's own, ``+idlips`` / ``+idwide`` /
     ``+id`` with the neutral photo's fitted identity blended in within 1-1.5 / 2-3 cm of the lip landmarks
     (distances on ``own``) / everywhere."""
     v_n = model.vertices(n_fit.identity, None).astype(own.dtype)
-    lips = np.asarray(model.landmark_vertices, np.int64)[48:68]
-    near = np.min(np.linalg.norm(own[:, None, :] - own[lips][None], axis=2), axis=1)
+    near = _lip_distance(model, own)
     out = {"": own}
     for key, (far, ramp) in (("+idlips", (1.5, 0.5)), ("+idwide", (3.0, 1.0))):
         w = np.clip((far - near) / ramp, 0, 1)[:, None].astype(own.dtype)
@@ -405,6 +427,14 @@ def main(argv=None) -> int:
         images = {"smiling": s_rgb, "neutralized": base.image}
         for name, hook in _hooks(groups, model, pid, ratio, t, texture_maps, flows).items():
             images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
+        if "partial" in groups:
+            own = base.cache.v_id
+            try:
+                for name, v_id in partial_identities(model, own, s_fit).items():
+                    base.cache.v_id = v_id
+                    images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
+            finally:
+                base.cache.v_id = own
         if "base" in groups or "consistency" in groups:
             identities = oracle_identities(model, base.cache.v_id, n_fit)
             try:
