@@ -28,7 +28,9 @@ tile as ``exp(m)``, all three channels) or its identity:
 
 - ``regions``: where the oracle's gain lies, the real neutral's ``m`` only in ``oracle_folds`` the two
   nasolabial wrinkle boxes (``wrinkles.regions``, what the wrinkle table replaces), ``oracle_lower_nofolds``
-  the lower face without them, ``oracle_eyeboxes`` the eye-corner and glabella boxes;
+  the lower face without them, ``oracle_eyeboxes`` the eye-corner and glabella boxes, ``oracle_lips`` the lips
+  that ``lower_face_mask`` leaves out, ``oracle_lower_lips`` the two together, ``oracle_upper`` all the rest
+  (above the nose base and around the jaw);
 - ``flow``: whether the smile's texture is only misplaced in the atlas: the skin tile resampled along a dense
   optical flow (OpenCV DIS, on local-contrast-normalized luminance at 512 px) from the real neutral's
   unwrapped texture to the smiling one, ``oracle_flow`` everywhere, ``oracle_flow_lower`` times the lower-face
@@ -102,9 +104,9 @@ def multiply_hook(m_tile: np.ndarray):
     return hook
 
 
-def lower_face_mask(model, t: int) -> np.ndarray:
-    """(t,t) float32: the lower face in the skin tile (jaw 2-14 and the nose base) without the lips
-    (grown by 0.15 eye width), feathered by 2 % of the tile."""
+def _face_polygons(model, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t,t) uint8 masks in the skin tile: the lower face (jaw 2-14 and the nose base) and the lips (48-59)
+    grown by 0.15 eye width."""
     import cv2
 
     from faceedit.wrinkles.regions import landmark_uvs
@@ -116,8 +118,20 @@ def lower_face_mask(model, t: int) -> np.ndarray:
     lips = np.zeros((t, t), np.uint8)
     cv2.fillPoly(lips, [np.round(px[48:60]).astype(np.int32)], 1)
     grow = max(1, int(0.15 * np.linalg.norm(px[39] - px[36])))
-    m[cv2.dilate(lips, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)) > 0] = 0
+    return m, cv2.dilate(lips, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
+
+
+def lower_face_mask(model, t: int) -> np.ndarray:
+    """(t,t) float32: the lower face in the skin tile (jaw 2-14 and the nose base) without the lips
+    (grown by 0.15 eye width), feathered by 2 % of the tile."""
+    m, lips = _face_polygons(model, t)
+    m[lips > 0] = 0
     return _blur(m.astype(np.float32), 0.02 * t)
+
+
+def lips_mask(model, t: int) -> np.ndarray:
+    """(t,t) float32: the lips grown by 0.15 eye width (what ``lower_face_mask`` leaves out), feathered alike."""
+    return _blur(_face_polygons(model, t)[1].astype(np.float32), 0.02 * t)
 
 
 def _texel_values(layout, per_vertex: np.ndarray) -> np.ndarray:
@@ -341,6 +355,9 @@ def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dic
         eyes = box_weight(model, t, [n for n in region_boxes(model) if n not in FOLDS])
         hooks.update({"oracle_folds": multiply_hook(ratio * folds), "oracle_lower_nofolds": multiply_hook(ratio * lower * (1 - folds)),
                       "oracle_eyeboxes": multiply_hook(ratio * eyes)})
+        lips = lips_mask(model, t)
+        hooks.update({"oracle_lips": multiply_hook(ratio * lips), "oracle_lower_lips": multiply_hook(ratio * np.clip(lower + lips, 0, 1)),
+                      "oracle_upper": multiply_hook(ratio * np.clip(1 - lower - lips, 0, 1))})
     if "flow" in groups:
         lower_f = cv2.resize(lower, (FLOW_TILE, FLOW_TILE), interpolation=cv2.INTER_AREA)
         mean = loo_mean_flow(flows, pid)
