@@ -43,6 +43,11 @@ tile as ``exp(m)``, all three channels) or its identity:
 - ``partial``: the smile neutralized only near the lips (``lips15`` / ``lips25`` / ``lips35``: the smile fit's
   expression displacement kept beyond 1.5 / 2.5 / 3.5 cm of the lip landmarks, ramping in over 1 / 1 / 1.5 cm)
   or half everywhere (``half``), through the identity vertices;
+- ``donor``: whether another person's neutral detail can stand in for the own: in the lower face with the lips,
+  the smile's high-pass log luminance (finer than 8/256 of the tile) replaced by the real neutral's
+  (``own_high``) or by each other person's of the half, one at a time: ``donor_mean`` over the donors,
+  ``donor_best`` the best donor (an oracle choice, biased low by taking the minimum of 35), ``donor_nearest`` the
+  donor whose smiling photo's recognition descriptor is nearest (35 syntheses per person);
 - ``flatten``: ``flatten``'s settings varied (``flat_a1`` amount 1, ``flat_s16`` sigma 16, ``flat_a1_s16``,
   ``flat_d01`` 0.8 where the mesh moves 0.02-0.15 cm; ``low_a06`` / ``low_a1_s16`` over the whole lower-face
   mask instead of where the mesh moves).
@@ -333,7 +338,7 @@ def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
     return a + b * maps[person]["c"]
 
 
-GROUPS = ("base", "regions", "flow", "consistency", "partial", "flatten")
+GROUPS = ("base", "regions", "flow", "consistency", "partial", "donor", "flatten")
 
 
 def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dict, flows: dict) -> dict:
@@ -404,6 +409,30 @@ def oracle_identities(model, own: np.ndarray, n_fit) -> dict:
     return out
 
 
+def donor_rows(model, people: dict, maps: dict, pid: str, base, variants: int) -> dict:
+    """``donor`` group: the distances (to the real neutral) of ``pid``'s neutralization with its lower face's and
+    lips' high-pass detail replaced by its own real neutral's and by each other person's (``people`` as
+    ``bench._half_fits``; ``maps`` with ``c`` the smile's and ``hn`` the neutral's high-pass, ``lower_lips``)."""
+    from faceedit.expression.synthesize import synthesize
+
+    s_rgb, s_meas, n_meas, s_fit, _ = people[pid]
+    zero = np.zeros(model.n_expression)
+    mine = maps[pid]
+
+    def distance(hn: np.ndarray) -> float:
+        hook = multiply_hook((hn - mine["c"]) * mine["lower_lips"])
+        m = bench._measure(synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image, variants)
+        return float("nan") if m is None else float(np.linalg.norm(m[1] - n_meas[1]))
+
+    donors = {q: distance(maps[q]["hn"]) for q in people if q != pid}
+    if not donors:
+        return {"own_high": distance(mine["hn"])}
+    nearest = min(donors, key=lambda q: float(np.linalg.norm(people[q][1][1] - s_meas[1])))
+    values = np.array(list(donors.values()), float)
+    return {"own_high": distance(mine["hn"]), "donor_mean": float(np.nanmean(values)), "donor_best": float(np.nanmin(values)),
+            "donor_nearest": donors[nearest]}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     bench._tuning_args(ap)
@@ -438,6 +467,9 @@ def main(argv=None) -> int:
         texture_maps[pid] = {"c": _resize(high_pass(log_lum(y_s)), TILE), "y": _resize(high_pass(ratio), TILE), "w": _resize(seen, TILE)}
         if "flow" in groups:
             flows[pid] = (texture_flow(y_n, y_s), _resize(seen, FLOW_TILE))
+        if "donor" in groups:
+            texture_maps[pid]["hn"] = _resize(high_pass(log_lum(y_n)), TILE)
+            texture_maps[pid]["lower_lips"] = _resize(np.clip(lower_face_mask(model, t) + lips_mask(model, t), 0, 1), TILE)
     rows = []
     for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
         base, ratio, t = work[pid]
@@ -474,6 +506,8 @@ def main(argv=None) -> int:
             m = bench._measure(img, args.variants)
             row[name] = float("nan") if m is None else float(np.linalg.norm(m[1] - n_meas[1]))
             row[name + "_mouth"] = float("nan") if m is None else bench.mouth_error(m[0], n_meas[0])
+        if "donor" in groups:
+            row.update(donor_rows(model, people, texture_maps, pid, base, args.variants))
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
     if not rows:
