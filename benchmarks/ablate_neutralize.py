@@ -39,7 +39,8 @@ tile as ``exp(m)``, all three channels) or its identity:
 - ``consistency``: whether geometry and texture must agree: the real neutral's texture (``tex``) or its lower
   face only (``texlower``), or the smile's own (``geo``), each on the smile fit's identity with the neutral
   photo's fitted identity blended in ``+idlips`` within ~1 cm of the lip landmarks, ``+idwide`` within ~2.5 cm,
-  ``+id`` everywhere;
+  ``+id`` everywhere; and ``flow``, the smile's texture moved by ``oracle_flow``'s optical flow (which aligns
+  it with the real neutral's texture, unwrapped through the neutral fit's mesh) on each of those identities;
 - ``partial``: the smile neutralized only near the lips (``lips15`` / ``lips25`` / ``lips35``: the smile fit's
   expression displacement kept beyond 1.5 / 2.5 / 3.5 cm of the lip landmarks, ramping in over 1 / 1 / 1.5 cm)
   or half everywhere (``half``), through the identity vertices;
@@ -465,7 +466,7 @@ def main(argv=None) -> int:
         ratio = log_lum(y_n) - log_lum(y_s)
         work[pid] = (base, ratio, t)
         texture_maps[pid] = {"c": _resize(high_pass(log_lum(y_s)), TILE), "y": _resize(high_pass(ratio), TILE), "w": _resize(seen, TILE)}
-        if "flow" in groups:
+        if "flow" in groups or "consistency" in groups:
             flows[pid] = (texture_flow(y_n, y_s), _resize(seen, FLOW_TILE))
         if "donor" in groups:
             texture_maps[pid]["hn"] = _resize(high_pass(log_lum(y_n)), TILE)
@@ -493,7 +494,8 @@ def main(argv=None) -> int:
                         images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
                 if "consistency" in groups:
                     lower = lower_face_mask(model, t)
-                    textures = {"tex": multiply_hook(ratio), "texlower": multiply_hook(ratio * lower), "geo": None}
+                    textures = {"tex": multiply_hook(ratio), "texlower": multiply_hook(ratio * lower), "geo": None,
+                                "flow": warp_hook(flows[pid][0])}
                     for key, v_id in identities.items():
                         base.cache.v_id = v_id
                         for name, hook in textures.items():
