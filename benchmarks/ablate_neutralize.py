@@ -60,6 +60,7 @@ shipped neutralization and ``better`` how many people it lowers.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import sys
@@ -342,13 +343,14 @@ def regression_map(maps: dict, person: str, sigma: float = 4.0) -> np.ndarray:
 GROUPS = ("base", "regions", "flow", "consistency", "partial", "donor", "flatten")
 
 
-def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dict, flows: dict) -> dict:
-    """The texture-hook variants of the chosen groups for one person (``ratio`` the oracle's log ratio (t,t))."""
+def _hooks(groups, model, pid: str, ratio: np.ndarray, lower: np.ndarray, texture_maps: dict, flows: dict) -> dict:
+    """The texture-hook variants of the chosen groups for one person (``ratio`` the oracle's log ratio (t,t),
+    ``lower`` its ``lower_face_mask``)."""
     import cv2
 
     from faceedit.wrinkles.regions import region_boxes
 
-    lower = lower_face_mask(model, t)
+    t = ratio.shape[0]
     hooks = {}
     if "base" in groups:
         low = _blur(ratio, 8.0 * t / TILE)
@@ -374,6 +376,18 @@ def _hooks(groups, model, pid: str, ratio: np.ndarray, t: int, texture_maps: dic
                       "flat_a1_s16": flatten_hook(1.0, sigma=16.0), "flat_d01": flatten_hook(0.8, d0=0.02, d1=0.15),
                       "low_a06": flatten_lower_hook(0.6, 8.0), "low_a1_s16": flatten_lower_hook(1.0, 16.0)})
     return hooks
+
+
+@contextlib.contextmanager
+def _identity(cache, v_id: np.ndarray):
+    """``cache``'s identity vertices set to ``v_id`` (N,3) cm for the block (so zero weights neutralize onto it),
+    restored after."""
+    own = cache.v_id
+    cache.v_id = v_id
+    try:
+        yield
+    finally:
+        cache.v_id = own
 
 
 def _lip_distance(model, own: np.ndarray) -> np.ndarray:
@@ -425,13 +439,13 @@ def donor_rows(model, people: dict, maps: dict, pid: str, base, variants: int) -
         m = bench._measure(synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image, variants)
         return float("nan") if m is None else float(np.linalg.norm(m[1] - n_meas[1]))
 
+    row = {"own_high": distance(mine["hn"])}
     donors = {q: distance(maps[q]["hn"]) for q in people if q != pid}
-    if not donors:
-        return {"own_high": distance(mine["hn"])}
-    nearest = min(donors, key=lambda q: float(np.linalg.norm(people[q][1][1] - s_meas[1])))
-    values = np.array(list(donors.values()), float)
-    return {"own_high": distance(mine["hn"]), "donor_mean": float(np.nanmean(values)), "donor_best": float(np.nanmin(values)),
-            "donor_nearest": donors[nearest]}
+    if donors:
+        nearest = min(donors, key=lambda q: float(np.linalg.norm(people[q][1][1] - s_meas[1])))
+        values = np.array(list(donors.values()), float)
+        row.update(donor_mean=float(np.nanmean(values)), donor_best=float(np.nanmin(values)), donor_nearest=donors[nearest])
+    return row
 
 
 def main(argv=None) -> int:
@@ -464,45 +478,35 @@ def main(argv=None) -> int:
         y_n = neutral.image[:t, :t].astype(np.float32) @ LUMA
         seen = ((base.cache.texture.confidence[:t, :t] > 0.5) & (neutral.confidence[:t, :t] > 0.5)).astype(np.float32)
         ratio = log_lum(y_n) - log_lum(y_s)
-        work[pid] = (base, ratio, t)
+        lower = lower_face_mask(model, t)
+        work[pid] = (base, ratio, lower)
         texture_maps[pid] = {"c": _resize(high_pass(log_lum(y_s)), TILE), "y": _resize(high_pass(ratio), TILE), "w": _resize(seen, TILE)}
         if "flow" in groups or "consistency" in groups:
             flows[pid] = (texture_flow(y_n, y_s), _resize(seen, FLOW_TILE))
         if "donor" in groups:
             texture_maps[pid]["hn"] = _resize(high_pass(log_lum(y_n)), TILE)
-            texture_maps[pid]["lower_lips"] = _resize(np.clip(lower_face_mask(model, t) + lips_mask(model, t), 0, 1), TILE)
+            texture_maps[pid]["lower_lips"] = _resize(np.clip(lower + lips_mask(model, t), 0, 1), TILE)
     rows = []
     for pid, (s_rgb, s_meas, n_meas, s_fit, n_fit) in people.items():
-        base, ratio, t = work[pid]
+        base, ratio, lower = work[pid]
         images = {"smiling": s_rgb, "neutralized": base.image}
-        for name, hook in _hooks(groups, model, pid, ratio, t, texture_maps, flows).items():
+        for name, hook in _hooks(groups, model, pid, ratio, lower, texture_maps, flows).items():
             images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
+        on_identity = []  # (image name, identity vertices, texture hook or None)
         if "partial" in groups:
-            own = base.cache.v_id
-            try:
-                for name, v_id in partial_identities(model, own, s_fit).items():
-                    base.cache.v_id = v_id
-                    images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
-            finally:
-                base.cache.v_id = own
+            on_identity += [(name, v_id, None) for name, v_id in partial_identities(model, base.cache.v_id, s_fit).items()]
         if "base" in groups or "consistency" in groups:
             identities = oracle_identities(model, base.cache.v_id, n_fit)
-            try:
-                if "base" in groups:
-                    for name, key in (("oracle_identity", "+id"), ("oracle_identity_lips", "+idlips")):
-                        base.cache.v_id = identities[key]
-                        images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache).image
-                if "consistency" in groups:
-                    lower = lower_face_mask(model, t)
-                    textures = {"tex": multiply_hook(ratio), "texlower": multiply_hook(ratio * lower), "geo": None,
-                                "flow": warp_hook(flows[pid][0])}
-                    for key, v_id in identities.items():
-                        base.cache.v_id = v_id
-                        for name, hook in textures.items():
-                            if key or hook is not None:  # geo on the own identity is the shipped row
-                                images[name + key] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
-            finally:
-                base.cache.v_id = identities[""]
+            if "base" in groups:
+                on_identity += [("oracle_identity", identities["+id"], None), ("oracle_identity_lips", identities["+idlips"], None)]
+            if "consistency" in groups:
+                textures = {"tex": multiply_hook(ratio), "texlower": multiply_hook(ratio * lower), "geo": None,
+                            "flow": warp_hook(flows[pid][0])}
+                on_identity += [(name + key, v_id, hook) for key, v_id in identities.items() for name, hook in textures.items()
+                                if key or hook is not None]  # geo on the own identity is the shipped row
+        for name, v_id, hook in on_identity:
+            with _identity(base.cache, v_id):
+                images[name] = synthesize(s_rgb, model, s_fit, zero, cache=base.cache, texture_hook=hook).image
         row = {"person": pid}
         for name, img in images.items():
             m = bench._measure(img, args.variants)
