@@ -649,3 +649,94 @@ def test_a_cancelled_cache_build_stops_before_its_costly_steps(model, takeo):
     np.testing.assert_array_equal(built.old_triangle, plain.old_triangle)
     with pytest.raises(Cancelled):
         S.synthesize(rgb, model, fit, np.zeros(model.n_expression), cancel=lambda: True)
+
+
+def _mouth_interior_px(model, rgb, fit, weights, cache) -> tuple[np.ndarray, np.ndarray]:
+    """(result image, (H,W) bool its pixels drawn from the mouth interior (teeth, gums, socket)): found by
+    drawing the same synthesis again with the interior's texels magenta."""
+    import dataclasses
+
+    import faceedit.expression.synthesize as syn
+
+    def magenta(base, ctx):
+        atlas = ctx["atlas"]
+        sl, t = atlas.part_slice("mouth"), atlas.texel_triangle
+        img = base.image.copy()
+        img.reshape(-1, 3)[atlas.texel_index[(t >= sl.start) & (t < sl.stop)]] = (255, 0, 255)
+        return dataclasses.replace(base, image=img)
+
+    def is_magenta(img):
+        r, g, b = (img[..., i].astype(np.int32) for i in range(3))
+        return (r > 20) & (b > 20) & (g < 0.3 * np.minimum(r, b))
+
+    image = syn.synthesize(rgb, model, fit, weights, cache=cache).image
+    marked = syn.synthesize(rgb, model, fit, weights, cache=cache, texture_hook=magenta).image
+    return image, is_magenta(marked) & ~is_magenta(image)
+
+
+def _london_fit(model, name: str, stride: int):
+    from faceedit.fit import fit_face
+    from faceedit.io.images import load_image
+    from faceedit.landmarks.detect import detect_landmarks
+
+    rgb = load_image(shared_path("data", "london-set", name + ".jpg")).rgb[::stride, ::stride].copy()
+    return rgb, fit_face(model, detect_landmarks(rgb, variants=1, detector="hog").landmarks)
+
+
+@pytest.mark.parametrize("person", ["020", "022"])
+def test_neutralizing_closed_lips_opens_no_slit_of_teeth(model, person):
+    """London 020 / 022 neutral, closed lips, at the full 1350 px: dlib's inner-lip points leave a sliver of a
+    polygon (area > 1 px^2) that was taken for an open mouth, and the fit's mesh keeps its inner lips ~1 mm
+    apart.  Neutralized, the old rules showed a slit of mouth interior (lit palette teeth, or the photo's lips
+    taken for its teeth); now (``photo_mouth_open``, ``seal_closed_lips``) no interior pixel shows, and the
+    photo's own weights still leave the photo as it is.  A/B: ``CLOSED_MOUTH_GAP`` None (the old rule)."""
+    import faceedit.expression.synthesize as syn
+
+    rgb, fit = _london_fit(model, f"{person}_neutral", 1)
+    lm = np.asarray(fit.target_landmarks)
+    assert syn.open_mouth_area(lm) > 1.0 and not syn.photo_mouth_open(lm)
+    zero = np.zeros(model.n_expression)
+    cache = syn.build_cache(rgb, model, fit)
+    assert cache.xy_src is not None  # the lips sealed in the geometry moves are measured from
+    image, interior = _mouth_interior_px(model, rgb, fit, zero, cache)
+    assert interior.sum() <= 5, interior.sum()
+    np.testing.assert_array_equal(syn.synthesize(rgb, model, fit, np.asarray(fit.expression), cache=cache).image, rgb)
+    saved = syn.CLOSED_MOUTH_GAP
+    syn.CLOSED_MOUTH_GAP = None
+    try:
+        old = syn.build_cache(rgb, model, fit)
+        _, old_interior = _mouth_interior_px(model, rgb, fit, zero, old)
+    finally:
+        syn.CLOSED_MOUTH_GAP = saved
+    assert old_interior.sum() >= 50, old_interior.sum()
+
+
+def test_a_closed_mouth_photo_smiles_with_palette_teeth_not_its_lips(model):
+    """London 044 neutral (closed lips, 675 px): the photo's 'seen teeth' are its lips, which the old rule
+    took for the teeth's colour (a pink, lip-textured row of teeth in every smile).  A smile with teeth drawn
+    on it now gets the palette (the bright half of the interior's pixels about grey: red - green < 25 grey
+    levels, was > 40)."""
+    import faceedit.expression.synthesize as syn
+
+    rgb, fit = _london_fit(model, "044_neutral", 2)
+    smile = _weights(model, jawOpen=0.15, mouthSmile_L=0.8, mouthSmile_R=0.8)
+
+    def teeth_redness(cache) -> float:
+        image, interior = _mouth_interior_px(model, rgb, fit, smile, cache)
+        px = image[interior].astype(np.float32)
+        assert len(px) > 200
+        lum = px @ np.array([0.299, 0.587, 0.114], np.float32)
+        bright = px[lum >= np.median(lum)]
+        return float(np.median(bright[:, 0] - bright[:, 1]))
+
+    cache = syn.build_cache(rgb, model, fit)
+    assert not cache.teeth_from_photo
+    assert teeth_redness(cache) < 25
+    saved = syn.CLOSED_MOUTH_GAP
+    syn.CLOSED_MOUTH_GAP = None
+    try:
+        old = syn.build_cache(rgb, model, fit)
+        assert old.teeth_from_photo
+        assert teeth_redness(old) > 40
+    finally:
+        syn.CLOSED_MOUTH_GAP = saved

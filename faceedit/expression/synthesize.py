@@ -51,6 +51,7 @@ FEATHER_PX = 1.5       # the re-rendered face fades into its warped surroundings
 BAND_MOVE = 0.3        # a lid/lip margin over the open eye/mouth is drawn once it moved this share of the opening
 MOUTH_GROW = 0.03      # the photo's open mouth (iBUG 60-67) grown by this share of its width: dlib's inner-lip points sit on the teeth
 MOUTH_GROW_GAP = (0.04, 0.08)  # ... not for an inner-lip gap below [0] of the mouth width (London neutrals: <= 0.036), fully from [1]
+CLOSED_MOUTH_GAP = 0.02  # a photo's inner-lip gap below this share of the mouth width is a closed mouth: no lip band over it
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
 NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
 LIP_CLOSE_CM = (0.05, 0.25)  # a target whose own inner-lip gap is up to [0] cm gets the kept weights' lip gap closed, fading out by [1]
@@ -90,7 +91,8 @@ class SynthesisCache:
 
     ``parts`` the atlas at the photo's scale (``faceedit.render.frontalize.FrontalParts``);
     ``texture`` its FilledTexture (mouth coloured, lids cleaned); ``v_fit`` (N,3) cm the photo's
-    geometry, ``xy_fit`` (N,2) its projection; ``photo`` (H,W,3) a copy of the photo;
+    geometry (the texture's), ``xy_fit`` (N,2) the projection moves are measured from: its own, or with
+    closed lips sealed (:func:`seal_closed_lips`; then ``xy_src`` is its own); ``photo`` (H,W,3) a copy of the photo;
     ``old_triangle`` (H,W) the atlas triangle the photo's geometry shows at each pixel (-1);
     ``face_px`` the face size in px (landmark extent); ``teeth_from_photo``;
     ``frontal`` {size: FilledTexture} of the frontal atlas."""
@@ -112,7 +114,8 @@ class SynthesisCache:
     band_mouth: np.ndarray | None = None  # (F,) bool the band triangles at the mouth (drawn all once the lips close)
     anchors: np.ndarray | None = None    # (K,) vertex ids the image-plane mesh follows (outline + face, ~uniform)
     preview_anchors: np.ndarray | None = None  # (K',) the preview's subset of them (:func:`coarse_anchors`)
-    source_corners: np.ndarray | None = None   # (F,3,2) float64 ``xy_fit`` of each atlas triangle's corners (direct sampling)
+    source_corners: np.ndarray | None = None   # (F,3,2) float64 ``xy_src`` of each atlas triangle's corners (direct sampling)
+    xy_src: np.ndarray | None = None     # (N,2) where the photo showed each vertex, when not ``xy_fit`` (:func:`seal_closed_lips`)
     to_box = None  # (offset (2,), scale (2,)): photo px -> this view's px (a :class:`_BoxView`); None: the photo's
     lid: tuple | None = None             # (lid atlas rows (L,), lid_texture image) for stretched eyelids
     hidden: np.ndarray | None = None     # (F,) bool never drawn (skin the photo saw edge-on or from behind)
@@ -282,6 +285,39 @@ def close_kept_lips(model, fit, target: np.ndarray, kept: np.ndarray) -> np.ndar
     return out
 
 
+def seal_closed_lips(model, fit, weights: np.ndarray) -> np.ndarray:
+    """``weights`` (K,) with mouthClose raised so that the inner lips meet (to ``LIP_SEAL_CM``) when the
+    photo's mouth is closed (:func:`photo_mouth_open`) and the weights part the lips no more than the photo's
+    own (fading out as they part them ``LIP_CLOSE_CM[0]`` to ``[1]`` cm more: a smile with teeth, an open
+    jaw keep their opening).  A fit of closed lips leaves the mesh's inner lips apart (London neutrals at
+    1350 px: 0.6-1.6 mm), and a re-render shows that slit's mouth interior wherever anything moves.
+    Applied alike to the photo's own weights (the geometry moves are measured from: ``SynthesisCache.xy_fit``;
+    the texture and the photo's pixels stay those of the fit itself) and to every target, so that the photo's
+    own weights still move nothing.  Unchanged for an open mouth,
+    without a mouthClose shape (or a linear expression basis), or with ``LIP_SEAL_CM`` None."""
+    names = list(model.expression_names)
+    if (LIP_SEAL_CM is None or LIP_CLOSE_CM is None or "mouthClose" not in names
+            or getattr(model, "expression_basis", None) is None or photo_mouth_open(fit.target_landmarks)):
+        return weights
+    rate = lip_gap_rates(model, fit.landmark_vertices)
+    c = names.index("mouthClose")
+    w = np.asarray(weights, np.float64)
+    lo, hi = LIP_CLOSE_CM
+    share = float(np.clip((hi - float(rate @ (w - np.asarray(fit.expression, np.float64)))) / (hi - lo), 0.0, 1.0))
+    extra = share * max(0.0, identity_lip_gap(model, fit) + float(rate @ w) - LIP_SEAL_CM)
+    if extra <= 0 or rate[c] >= 0:
+        return weights
+    out = w.copy()
+    out[c] = min(1.0, out[c] + extra / -rate[c])
+    return out
+
+
+def mesh_expression(model, fit, expression: np.ndarray) -> np.ndarray:
+    """The weights the synthesis's mesh gets for the target ``expression`` (K,): :func:`kept_expression`, then
+    :func:`seal_closed_lips`."""
+    return seal_closed_lips(model, fit, kept_expression(model, fit, expression))
+
+
 def _vertices(model, v_id: np.ndarray | None, identity, expression: np.ndarray) -> np.ndarray:
     """The mesh (N,3) cm with ``expression``: the identity's vertices ``v_id`` plus the expression
     deltas (the linear model: one matrix-vector product over the basis, no copy of it), else the
@@ -316,6 +352,17 @@ def open_mouth_area(landmarks: np.ndarray) -> float:
     return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
 
 
+def photo_mouth_open(landmarks: np.ndarray) -> bool:
+    """Whether a photo's mouth (iBUG landmarks (68,2) px) is open: an inner-lip polygon of some area and an
+    inner-lip gap (:func:`lip_gap_px`) of at least ``CLOSED_MOUTH_GAP`` of the mouth width (48-54).  Lips
+    that touch leave dlib a sliver of a polygon (its area grows with the photo's resolution: a 2200 px
+    portrait's closed lips ~20 px^2); no teeth show through it."""
+    lm = np.asarray(landmarks, np.float64)
+    if open_mouth_area(lm) <= 1.0:
+        return False
+    return CLOSED_MOUTH_GAP is None or lip_gap_share(lm, np.arange(68)) >= CLOSED_MOUTH_GAP
+
+
 def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     """(F,) bool: the drawn skin triangles of the atlas (eyelid and lip margins) that the fit puts
     inside the photo's eye openings (iBUG 36-41, 42-47: the centroid) or its open mouth (60-67: the
@@ -327,13 +374,12 @@ def band_triangles(parts, vertices: np.ndarray, fit) -> np.ndarray:
     lm = np.asarray(fit.target_landmarks, np.float64)
     polygons = [lm[36:42], lm[42:48]]
     r = 0
-    if open_mouth_area(lm) > 1.0:
+    if photo_mouth_open(lm):
         polygons.append(lm[60:68])
         # (only lips parted over teeth: a neutral photo's, barely parted, keep their lip texels)
-        gap = lip_gap_px(lm, np.arange(68))
-        width = max(float(np.linalg.norm(lm[54] - lm[48])), 1.0)
         lo_gap, hi_gap = MOUTH_GROW_GAP
-        r = int(round(MOUTH_GROW * float(np.ptp(lm[60:68, 0])) * float(np.clip((gap / width - lo_gap) / (hi_gap - lo_gap), 0.0, 1.0))))
+        grow = float(np.clip((lip_gap_share(lm, np.arange(68)) - lo_gap) / (hi_gap - lo_gap), 0.0, 1.0))
+        r = int(round(MOUTH_GROW * float(np.ptp(lm[60:68, 0])) * grow))
     c = xy[atlas.triangles].mean(1)
     lo = np.floor(np.concatenate(polygons).min(0)) - 2 - r
     hi = np.ceil(np.concatenate(polygons).max(0)) + 2 + r
@@ -432,7 +478,7 @@ def colour_mouth(filled, tex, model, fit, teeth_from_photo: bool | None = None) 
     # a grey (or weakly coloured) photo gets a palette as grey as its skin
     saturation = float(np.clip(np.ptp(skin_rgb) / SKIN_CHROMA, 0.0, 1.0)) if skin_rgb is not None else 1.0
     seen = tex.visible.reshape(-1)[flat]
-    mouth_open = open_mouth_area(fit.target_landmarks) > 1.0
+    mouth_open = photo_mouth_open(fit.target_landmarks)
     if teeth_from_photo is None:
         teeth_from_photo = bool(mouth_open and teeth.any() and seen[teeth].mean() > 0.02 and seen[teeth].sum() >= 20)
     # depth behind the front teeth (the person's neutral mouth, cm) -> shade
@@ -532,11 +578,14 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None,
     parts = photo_parts(model, float(fit.pose.scale))
     atlas = parts.atlas
     v_id = model.vertices(fit.identity, None)
-    v_fit = _vertices(model, v_id, fit.identity, np.asarray(fit.expression, np.float64))
+    e_fit = np.asarray(fit.expression, np.float64)
+    v_fit = _vertices(model, v_id, fit.identity, e_fit)
     band = band_triangles(parts, v_fit, fit)
     check()
     filled, teeth, tex = build_texture(photo, model, fit, v_fit, parts, band, own_pose=True, projected=True)
-    xy, z = camera_points(v_fit, fit.pose)
+    xy_src, z = camera_points(v_fit, fit.pose)
+    e_rest = seal_closed_lips(model, fit, e_fit)  # the geometry moves are measured from (closed lips sealed)
+    xy, z = (xy_src, z) if e_rest is e_fit else camera_points(_vertices(model, v_id, fit.identity, e_rest), fit.pose)
     lm = np.asarray(fit.target_landmarks, np.float64)
     face_px = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1])))
     h, w = photo.shape[:2]
@@ -551,7 +600,7 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
                            band=band, band_move=band_move, band_mouth=band & mouth_side,
-                           hidden=unseen_skin(atlas, v_fit, fit))
+                           hidden=unseen_skin(atlas, v_fit, fit), xy_src=None if xy is xy_src else xy_src)
     check()
     cache.anchors = warp_anchors(model, parts, v_fit, fit, xy, face_px)
     cache.direct = direct_triangles(parts, v_fit, fit, tex, band, cache.hidden, teeth)
@@ -592,10 +641,14 @@ def coarse_anchors(anchors: np.ndarray, xy: np.ndarray, face_px: float, cells: f
     return anchors[np.sort(first)]
 
 
-def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> np.ndarray:
+def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray, hold: np.ndarray | None = None) -> np.ndarray:
     """(F,) bool atlas triangles not drawn in the photo's pose: the head/neck (not re-rendered),
     triangles facing away, eyeball and mouth interior outside the eye and lip openings, and the lid
-    and lip margins over the photo's open eyes and mouth until they have moved (``band_move``)."""
+    and lip margins over the photo's open eyes and mouth until they have moved (``band_move``).
+    ``hold`` (F,) bool, when given and the photo's own teeth are not used (the mouth interior is the
+    palette, not what the photo showed behind the lips): the lip margins still waiting are set in it
+    instead of culled, to be drawn from the photo where they are (its pixels there, a dark lip line
+    or a mouth slightly open: what the palette teeth would replace)."""
     from faceedit.render.frontalize import hidden_interior
     from faceedit.render.texture import facing_cosine
 
@@ -614,6 +667,10 @@ def _cull(cache: SynthesisCache, vertices: np.ndarray, fit, xy: np.ndarray) -> n
             lv = np.asarray(fit.landmark_vertices, np.int64)
             if lip_gap_px(xy, lv) <= (1.0 - BAND_MOVE) * lip_gap_px(cache.xy_fit, lv):
                 wait &= ~cache.band_mouth[rows]  # closing lips: all their margin, also where it moved little
+        if hold is not None and not cache.teeth_from_photo and cache.band_mouth is not None:
+            lips = wait & cache.band_mouth[rows] & ~cull[rows]
+            hold[rows[lips]] = True
+            wait &= ~lips
         cull[rows[wait]] = True
     return cull
 
@@ -635,11 +692,12 @@ def work_box(cache: SynthesisCache, xy: np.ndarray, moved: np.ndarray) -> tuple[
 
 
 def source_corners(cache) -> np.ndarray:
-    """(F,3,2) float64 the photo px (``xy_fit``) of every atlas triangle's corners, made once per cache
-    (a :class:`_BoxView` shares its cache's)."""
+    """(F,3,2) float64 the photo px of every atlas triangle's corners (``xy_src``, else ``xy_fit``), made once
+    per cache (a :class:`_BoxView` shares its cache's)."""
     own = getattr(cache, "_cache", cache)
     if own.source_corners is None:
-        own.source_corners = np.ascontiguousarray(own.xy_fit[own.parts.atlas.triangles], np.float64)
+        src = own.xy_fit if own.xy_src is None else own.xy_src
+        own.source_corners = np.ascontiguousarray(src[own.parts.atlas.triangles], np.float64)
     return own.source_corners
 
 
@@ -664,8 +722,11 @@ def render_expression(cache: SynthesisCache, model, fit, vertices: np.ndarray, x
 
     x0, y0, x1, y1 = box
     atlas = cache.parts.atlas
-    cull = _cull(cache, vertices, fit, xy) | outside_box(xy, atlas.triangles, box)
+    hold = np.zeros(atlas.triangles.shape[0], bool) if DIRECT_SAMPLING and cache.direct is not None else None
+    cull = _cull(cache, vertices, fit, xy, hold) | outside_box(xy, atlas.triangles, box)
     direct = cache.direct if DIRECT_SAMPLING else None
+    if hold is not None and hold.any():
+        direct = direct | hold
     source = None if direct is None else source_corners(cache)
     r = shade(render_geometry(xy - np.array([x0, y0], np.float64), z, atlas.triangles, atlas.corner_px,
                               (y1 - y0, x1 - x0), cull=cull, source_px=source), texture.image)
@@ -694,18 +755,39 @@ def mouth_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
     """The brightness factor of the mouth interior for lips at ``xy`` (N,2) px (``landmark_vertices``
     (68,) the iBUG points' vertex ids): the inner-lip gap (61-67, 62-66, 63-65) over the mouth width
     (48-54) below ``GAP_LIGHT[0]`` -> ``GAP_MIN_SHADE``, above ``GAP_LIGHT[1]`` -> 1, linear between."""
+    return _gap_ramp(lip_gap_share(xy, landmark_vertices), *GAP_LIGHT)
+
+
+def lip_gap_share(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
+    """The inner-lip gap (:func:`lip_gap_px`) of the lips at ``xy`` (N,2) px over the mouth width (48-54)."""
     p = xy[landmark_vertices]
-    gap = lip_gap_px(xy, landmark_vertices)
-    width = max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
-    lo, hi = GAP_LIGHT
-    return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (gap / width - lo) / (hi - lo), GAP_MIN_SHADE, 1.0))
+    return lip_gap_px(xy, landmark_vertices) / max(float(np.linalg.norm(p[54] - p[48])), 1e-6)
+
+
+def _gap_ramp(share: float, lo: float, hi: float) -> float:
+    """``GAP_MIN_SHADE`` for a lip-gap ``share`` up to ``lo``, 1 from ``hi``, linear between."""
+    return float(np.clip(GAP_MIN_SHADE + (1.0 - GAP_MIN_SHADE) * (share - lo) / max(hi - lo, 1e-6), GAP_MIN_SHADE, 1.0))
+
+
+def palette_gap_shade(xy: np.ndarray, landmark_vertices: np.ndarray) -> float:
+    """The brightness factor of a mouth interior drawn in the palette (the photo showed no teeth) for lips at
+    ``xy`` (N,2) px: lips barely parted (an inner-lip gap below ``CLOSED_MOUTH_GAP`` of the mouth width)
+    show a dark line (``GAP_MIN_SHADE``), not lit teeth; fully lit from ``GAP_LIGHT[0]`` (smiles with teeth
+    keep the palette's brightness)."""
+    if CLOSED_MOUTH_GAP is None or GAP_LIGHT is None:
+        return 1.0
+    return _gap_ramp(lip_gap_share(xy, landmark_vertices), CLOSED_MOUTH_GAP, GAP_LIGHT[0])
 
 
 def shade_mouth_gap(cache, r, xy: np.ndarray, landmark_vertices: np.ndarray) -> None:
     """Darken the mouth interior pixels of Render ``r`` by :func:`mouth_gap_shade` of the new lips
     over that of the photo's (teeth showing through the thin gap of a closing mouth are in shadow,
-    not lit white; a mouth that opens no less than in the photo keeps its colours).  In place."""
+    not lit white; a mouth that opens no less than in the photo keeps its colours), and a palette
+    interior (the photo showed no teeth: ``cache.teeth_from_photo`` False) by :func:`palette_gap_shade` too.
+    In place."""
     k = mouth_gap_shade(xy, landmark_vertices) / mouth_gap_shade(cache.xy_fit, landmark_vertices)
+    if not cache.teeth_from_photo:
+        k = min(k, palette_gap_shade(xy, landmark_vertices))
     if k >= 1.0:
         return
     sl = cache.parts.atlas.part_slice("mouth")
@@ -979,6 +1061,7 @@ class _BoxView:
             cache.preview_anchors = coarse_anchors(cache.anchors, cache.xy_fit, cache.face_px, PREVIEW_ANCHOR_CELLS)
         self.anchors, self.anchor_cells, self.lid = cache.preview_anchors, PREVIEW_ANCHOR_CELLS, cache.lid
         self.direct, self.texture, self._cache = cache.direct, cache.texture, cache
+        self.teeth_from_photo = cache.teeth_from_photo
         self.to_box = None  # set by render_in_box: (offset, scale) of the box in the photo
 
     @property
@@ -1100,7 +1183,7 @@ def synthesize(photo: np.ndarray, model, fit, expression: np.ndarray, *, frontal
     step("texture")
     from faceedit.render.texture import camera_points
 
-    v = _vertices(model, cache.v_id, fit.identity, kept_expression(model, fit, e))
+    v = _vertices(model, cache.v_id, fit.identity, mesh_expression(model, fit, e))
     xy, z = camera_points(v, fit.pose)
     moved_v = np.linalg.norm(xy - cache.xy_fit, axis=1) > MOVE_PX
     h, w = photo.shape[:2]
@@ -1157,7 +1240,7 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
         cache.frontal[parts.atlas.shape] = hit
     texture = _hooked_texture(cache, hit[1], texture_hook, model, fit, e, parts.atlas)
     timings["texture"] = (time.perf_counter() - t0) * 1000.0
-    fr = frontalize(photo, model, fit, size=size, background="photo", expression=kept_expression(model, fit, e), texture=texture,
+    fr = frontalize(photo, model, fit, size=size, background="photo", expression=mesh_expression(model, fit, e), texture=texture,
                     should_cancel=cancel)
     for k, v in fr.timings.items():
         timings["frontal_" + k] = v
