@@ -651,29 +651,6 @@ def test_a_cancelled_cache_build_stops_before_its_costly_steps(model, takeo):
         S.synthesize(rgb, model, fit, np.zeros(model.n_expression), cancel=lambda: True)
 
 
-def _mouth_interior_px(model, rgb, fit, weights, cache) -> tuple[np.ndarray, np.ndarray]:
-    """(result image, (H,W) bool its pixels drawn from the mouth interior (teeth, gums, socket)): found by
-    drawing the same synthesis again with the interior's texels magenta."""
-    import dataclasses
-
-    import faceedit.expression.synthesize as syn
-
-    def magenta(base, ctx):
-        atlas = ctx["atlas"]
-        sl, t = atlas.part_slice("mouth"), atlas.texel_triangle
-        img = base.image.copy()
-        img.reshape(-1, 3)[atlas.texel_index[(t >= sl.start) & (t < sl.stop)]] = (255, 0, 255)
-        return dataclasses.replace(base, image=img)
-
-    def is_magenta(img):
-        r, g, b = (img[..., i].astype(np.int32) for i in range(3))
-        return (r > 20) & (b > 20) & (g < 0.3 * np.minimum(r, b))
-
-    image = syn.synthesize(rgb, model, fit, weights, cache=cache).image
-    marked = syn.synthesize(rgb, model, fit, weights, cache=cache, texture_hook=magenta).image
-    return image, is_magenta(marked) & ~is_magenta(image)
-
-
 def _london_fit(model, name: str, stride: int):
     from faceedit.fit import fit_face
     from faceedit.io.images import load_image
@@ -698,14 +675,14 @@ def test_neutralizing_closed_lips_opens_no_slit_of_teeth(model, person):
     zero = np.zeros(model.n_expression)
     cache = syn.build_cache(rgb, model, fit)
     assert cache.xy_src is not None  # the lips sealed in the geometry moves are measured from
-    image, interior = _mouth_interior_px(model, rgb, fit, zero, cache)
+    image, interior = syn.mouth_interior_shown(rgb, model, fit, zero, cache)
     assert interior.sum() <= 5, interior.sum()
     np.testing.assert_array_equal(syn.synthesize(rgb, model, fit, np.asarray(fit.expression), cache=cache).image, rgb)
     saved = syn.CLOSED_MOUTH_GAP
     syn.CLOSED_MOUTH_GAP = None
     try:
         old = syn.build_cache(rgb, model, fit)
-        _, old_interior = _mouth_interior_px(model, rgb, fit, zero, old)
+        _, old_interior = syn.mouth_interior_shown(rgb, model, fit, zero, old)
     finally:
         syn.CLOSED_MOUTH_GAP = saved
     assert old_interior.sum() >= 50, old_interior.sum()
@@ -722,7 +699,7 @@ def test_a_closed_mouth_photo_smiles_with_palette_teeth_not_its_lips(model):
     smile = _weights(model, jawOpen=0.15, mouthSmile_L=0.8, mouthSmile_R=0.8)
 
     def teeth_redness(cache) -> float:
-        image, interior = _mouth_interior_px(model, rgb, fit, smile, cache)
+        image, interior = syn.mouth_interior_shown(rgb, model, fit, smile, cache)
         px = image[interior].astype(np.float32)
         assert len(px) > 200
         lum = px @ np.array([0.299, 0.587, 0.114], np.float32)

@@ -1251,3 +1251,29 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
 
 __all__ = ["QUALITIES", "SynthesisCache", "SynthesisResult", "build_cache", "build_texture", "changed_region",
            "colour_mouth", "held_weights", "photo_texture", "render_expression", "synthesize", "warp_surroundings"]
+
+
+def _mark_mouth_interior(base, ctx):
+    """A texture hook: the atlas's mouth interior texels (teeth, gums and tongue, socket) magenta."""
+    import dataclasses
+
+    atlas = ctx["atlas"]
+    sl, t = atlas.part_slice("mouth"), atlas.texel_triangle
+    image = base.image.copy()
+    image.reshape(-1, 3)[atlas.texel_index[(t >= sl.start) & (t < sl.stop)]] = (255, 0, 255)
+    return dataclasses.replace(base, image=image)
+
+
+def _magenta(image: np.ndarray) -> np.ndarray:
+    r, g, b = (image[..., i].astype(np.int32) for i in range(3))
+    return (r > 20) & (b > 20) & (g < 0.3 * np.minimum(r, b))
+
+
+def mouth_interior_shown(photo: np.ndarray, model, fit, expression: np.ndarray,
+                         cache: SynthesisCache | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Where a synthesis in the photo's pose shows the mouth interior -> (the result image (H,W,3) uint8,
+    (H,W) bool its pixels drawn from the interior: found by drawing it again with the interior's texels
+    magenta).  For inspecting a mouth (a closed one must show none) and for tests and benchmarks."""
+    image = synthesize(photo, model, fit, expression, cache=cache).image
+    marked = synthesize(photo, model, fit, expression, cache=cache, texture_hook=_mark_mouth_interior).image
+    return image, _magenta(marked) & ~_magenta(image)
