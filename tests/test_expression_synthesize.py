@@ -717,3 +717,34 @@ def test_a_closed_mouth_photo_smiles_with_palette_teeth_not_its_lips(model):
         assert teeth_redness(old) > 40
     finally:
         syn.CLOSED_MOUTH_GAP = saved
+
+
+@pytest.mark.parametrize("person", ["016", "030"])
+def test_the_lip_band_is_filled_smoothly_not_in_blocks(model, person):
+    """London 016 / 030 smiling (teeth): the lip-margin texels over the photo's teeth get no photo colour.  The
+    symmetric fill gave them its coarse pull-push blocks (edges of 14-34 grey levels in the band's |Laplacian|,
+    99th percentile: a pale rectangle or streak across the neutralized lips); ``fill_lip_band`` fills them
+    harmonically from the lips around (under 4).  A/B: ``LIP_BAND_HARMONIC`` False."""
+    import faceedit.expression.synthesize as syn
+
+    rgb, fit = _london_fit(model, f"{person}_smiling", 2)
+
+    def roughness(harmonic: bool) -> float:
+        saved = syn.LIP_BAND_HARMONIC
+        syn.LIP_BAND_HARMONIC = harmonic
+        try:
+            cache = syn.build_cache(rgb, model, fit)
+        finally:
+            syn.LIP_BAND_HARMONIC = saved
+        atlas = cache.parts.atlas
+        h, w = cache.texture.image.shape[:2]
+        band = np.zeros(h * w, bool)
+        band[atlas.texel_index[cache.band_mouth[atlas.texel_triangle]]] = True
+        band = band.reshape(h, w)
+        y = cache.texture.image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+        inner = band[1:-1, 1:-1] & band[:-2, 1:-1] & band[2:, 1:-1] & band[1:-1, :-2] & band[1:-1, 2:]
+        assert inner.sum() > 300
+        lap = 4 * y[1:-1, 1:-1] - y[:-2, 1:-1] - y[2:, 1:-1] - y[1:-1, :-2] - y[1:-1, 2:]
+        return float(np.percentile(np.abs(lap[inner]), 99))
+
+    assert roughness(True) < 4.0 < 10.0 < roughness(False)

@@ -53,6 +53,7 @@ MOUTH_GROW = 0.03      # the photo's open mouth (iBUG 60-67) grown by this share
 MOUTH_GROW_GAP = (0.04, 0.08)  # ... not for an inner-lip gap below [0] of the mouth width (London neutrals: <= 0.036), fully from [1]
 CLOSED_MOUTH_GAP = 0.02  # a photo's inner-lip gap below this share of the mouth width is a closed mouth: no lip band over it
 DIRECT_SAMPLING = True  # surface points the photo saw take the photo's pixel where they were (not the atlas's copy)
+LIP_BAND_HARMONIC = True  # the lip band's texels (teeth in the photo) filled harmonically from the lips around (:func:`fill_lip_band`)
 NEUTRAL_BASELINE: dict | None = None  # {shape: level} the fitter gives neutral faces; None: resources/neutral-baseline.json
 LIP_CLOSE_CM = (0.05, 0.25)  # a target whose own inner-lip gap is up to [0] cm gets the kept weights' lip gap closed, fading out by [1]
 LIP_SEAL_CM = -0.02  # ... and, closing a photo's parted lips, the identity's own gap too: the inner lips meet (this far past)
@@ -524,6 +525,31 @@ def build_texture(photo: np.ndarray, model, fit, vertices: np.ndarray, parts, ba
     return (filled, used, tex) if projected else (filled, used)
 
 
+def fill_lip_band(filled, atlas, rows: np.ndarray) -> None:
+    """The texels of the lip-margin triangles ``rows`` (F,) bool (the band over the photo's open mouth, whose
+    texels showed teeth) filled harmonically from the texels around them (``poisson_blend`` with a zero
+    source; texels of no triangle are a free border): a smooth lip colour that meets the photo's lips at the
+    band's edge, instead of the symmetric fill's coarse pull-push blocks (bright streaks of lip highlight
+    dragged across the closed lips).  In place on ``filled.image``."""
+    from faceedit.render.poisson import poisson_blend
+
+    if not rows.any():
+        return
+    h, w = filled.image.shape[:2]
+    region = np.zeros(h * w, bool)
+    region[atlas.texel_index[rows[atlas.texel_triangle]]] = True
+    region = region.reshape(h, w)
+    domain = np.zeros(h * w, bool)
+    domain[atlas.texel_index] = True
+    ys, xs = np.nonzero(region)
+    y0, y1, x0, x1 = max(0, ys.min() - 2), min(h, ys.max() + 3), max(0, xs.min() - 2), min(w, xs.max() + 3)
+    box = filled.image[y0:y1, x0:x1]
+    target = box.astype(np.float32)
+    out = poisson_blend(target, np.zeros_like(target), region[y0:y1, x0:x1], domain.reshape(h, w)[y0:y1, x0:x1])
+    sel = region[y0:y1, x0:x1]
+    box[sel] = np.clip(out[sel] + 0.5, 0, 255).astype(np.uint8)
+
+
 def own_pose_colours(filled, tex, photo: np.ndarray, vertices: np.ndarray, fit, parts, band: np.ndarray) -> None:
     """For a render in the photo's own pose: skin texels that face the camera inside the photo take the
     photo's colour where they project, also those seen at a grazing angle or hidden (behind the nose,
@@ -596,6 +622,8 @@ def build_cache(photo: np.ndarray, model, fit, key: tuple | None = None,
     c = xy[atlas.triangles].mean(1)
     mouth_side = np.linalg.norm(c - lm[60:68].mean(0), axis=1) < np.linalg.norm(c - lm[36:48].mean(0), axis=1)
     band_move[band] = np.where(mouth_side[band], BAND_MOVE * mouth_open, BAND_MOVE * eye_open)
+    if LIP_BAND_HARMONIC:
+        fill_lip_band(filled, atlas, band & mouth_side)
     cache = SynthesisCache(key=key if key is not None else _fingerprint(photo, fit), model_id=id(model), parts=parts,
                            texture=filled, v_id=v_id, v_fit=v_fit, xy_fit=xy, photo=photo.copy(),
                            old_triangle=np.empty((0, 0), np.int32), face_px=face_px, teeth_from_photo=teeth,
