@@ -1277,10 +1277,6 @@ def _synthesize_frontal(photo, model, fit, e, size, cache, texture_hook, cancel,
                            warnings=warnings + fr.warnings)
 
 
-__all__ = ["QUALITIES", "SynthesisCache", "SynthesisResult", "build_cache", "build_texture", "changed_region",
-           "colour_mouth", "held_weights", "photo_texture", "render_expression", "synthesize", "warp_surroundings"]
-
-
 def _mark_mouth_interior(base, ctx):
     """A texture hook: the atlas's mouth interior texels (teeth, gums and tongue, socket) magenta."""
     import dataclasses
@@ -1301,7 +1297,12 @@ def mouth_interior_shown(photo: np.ndarray, model, fit, expression: np.ndarray,
                          cache: SynthesisCache | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where a synthesis in the photo's pose shows the mouth interior -> (the result image (H,W,3) uint8,
     (H,W) bool its pixels drawn from the interior: found by drawing it again with the interior's texels
-    magenta).  For inspecting a mouth (a closed one must show none) and for tests and benchmarks."""
+    magenta).  For inspecting a mouth: a closed one must show none."""
     image = synthesize(photo, model, fit, expression, cache=cache).image
     marked = synthesize(photo, model, fit, expression, cache=cache, texture_hook=_mark_mouth_interior).image
     return image, _magenta(marked) & ~_magenta(image)
+
+
+__all__ = ["QUALITIES", "SynthesisCache", "SynthesisResult", "build_cache", "build_texture", "changed_region",
+           "colour_mouth", "held_weights", "mesh_expression", "mouth_interior_shown", "photo_mouth_open",
+           "photo_texture", "render_expression", "seal_closed_lips", "synthesize", "warp_surroundings"]
