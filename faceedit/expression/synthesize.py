@@ -530,7 +530,8 @@ def fill_lip_band(filled, atlas, rows: np.ndarray) -> None:
     texels showed teeth) filled harmonically from the texels around them (``poisson_blend`` with a zero
     source; texels of no triangle are a free border): a smooth lip colour that meets the photo's lips at the
     band's edge, instead of the symmetric fill's coarse pull-push blocks (bright streaks of lip highlight
-    dragged across the closed lips).  In place on ``filled.image``."""
+    dragged across the closed lips).  In place on ``filled.image``; solved over the band's box only (not
+    the whole atlas)."""
     from faceedit.render.poisson import poisson_blend
 
     if not rows.any():
@@ -539,14 +540,11 @@ def fill_lip_band(filled, atlas, rows: np.ndarray) -> None:
     region = np.zeros(h * w, bool)
     region[atlas.texel_index[rows[atlas.texel_triangle]]] = True
     region = region.reshape(h, w)
-    domain = np.zeros(h * w, bool)
-    domain[atlas.texel_index] = True
     ys, xs = np.nonzero(region)
     y0, y1, x0, x1 = max(0, ys.min() - 2), min(h, ys.max() + 3), max(0, xs.min() - 2), min(w, xs.max() + 3)
-    box = filled.image[y0:y1, x0:x1]
+    box, sel = filled.image[y0:y1, x0:x1], region[y0:y1, x0:x1]
     target = box.astype(np.float32)
-    out = poisson_blend(target, np.zeros_like(target), region[y0:y1, x0:x1], domain.reshape(h, w)[y0:y1, x0:x1])
-    sel = region[y0:y1, x0:x1]
+    out = poisson_blend(target, np.zeros_like(target), sel, filled.covered[y0:y1, x0:x1])
     box[sel] = np.clip(out[sel] + 0.5, 0, 255).astype(np.uint8)
 
 
